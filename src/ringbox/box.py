@@ -1,0 +1,52 @@
+"""The shearing box: boundary wrapping and nearest images (DESIGN.md section 2).
+
+The box is [-lx/2, lx/2) x [-ly/2, ly/2), open in z. The image of the box at radial offset
+``k lx`` is shifted in y by ``-SHEAR k lx t`` (mod ly) and moves with ``vy - SHEAR k lx``.
+Like JAX-MD's ``space.py``, the box offers two operations: ``displacement`` (the nearest-image
+separation and relative velocity of a pair) and ``wrap`` (put particles back into the box).
+The numba versions used inside kernels live in :mod:`ringbox.kernels.images`; this module is the
+readable array-level interface built on them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .kernels.images import shear_offset, wrap_inplace
+from .units import SHEAR
+
+
+@dataclass(frozen=True)
+class ShearingBox:
+    lx: float
+    ly: float
+
+    def offset(self, t: float) -> float:
+        """The y shift of the image at +lx at time t, reduced mod ly."""
+        return shear_offset(self.lx, self.ly, t)
+
+    def wrap(self, pos: np.ndarray, vel: np.ndarray, t: float) -> int:
+        """Wrap particles into the box in place; returns how many crossed the radial boundary.
+
+        A particle leaving through x = +lx/2 re-enters at x - lx with y shifted by +SHEAR lx t and
+        vy raised by SHEAR lx, so its peculiar velocity is unchanged.
+        """
+        return wrap_inplace(pos, vel, self.lx, self.ly, self.offset(t))
+
+    def displacement(self, ri, rj, vi, vj, t):
+        """Nearest-image separation r_j - r_i and relative velocity v_j - v_i, for arrays of pairs.
+
+        j is replaced by its image at radial offset k lx with k chosen so |dx| <= lx/2; that image
+        sits at y_j - SHEAR k lx t and moves with vy_j - SHEAR k lx. Returns (dr, dv, k).
+        """
+        ri, rj, vi, vj = (np.asarray(a, dtype=float) for a in (ri, rj, vi, vj))
+        dr = rj - ri
+        dv = vj - vi
+        k = -np.rint(dr[..., 0] / self.lx)
+        dr[..., 0] += k * self.lx
+        dr[..., 1] -= k * self.offset(t)
+        dr[..., 1] -= self.ly * np.rint(dr[..., 1] / self.ly)
+        dv[..., 1] -= k * SHEAR * self.lx
+        return dr, dv, k.astype(int)

@@ -1,0 +1,368 @@
+"""RingConfig: the validated parameters of one run, with TOML and JSON-dict round trips."""
+
+from __future__ import annotations
+
+import math
+import numbers
+import os
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+
+import numpy as np
+import tomli_w
+
+try:
+    import tomllib
+except ImportError:  # Python 3.10
+    import tomli as tomllib
+
+from . import units
+
+# Defaults of the user-facing parameters; the numerics are provisional until the convergence
+# study fixes them.
+DEFAULT_TAU = 0.4
+DEFAULT_BOX = 68.3  # r_h: the paper's square box for rh_ratio = 0.82 (L = 112 m)
+DEFAULT_EPSILON = 0.5
+DEFAULT_RH_RATIO = 0.82
+DEFAULT_SEED = 1
+DEFAULT_GRAVITY = "direct"
+DEFAULT_INTEGRATOR = "hermite"
+DEFAULT_ALPHA = 0.01
+DEFAULT_DT_MAX = 0.02
+DEFAULT_ETA_COLL = 0.02
+DEFAULT_COLLISION_SWEEPS = 1
+DEFAULT_SLAB_THICKNESS = 20.0
+DEFAULT_MAX_FILLING = 0.25
+DEFAULT_V_INIT = 5.0
+DEFAULT_Q_INIT_MIN = 2.0
+DEFAULT_ORBITS = 10.0
+DEFAULT_SAMPLE_EVERY = 0.016  # the paper's cadence (Fig. 6)
+DEFAULT_SNAPSHOT_EVERY = 1.0
+DEFAULT_CHECKPOINT_EVERY = 0.5
+
+GRAVITY_CHOICES = ("direct", "tree", "none")
+INTEGRATOR_CHOICES = ("hermite", "sei")
+DERIVED_CHOICES = ("n", "tau", "lx", "ly", "box")
+MIN_BOX_DIAMETERS = 3  # cell lists need at least 3 cells of one diameter per side
+
+_SET = ("n", "tau", "lx", "ly")  # tau = n pi r_p^2 / (lx ly): three of these fix the fourth
+
+
+class ConfigError(ValueError):
+    """An invalid configuration; the message is one sentence naming the key(s) and value(s)."""
+
+
+class _Unset:
+    """Marks a parameter the user did not give (None means "derive it")."""
+
+    def __repr__(self) -> str:
+        return "UNSET"
+
+
+UNSET = _Unset()
+
+
+def _real(name, value):
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ConfigError(f"{name} must be a number, got {value!r}.")
+    x = float(value)
+    if not math.isfinite(x):
+        raise ConfigError(f"{name} must be finite, got {value!r}.")
+    return x
+
+
+def _integer(name, value):
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ConfigError(f"{name} must be an integer, got {value!r}.")
+    x = _real(name, value)
+    if not x.is_integer():
+        raise ConfigError(f"{name} must be an integer, got {value!r}.")
+    return int(value) if isinstance(value, numbers.Integral) else int(x)
+
+
+def _boolean(name, value):
+    if not isinstance(value, bool | np.bool_):
+        raise ConfigError(f"{name} must be true or false, got {value!r}.")
+    return bool(value)
+
+
+def _choice(choices):
+    def check(name, value):
+        if value not in choices:
+            raise ConfigError(f"{name} must be one of {', '.join(choices)}; got {value!r}.")
+        return value
+
+    return check
+
+
+# name: (type check, bound as text, bound) for every input but the (n, tau, lx, ly) set's Nones.
+_RULES = {
+    "tau": (_real, "> 0", lambda x: x > 0),
+    "epsilon": (_real, "in [0, 1]", lambda x: 0 <= x <= 1),
+    "rh_ratio": (_real, "> 0", lambda x: x > 0),
+    "lx": (_real, "> 0", lambda x: x > 0),
+    "ly": (_real, "> 0", lambda x: x > 0),
+    "n": (_integer, "> 0", lambda x: x > 0),
+    "seed": (_integer, ">= 0", lambda x: x >= 0),
+    "gravity": (_choice(GRAVITY_CHOICES), None, None),
+    "collisions": (_boolean, None, None),
+    "integrator": (_choice(INTEGRATOR_CHOICES), None, None),
+    "alpha": (_real, "> 0", lambda x: x > 0),
+    "dt_max": (_real, "> 0", lambda x: x > 0),
+    "eta_coll": (_real, "in (0, 1)", lambda x: 0 < x < 1),
+    "collision_sweeps": (_integer, ">= 1", lambda x: x >= 1),
+    "slab_thickness": (_real, "> 2 (particle radii)", lambda x: x > 2),
+    "max_filling": (_real, "in (0, 0.5)", lambda x: 0 < x < 0.5),
+    "v_init": (_real, ">= 0", lambda x: x >= 0),
+    "q_init_min": (_real, ">= 0", lambda x: x >= 0),
+    "orbits": (_real, "> 0", lambda x: x > 0),
+    "sample_every": (_real, "> 0", lambda x: x > 0),
+    "snapshot_every": (_real, "> 0", lambda x: x > 0),
+    "checkpoint_every": (_real, "> 0", lambda x: x > 0),
+}
+
+
+def _check(name, value):
+    convert, text, ok = _RULES[name]
+    x = convert(name, value)
+    if ok is not None and not ok(x):
+        raise ConfigError(f"{name} must be {text}, got {value!r}.")
+    return x
+
+
+@dataclass(frozen=True, kw_only=True)
+class RingConfig:
+    """Validated, resolved parameters of one ring simulation (Hill units; cadences in orbits).
+
+    The set (n, tau, lx, ly) is tied by tau = n pi r_p^2 / (lx ly) (Eq. 5). Give some of the
+    four; leave the others out (or pass None: "derive this one"). Resolution:
+
+    1. All four given: ConfigError (over-determined).
+    2. n and tau both given: the box is derived. If one side is given the other follows; if
+       neither, the box is square. tau is then exact. ``derived`` is "lx", "ly" or "box".
+    3. Otherwise (if neither n nor tau is given, tau defaults to 0.4): a missing side equals the
+       other given side, or both are 68.3. With n given, tau is derived (``derived`` = "tau").
+       With tau given, n = round(tau lx ly / (pi r_p^2)), at least 1, and tau becomes the actual
+       optical depth of that n (``derived`` = "n"); ``tau_requested`` keeps the tau asked for.
+    4. A None that cannot be derived (a side without both n and tau; tau=None without n;
+       n=None with tau=None): ConfigError (under-determined).
+
+    ``tau_requested`` is the tau that went in (given or defaulted), None when tau was derived.
+    After resolution the initial slab's volume filling factor
+    phi = n (4/3 pi r_p^3) / (lx ly slab_thickness r_p) must be <= max_filling, and each side of
+    the box must be at least 3 particle diameters.
+
+    Fields are keyword-only. Use ``cfg.replace(...)``, not ``dataclasses.replace``: the latter
+    passes the derived quantity back in and so over-determines the set.
+    """
+
+    tau: float | None = UNSET
+    epsilon: float = DEFAULT_EPSILON
+    rh_ratio: float = DEFAULT_RH_RATIO
+    lx: float | None = UNSET
+    ly: float | None = UNSET
+    n: int | None = UNSET
+    seed: int = DEFAULT_SEED
+    gravity: str = DEFAULT_GRAVITY
+    collisions: bool = True
+    integrator: str = DEFAULT_INTEGRATOR
+    alpha: float = DEFAULT_ALPHA  # Eq. 10 step coefficient
+    dt_max: float = DEFAULT_DT_MAX  # step cap, 1/Omega
+    eta_coll: float = DEFAULT_ETA_COLL  # largest approach per step, as a fraction of 2 r_p
+    collision_sweeps: int = DEFAULT_COLLISION_SWEEPS
+    slab_thickness: float = DEFAULT_SLAB_THICKNESS  # full thickness of the initial slab, in r_p
+    max_filling: float = DEFAULT_MAX_FILLING  # largest volume filling factor of that slab
+    v_init: float = DEFAULT_V_INIT  # initial peculiar components uniform in [-v_init, v_init]
+    q_init_min: float = DEFAULT_Q_INIT_MIN  # initial velocities are raised until Q >= this
+    orbits: float = DEFAULT_ORBITS  # target end of the run
+    sample_every: float = DEFAULT_SAMPLE_EVERY
+    snapshot_every: float = DEFAULT_SNAPSHOT_EVERY
+    checkpoint_every: float = DEFAULT_CHECKPOINT_EVERY
+    derived: str = field(init=False, default="")
+    tau_requested: float | None = field(init=False, default=None)
+
+    def __post_init__(self):
+        for name in _RULES:
+            if name not in _SET:
+                object.__setattr__(self, name, _check(name, getattr(self, name)))
+        for name, value in self._resolve().items():
+            object.__setattr__(self, name, value)
+        if self.v_init == 0 and self.q_init_min > 0:
+            raise ConfigError(
+                f"v_init = 0 cannot be raised to q_init_min = {self.q_init_min}; "
+                "give v_init > 0 or set q_init_min = 0."
+            )
+        diameter = 2.0 * self.r_p
+        if min(self.lx, self.ly) < MIN_BOX_DIAMETERS * diameter:
+            raise ConfigError(
+                f"The box (lx = {self.lx:.6g}, ly = {self.ly:.6g}) must be at least "
+                f"{MIN_BOX_DIAMETERS} particle diameters ({MIN_BOX_DIAMETERS * diameter:.6g} r_h)"
+                " on each side."
+            )
+        phi = self.filling_factor
+        if phi > self.max_filling:
+            raise ConfigError(
+                f"The initial slab would be too full: filling factor {phi:.4g} > max_filling = "
+                f"{self.max_filling:.4g} (tau = {self.tau:.4g}, slab_thickness = "
+                f"{self.slab_thickness:.4g}); raise slab_thickness to at least "
+                f"{self.slab_thickness * phi / self.max_filling:.4g} or lower tau."
+            )
+
+    def _resolve(self) -> dict:
+        raw = {k: getattr(self, k) for k in _SET}
+        nones = {k for k, v in raw.items() if v is None}
+        given = {k: _check(k, v) for k, v in raw.items() if v is not None and v is not UNSET}
+        if len(given) == 4:
+            raise ConfigError(
+                f"Over-determined: n = {given['n']}, tau = {given['tau']}, lx = {given['lx']} and "
+                f"ly = {given['ly']} are all given; leave one of them out, since "
+                "tau = n pi r_p^2 / (lx ly)."
+            )
+        area_p = math.pi * self.r_p**2
+        if "n" in given and "tau" in given:
+            n, tau = given["n"], given["tau"]
+            if "lx" in given:
+                lx, derived = given["lx"], "ly"
+                ly = n * area_p / (tau * lx)
+            elif "ly" in given:
+                ly, derived = given["ly"], "lx"
+                lx = n * area_p / (tau * ly)
+            else:
+                lx = ly = math.sqrt(n * area_p / tau)
+                derived = "box"
+            return dict(n=n, tau=tau, lx=lx, ly=ly, derived=derived, tau_requested=tau)
+
+        sides = sorted(nones & {"lx", "ly"})
+        if sides:
+            raise ConfigError(
+                f"Under-determined: {' and '.join(s + ' = None' for s in sides)} can be derived "
+                "only when both n and tau are given."
+            )
+        if {"n", "tau"} <= nones:
+            raise ConfigError("Under-determined: n = None and tau = None; give one of them.")
+        if "tau" in nones and "n" not in given:
+            raise ConfigError("Under-determined: tau = None can be derived only from n, "
+                              "which is not given.")
+        lx = given.get("lx", given.get("ly", DEFAULT_BOX))
+        ly = given.get("ly", lx)
+        if "n" in given:
+            n = given["n"]
+            tau = units.optical_depth(n, lx, ly, self.rh_ratio)
+            return dict(n=n, tau=tau, lx=lx, ly=ly, derived="tau", tau_requested=None)
+        tau_requested = given.get("tau", DEFAULT_TAU)
+        n = max(1, round(units.n_for_tau(tau_requested, lx, ly, self.rh_ratio)))
+        tau = units.optical_depth(n, lx, ly, self.rh_ratio)
+        return dict(n=n, tau=tau, lx=lx, ly=ly, derived="n", tau_requested=tau_requested)
+
+    # --- derived quantities -------------------------------------------------------------------
+
+    @property
+    def r_p(self) -> float:
+        return float(units.particle_radius(self.rh_ratio))
+
+    @property
+    def mass(self) -> float:
+        return units.MASS
+
+    @property
+    def area(self) -> float:
+        return self.lx * self.ly
+
+    @property
+    def sigma(self) -> float:
+        return float(units.surface_density(self.n, self.lx, self.ly))
+
+    @property
+    def filling_factor(self) -> float:
+        """Volume filling factor of the initial slab."""
+        volume = self.area * self.slab_thickness * self.r_p
+        return self.n * (4.0 / 3.0 * math.pi * self.r_p**3) / volume
+
+    # --- conversions --------------------------------------------------------------------------
+
+    def to_dict(self) -> dict:
+        """The full resolved configuration (JSON-able), derived and tau_requested included."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    def inputs(self) -> dict:
+        """The user-facing inputs that resolve to this config: all but the derived quantity."""
+        d = {f.name: getattr(self, f.name) for f in fields(self) if f.init}
+        if self.derived == "n":
+            d["tau"] = self.tau_requested
+        for name in ("lx", "ly") if self.derived == "box" else (self.derived,):
+            del d[name]
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> RingConfig:
+        """Inverse of ``to_dict``; also accepts a dict of inputs only (no ``derived`` key)."""
+        _reject_unknown(d, [f.name for f in fields(cls)])
+        d = dict(d)
+        derived = d.pop("derived", "")
+        tau_requested = d.pop("tau_requested", None)
+        if derived not in (*DERIVED_CHOICES, ""):
+            raise ConfigError(f"derived must be one of {', '.join(DERIVED_CHOICES)}; "
+                              f"got {derived!r}.")
+        if derived == "n":
+            d["tau"] = tau_requested
+        for name in ("lx", "ly") if derived == "box" else (derived,) if derived else ():
+            d.pop(name, None)
+        return cls(**d)
+
+    def to_toml(self) -> str:
+        """The inputs as TOML (the derived quantity is left out, so it is derived again)."""
+        return tomli_w.dumps(self.inputs())
+
+    @classmethod
+    def from_toml(cls, source: str | os.PathLike) -> RingConfig:
+        """Read TOML text, or a file when given a path (a str without '=' or a newline)."""
+        is_path = isinstance(source, os.PathLike) or (
+            source.strip() and "=" not in source and "\n" not in source
+        )
+        if is_path:
+            path = Path(source)
+            try:
+                text = path.read_text()
+            except OSError as e:
+                raise ConfigError(f"Cannot read the config file {str(path)!r}: {e}.") from None
+        else:
+            text = source
+        try:
+            d = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as e:
+            raise ConfigError(f"The config is not valid TOML: {e}.") from None
+        _reject_unknown(d, [f.name for f in fields(cls) if f.init])
+        return cls(**d)
+
+    def replace(self, **changes) -> RingConfig:
+        """A new config from this one's inputs with ``changes`` applied, then resolved again.
+
+        Whatever was derived is derived again (a new tau for a config whose n was derived gives a
+        new n). Only when the changes supply the missing member of (n, tau, lx, ly) is an input
+        freed instead: a new n frees tau, a new tau frees n, new n and tau free the box sides not
+        given, and a new side alone frees n. Pass None to free one yourself.
+        """
+        _reject_unknown(changes, [f.name for f in fields(self) if f.init])
+        d = self.inputs()
+        d.update(changes)
+        if all(d.get(k) is not None for k in _SET):
+            if "n" in changes and "tau" not in changes:
+                drop = ["tau"]
+            elif "tau" in changes and "n" not in changes:
+                drop = ["n"]
+            elif "n" in changes:
+                drop = [s for s in ("lx", "ly") if s not in changes]
+            else:
+                drop = ["n"]
+            for name in drop:
+                d.pop(name)
+        return RingConfig(**d)
+
+
+def _reject_unknown(d, valid):
+    unknown = [k for k in d if k not in valid]
+    if unknown:
+        raise ConfigError(
+            f"Unknown config key{'s' if len(unknown) > 1 else ''} "
+            f"{', '.join(repr(k) for k in unknown)}; valid keys are {', '.join(valid)}."
+        )

@@ -1,0 +1,130 @@
+"""Initial conditions (Sec. 2.1): non-overlapping random positions in a slab, random velocities."""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from . import units
+from .config import ConfigError, RingConfig
+
+MAX_TRIES = 100_000  # consecutive rejected candidates before one particle is given up on
+
+
+@numba.njit(cache=True)
+def _overlaps(x, y, z, pos, head, nxt, ix, iy, iz, ncx, ncy, ncz, lx, ly, d2):
+    # Cells are at least one diameter wide, so any overlapping sphere is in the 27 around.
+    for dx in range(-1, 2):
+        jx = (ix + dx + ncx) % ncx
+        for dy in range(-1, 2):
+            jy = (iy + dy + ncy) % ncy
+            for dz in range(-1, 2):
+                jz = iz + dz
+                if jz < 0 or jz >= ncz:
+                    continue  # z is not periodic
+                j = head[(jx * ncy + jy) * ncz + jz]
+                while j >= 0:
+                    rx = x - pos[j, 0]
+                    rx -= lx * np.rint(rx / lx)
+                    ry = y - pos[j, 1]
+                    ry -= ly * np.rint(ry / ly)
+                    rz = z - pos[j, 2]
+                    if rx * rx + ry * ry + rz * rz <= d2:
+                        return True
+                    j = nxt[j]
+    return False
+
+
+@numba.njit(cache=True)
+def _add_spheres(cand, pos, placed, fails, max_tries, head, nxt, lx, ly, h, diameter):
+    """Random sequential addition of spheres from candidates ``cand`` (k, 3) uniform in [0, 1).
+
+    Fills ``pos`` from row ``placed`` on; returns the new count and the current run of rejected
+    candidates, which stops the fill when it reaches ``max_tries``.
+    """
+    n = pos.shape[0]
+    ncx = int(lx // diameter)
+    ncy = int(ly // diameter)
+    ncz = max(1, int(h // diameter))
+    cx = lx / ncx
+    cy = ly / ncy
+    cz = h / ncz
+    d2 = diameter * diameter
+    k = 0
+    while placed < n and k < cand.shape[0] and fails < max_tries:
+        x = (cand[k, 0] - 0.5) * lx
+        y = (cand[k, 1] - 0.5) * ly
+        z = (cand[k, 2] - 0.5) * h
+        k += 1
+        # Rounding can land a coordinate on the upper edge; the box is half open.
+        if x >= 0.5 * lx:
+            x -= lx
+        if y >= 0.5 * ly:
+            y -= ly
+        if abs(z) >= 0.5 * h:
+            fails += 1
+            continue
+        ix = min(int((x + 0.5 * lx) / cx), ncx - 1)
+        iy = min(int((y + 0.5 * ly) / cy), ncy - 1)
+        iz = min(int((z + 0.5 * h) / cz), ncz - 1)
+        if _overlaps(x, y, z, pos, head, nxt, ix, iy, iz, ncx, ncy, ncz, lx, ly, d2):
+            fails += 1
+            continue
+        pos[placed, 0] = x
+        pos[placed, 1] = y
+        pos[placed, 2] = z
+        c = (ix * ncy + iy) * ncz + iz
+        nxt[placed] = head[c]
+        head[c] = placed
+        placed += 1
+        fails = 0
+    return placed, fails
+
+
+def random_positions(cfg: RingConfig, rng: np.random.Generator) -> np.ndarray:
+    """Positions uniform in the box and the slab |z| < slab_thickness r_p / 2, no two spheres
+    closer than 2 r_p (nearest image in x and y: the box is plain periodic at t = 0)."""
+    diameter = 2.0 * cfg.r_p
+    h = cfg.slab_thickness * cfg.r_p
+    n_cells = int(cfg.lx // diameter) * int(cfg.ly // diameter) * max(1, int(h // diameter))
+    head = np.full(n_cells, -1, dtype=np.int64)
+    nxt = np.full(cfg.n, -1, dtype=np.int64)
+    pos = np.zeros((cfg.n, 3))
+    placed = fails = 0
+    while placed < cfg.n:
+        cand = rng.random((max(4096, 2 * (cfg.n - placed)), 3))
+        placed, fails = _add_spheres(
+            cand, pos, placed, fails, MAX_TRIES, head, nxt, cfg.lx, cfg.ly, h, diameter
+        )
+        if fails >= MAX_TRIES:
+            raise ConfigError(
+                f"Could not place particle {placed + 1} of n = {cfg.n} without overlap after "
+                f"{MAX_TRIES} tries (filling factor {cfg.filling_factor:.3g}, slab_thickness = "
+                f"{cfg.slab_thickness:.4g}); raise slab_thickness or lower tau."
+            )
+    return pos
+
+
+def random_velocities(cfg: RingConfig, rng: np.random.Generator) -> np.ndarray:
+    """Peculiar velocities, components uniform in [-v_init, v_init], all scaled up together
+    if needed so that Toomre's Q (from the rms of vx about zero) is at least q_init_min."""
+    v = rng.uniform(-cfg.v_init, cfg.v_init, size=(cfg.n, 3))
+    q = units.toomre_q(np.sqrt(np.mean(v[:, 0] ** 2)), cfg.sigma)
+    if q < cfg.q_init_min:
+        v *= cfg.q_init_min / q  # q > 0 here: the config rejects v_init = 0 with q_init_min > 0
+    return v
+
+
+def initial_conditions(cfg: RingConfig):
+    """Initial particles for ``cfg``: ``(pos, vel, rng)``.
+
+    ``pos`` and ``vel`` are C-contiguous float64 (n, 3) arrays; ``vel`` is the full
+    rotating-frame velocity (peculiar plus shear, vy = vy_pec - 1.5 x). ``rng`` is the
+    generator (PCG64 seeded with ``cfg.seed``) after use, so its state can be stored. The same
+    seed gives the same arrays bit for bit.
+    """
+    rng = np.random.Generator(np.random.PCG64(cfg.seed))
+    pos = random_positions(cfg, rng)
+    vel = random_velocities(cfg, rng)
+    vel[:, 1] -= units.SHEAR * units.OMEGA * pos[:, 0]
+    return np.ascontiguousarray(pos), np.ascontiguousarray(vel), rng

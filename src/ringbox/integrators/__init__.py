@@ -1,0 +1,1 @@
+"""Integrators: a step built from kernels. Each exposes ``step(state, h, forces)``."""

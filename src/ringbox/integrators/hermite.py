@@ -1,0 +1,71 @@
+"""4th-order Hermite predictor-corrector (Makino & Aarseth 1992) for Hill's equations.
+
+Predictor: x_p = x + h v + h^2 a/2 + h^3 j/6, v_p = v + h a + h^2 j/2, with a, j the full
+acceleration and jerk of Eq. (2). Self-gravity g and its jerk are evaluated once, at the predicted
+state (the expensive part). Corrector, the time-symmetric form:
+
+    v1 = v0 + h/2 (a0 + a1) + h^2/12 (j0 - j1)
+    x1 = x0 + h/2 (v0 + v1) + h^2/12 (a0 - a1)
+
+The Coriolis term makes a1 depend on v1 (and the tidal term on x1), so the corrector is implicit.
+Those terms are linear: a1 = A x1 + B v1 + g1 and j1 = A v1 + B a1 + jg1 with constant 3x3
+matrices A (tidal) and B (Coriolis). The corrector is therefore one 6x6 linear system, the same
+for every particle, which is solved exactly each step instead of iterated: the Hill part is
+treated implicitly and exactly, gravity explicitly at the predicted state as in the standard
+scheme. For free particles (no gravity) the step is then the (2,2) Pade approximant of the exact
+epicyclic propagator, which keeps the epicycle's amplitude and errs only in phase, O(h^4).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..kernels.hill import CORIOLIS, TIDAL
+
+_I = np.eye(3)
+
+
+def corrector_matrices(h: float):
+    """M^-1 of the corrector's 6x6 system for step h.
+
+    Unknowns X = x1, V = v1. Moving every term in x1, v1 to the left:
+        (I + h^2/12 A) X + (-h/2 I + h^2/12 B) V = x0 + h/2 v0 + h^2/12 (a0 - g1)
+        (-h/2 A + h^2/12 B A) X + (I - h/2 B + h^2/12 (A + B B)) V
+            = v0 + h/2 (a0 + g1) + h^2/12 (j0 - B g1 - jg1)
+    """
+    A, B = TIDAL, CORIOLIS
+    h2 = h * h / 12.0
+    M = np.block([
+        [_I + h2 * A, -0.5 * h * _I + h2 * B],
+        [-0.5 * h * A + h2 * (B @ A), _I - 0.5 * h * B + h2 * (A + B @ B)],
+    ])
+    return np.linalg.inv(M)
+
+
+def predict(pos, vel, acc, jerk, h):
+    h2 = 0.5 * h * h
+    h3 = h * h2 / 3.0
+    return pos + h * vel + h2 * acc + h3 * jerk, vel + h * acc + h2 * jerk
+
+
+def correct(pos, vel, acc, jerk, g1, jg1, h, minv):
+    """Solve the implicit corrector exactly; returns (x1, v1)."""
+    h2 = h * h / 12.0
+    rx = pos + 0.5 * h * vel + h2 * (acc - g1)
+    rv = vel + 0.5 * h * (acc + g1) + h2 * (jerk - g1 @ CORIOLIS.T - jg1)
+    rhs = np.concatenate([rx, rv], axis=1)
+    sol = rhs @ minv.T
+    return np.ascontiguousarray(sol[:, :3]), np.ascontiguousarray(sol[:, 3:])
+
+
+def hermite_step(pos, vel, a0, j0, h, gravity):
+    """One Hermite step of size h from (pos, vel), whose full acceleration and jerk are a0, j0.
+
+    ``gravity(xp, vp)`` returns the self-gravity (g, jg) at the predicted state, at the time h
+    later. Returns (x1, v1, g1, jg1), with g1, jg1 the gravity at the predicted state, which
+    the scheme carries to the next step.
+    """
+    xp, vp = predict(pos, vel, a0, j0, h)
+    g1, jg1 = gravity(xp, vp)
+    x1, v1 = correct(pos, vel, a0, j0, g1, jg1, h, corrector_matrices(h))
+    return x1, v1, g1, jg1

@@ -1,0 +1,1 @@
+"""numba kernels: plain functions over arrays, compiled with cache=True."""

@@ -1,0 +1,341 @@
+"""The simulation loop: step control, sampling, snapshots, checkpoints, progress.
+
+One ``Simulation`` holds the state (positions, full rotating-frame velocities, the self-gravity
+and its jerk at that state, the time) and advances it with the chosen integrator. Everything that
+happens on a cadence (timeseries samples, snapshots, checkpoints, the end) happens at an exact
+time: the step before it is shortened to land on it, so a run killed and resumed from a
+checkpoint takes the very same steps as one that never stopped.
+
+Step size (Eq. 10 and two bounds, all named in RingConfig):
+    h = min( alpha min_i |a_i|/|da_i/dt|,  dt_max,  eta_coll 2 r_p / (2 max_i |u_i|) )
+with a the full acceleration of Eq. (2) and u the peculiar velocity. The last bound keeps the
+approach of any pair in one step below eta_coll of a diameter (2 max |u| bounds every relative
+speed), hence overlaps shallow.
+
+Collisions change velocities (and overlap removal positions) after the corrector, so the
+gravity and jerk computed at the predicted state are stale for the particles involved. They are
+brought up to date exactly by ``gravity_delta``: rows of the changed particles are recomputed,
+every other row swaps the old pair term of each changed particle for the new one (cost O(N k)
+for k changed particles, against O(N^2) for a fresh evaluation). The Hill terms are recomputed
+from the state whenever they are needed, so they are never stale.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+
+import numba
+import numpy as np
+
+from . import units
+from .box import ShearingBox
+from .config import ConfigError, RingConfig
+from .initial import initial_conditions
+from .integrators.hermite import hermite_step
+from .kernels.collisions import resolve_collisions
+from .kernels.gravity import gravity_delta, gravity_direct
+from .kernels.hill import total_acc, total_jerk
+from .runfile import RunWriter, default_output_path, open_run
+
+TWO_PI = 2.0 * math.pi
+TIMESERIES_COLUMNS = ("t", "vx_rms", "vy_rms", "vz_rms", "dt", "n_collisions", "max_overlap",
+                      "n_steps")
+
+
+def peculiar(pos: np.ndarray, vel: np.ndarray) -> np.ndarray:
+    """Peculiar velocities (vx, vy + 1.5 x, vz) of full rotating-frame velocities."""
+    u = vel.copy()
+    u[:, 1] += units.SHEAR * pos[:, 0]
+    return u
+
+
+class Simulation:
+    """A shearing-box ring simulation (see DESIGN.md section 3 for the interface).
+
+    ``Simulation(cfg)`` draws initial conditions from ``cfg.seed``; ``Simulation(cfg, pos=...,
+    vel=...)`` starts from given particles (full velocities, shear included), and n is then
+    their number.
+    """
+
+    def __init__(self, config: RingConfig, pos=None, vel=None):
+        if (pos is None) != (vel is None):
+            raise ConfigError("Give both pos and vel, or neither.")
+        rng_state = None
+        if pos is not None:
+            pos = np.array(pos, dtype=np.float64, order="C")
+            vel = np.array(vel, dtype=np.float64, order="C")
+            if pos.ndim != 2 or pos.shape[1] != 3 or vel.shape != pos.shape or len(pos) == 0:
+                raise ConfigError(f"pos and vel must be (N, 3) arrays of the same shape; got "
+                                  f"{pos.shape} and {vel.shape}.")
+            if not (np.isfinite(pos).all() and np.isfinite(vel).all()):
+                raise ConfigError("pos and vel must be finite.")
+            if config.n != len(pos):
+                config = config.replace(n=len(pos))
+        if config.gravity == "tree":
+            raise ConfigError("gravity='tree' is not implemented yet; use 'direct' or 'none'.")
+        if config.integrator != "hermite":
+            raise ConfigError(f"integrator={config.integrator!r} is not implemented yet; use "
+                              "'hermite'.")
+        self.config = config
+        self.box = ShearingBox(config.lx, config.ly)
+        if pos is None:
+            pos, vel, rng = initial_conditions(config)
+            rng_state = json.dumps(rng.bit_generator.state)
+        self.rng_state = rng_state
+        self.t = 0.0
+        self.n_steps = 0
+        self.box.wrap(pos, vel, 0.0)
+        self.pos, self.vel = pos, vel
+        self.ids = np.arange(len(pos), dtype=np.int64)
+        self.g, self.jg = self._gravity(pos, vel, 0.0)
+        # cadence bookkeeping: indices of the next event of each kind
+        self._i_sample = self._i_snapshot = self._i_checkpoint = 0
+        self._coll_since_sample = 0
+        self._overlap_since_sample = 0.0
+        self._last_dt = 0.0
+        self.writer: RunWriter | None = None
+
+    # --- physics ----------------------------------------------------------------------------
+
+    @property
+    def n(self) -> int:
+        return len(self.pos)
+
+    def _gravity(self, pos, vel, t):
+        g = np.zeros_like(pos)
+        jg = np.zeros_like(pos)
+        if self.config.gravity == "direct":
+            gravity_direct(pos, vel, self.box.lx, self.box.ly, self.box.offset(t), units.G *
+                           units.MASS, g, jg)
+        return g, jg
+
+    def derivatives(self):
+        """Full acceleration and jerk of Eq. (2) at the current state."""
+        a = total_acc(self.pos, self.vel, self.g)
+        return a, total_jerk(self.vel, a, self.jg)
+
+    def timestep(self, acc=None, jerk=None) -> float:
+        """The step of Eq. (10), capped by dt_max and by the collision bound."""
+        cfg = self.config
+        if acc is None:
+            acc, jerk = self.derivatives()
+        amag = np.sqrt(np.einsum("ij,ij->i", acc, acc))
+        jmag = np.sqrt(np.einsum("ij,ij->i", jerk, jerk))
+        moving = jmag > 0.0
+        h = cfg.dt_max
+        if moving.any():
+            h = min(h, cfg.alpha * float(np.min(amag[moving] / jmag[moving])))
+        if cfg.collisions:
+            u = peculiar(self.pos, self.vel)
+            umax = float(np.sqrt(np.max(np.einsum("ij,ij->i", u, u))))
+            if umax > 0.0:
+                h = min(h, cfg.eta_coll * 2.0 * cfg.r_p / (2.0 * umax))
+        return h
+
+    def step(self, h: float, acc=None, jerk=None) -> tuple[int, float]:
+        """Advance by h: Hermite step, boundaries, collisions. Returns (collisions, overlap)."""
+        cfg = self.config
+        if acc is None:
+            acc, jerk = self.derivatives()
+        t1 = self.t + h
+        x1, v1, g1, jg1 = hermite_step(self.pos, self.vel, acc, jerk, h,
+                                       lambda xp, vp: self._gravity(xp, vp, t1))
+        offset = self.box.offset(t1)
+        self.box.wrap(x1, v1, t1)
+        n_coll, overlap = 0, 0.0
+        if cfg.collisions:
+            n_coll, overlap, changed, old_pos, old_vel = resolve_collisions(
+                x1, v1, self.box.lx, self.box.ly, offset, 2.0 * cfg.r_p, cfg.epsilon,
+                cfg.collision_sweeps)
+            if len(changed) and cfg.gravity == "direct":
+                gravity_delta(x1, v1, old_pos, old_vel, changed, self.box.lx, self.box.ly,
+                              offset, units.G * units.MASS, g1, jg1)
+            if len(changed):
+                self.box.wrap(x1, v1, t1)
+        self.pos, self.vel, self.g, self.jg = x1, v1, g1, jg1
+        self.t = t1
+        self.n_steps += 1
+        self._last_dt = h
+        return n_coll, overlap
+
+    # --- measurements -----------------------------------------------------------------------
+
+    def sample(self) -> dict:
+        """One timeseries row: rms peculiar velocities and the step statistics since the last."""
+        u = peculiar(self.pos, self.vel)
+        rms = np.sqrt(np.mean(u * u, axis=0))
+        return {"t": self.t, "vx_rms": float(rms[0]), "vy_rms": float(rms[1]),
+                "vz_rms": float(rms[2]), "dt": self._last_dt,
+                "n_collisions": int(self._coll_since_sample),
+                "max_overlap": float(self._overlap_since_sample), "n_steps": int(self.n_steps)}
+
+    # --- checkpoints ------------------------------------------------------------------------
+
+    def checkpoint(self) -> dict:
+        """Everything needed to continue bit for bit."""
+        return {"pos": self.pos, "vel": self.vel, "g": self.g, "jg": self.jg, "id": self.ids,
+                "t": float(self.t), "n_steps": int(self.n_steps),
+                "i_sample": self._i_sample, "i_snapshot": self._i_snapshot,
+                "i_checkpoint": self._i_checkpoint,
+                "coll_since_sample": int(self._coll_since_sample),
+                "overlap_since_sample": float(self._overlap_since_sample),
+                "last_dt": float(self._last_dt),
+                "rng_state": self.rng_state or ""}
+
+    @classmethod
+    def resume(cls, path) -> Simulation:
+        """A simulation restored from the checkpoint of a run file, ready to ``run`` on."""
+        run = open_run(path)
+        ck = run.checkpoint
+        if not ck:
+            raise ConfigError(f"{path} holds no checkpoint to resume from.")
+        cfg = RingConfig.from_dict(run.config)
+        sim = cls.__new__(cls)
+        sim.config = cfg
+        sim.box = ShearingBox(cfg.lx, cfg.ly)
+        sim.pos = np.ascontiguousarray(ck["pos"])
+        sim.vel = np.ascontiguousarray(ck["vel"])
+        sim.g = np.ascontiguousarray(ck["g"])
+        sim.jg = np.ascontiguousarray(ck["jg"])
+        sim.ids = np.asarray(ck["id"])
+        sim.t = float(ck["t"])
+        sim.n_steps = int(ck["n_steps"])
+        sim._i_sample = int(ck["i_sample"])
+        sim._i_snapshot = int(ck["i_snapshot"])
+        sim._i_checkpoint = int(ck["i_checkpoint"])
+        sim._coll_since_sample = int(ck["coll_since_sample"])
+        sim._overlap_since_sample = float(ck["overlap_since_sample"])
+        sim._last_dt = float(ck["last_dt"])
+        sim.rng_state = ck.get("rng_state") or None
+        sim.writer = RunWriter.reopen(path)
+        sim.writer.drop_after(sim.t)
+        return sim
+
+    # --- the loop ---------------------------------------------------------------------------
+
+    def run(self, orbits: float | None = None, output=None, *, snapshot_every=None,
+            checkpoint_every=None, sample_every=None, force: bool = False, progress=False):
+        """Run until ``orbits`` in all (default: the config's), writing the run file.
+
+        Cadences are in orbits and default to the config's. Returns the open run (``Run``).
+        """
+        changes = {k: v for k, v in (("orbits", orbits), ("snapshot_every", snapshot_every),
+                                     ("checkpoint_every", checkpoint_every),
+                                     ("sample_every", sample_every)) if v is not None}
+        if changes:
+            self.config = self.config.replace(**changes)
+        cfg = self.config
+        t_end = cfg.orbits * TWO_PI
+        if self.writer is None:
+            path = Path(output) if output is not None else default_output_path()
+            self.writer = RunWriter.create(path, cfg.to_dict(), force=force,
+                                           extra_attrs={"threads": numba.get_num_threads()})
+            self._record_events(force_snapshot=True)
+        else:
+            self.writer.set_config(cfg.to_dict())
+        bar = _Progress(self, t_end) if progress else None
+        wall0 = time.perf_counter()
+        steps0 = self.n_steps
+        try:
+            while self.t < t_end:
+                t_next = min(_event_time(self._i_sample, cfg.sample_every),
+                             _event_time(self._i_snapshot, cfg.snapshot_every),
+                             _event_time(self._i_checkpoint, cfg.checkpoint_every), t_end)
+                acc, jerk = self.derivatives()
+                h = self.timestep(acc, jerk)
+                remaining = t_next - self.t
+                landing = h >= remaining
+                if landing:
+                    h = remaining
+                elif h > 0.5 * remaining:
+                    h = 0.5 * remaining  # two even steps rather than a long and a sliver
+                n_coll, overlap = self.step(h, acc, jerk)
+                if landing:
+                    self.t = t_next
+                self._coll_since_sample += n_coll
+                self._overlap_since_sample = max(self._overlap_since_sample, overlap)
+                if landing:
+                    self._record_events(final=self.t >= t_end)
+                    if bar is not None:
+                        bar.update()
+        finally:
+            if bar is not None:
+                bar.close()
+        self.wall_seconds = time.perf_counter() - wall0
+        self.steps_taken = self.n_steps - steps0
+        return open_run(self.writer.path)
+
+    def _record_events(self, force_snapshot: bool = False, final: bool = False) -> None:
+        cfg = self.config
+        t = self.t
+        due = lambda i, every: t >= _event_time(i, every)  # noqa: E731
+        if due(self._i_sample, cfg.sample_every):
+            self.writer.append_sample(self.sample())
+            self._coll_since_sample = 0
+            self._overlap_since_sample = 0.0
+            self._i_sample = _next_index(t, cfg.sample_every)
+        snap_due = due(self._i_snapshot, cfg.snapshot_every)
+        if snap_due or force_snapshot or final:
+            self.writer.add_snapshot(t, self.pos, self.vel, self.ids)
+            if snap_due:
+                self._i_snapshot = _next_index(t, cfg.snapshot_every)
+        ck_due = due(self._i_checkpoint, cfg.checkpoint_every)
+        if ck_due:
+            self._i_checkpoint = _next_index(t, cfg.checkpoint_every)
+        if ck_due or force_snapshot or final:
+            self.writer.commit(self.checkpoint())
+
+
+def _event_time(i: int, every_orbits: float) -> float:
+    """The i-th time of a cadence; the one formula every comparison uses, so landing is exact."""
+    return i * (every_orbits * TWO_PI)
+
+
+def _next_index(t: float, every_orbits: float) -> int:
+    """Index of the first cadence time strictly after t."""
+    i = int(math.floor(t / (every_orbits * TWO_PI))) + 1
+    while _event_time(i, every_orbits) <= t:
+        i += 1
+    while _event_time(i - 1, every_orbits) > t:
+        i -= 1
+    return i
+
+
+class _Progress:
+    """A rich progress bar with simulated time and speed (to stderr)."""
+
+    def __init__(self, sim: Simulation, t_end: float):
+        from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+        self.sim = sim
+        self.t_end = t_end
+        self.wall0 = time.perf_counter()
+        self.steps0 = sim.n_steps
+        self.t0 = sim.t
+        self.progress = Progress(
+            TextColumn("[bold]ringbox[/]"), BarColumn(),
+            TextColumn("t = {task.fields[t]:.2f} / {task.fields[end]:.2f} orbits"),
+            TextColumn("{task.fields[speed]}"), TimeRemainingColumn(), transient=False)
+        self.progress.start()
+        self.task = self.progress.add_task("run", total=t_end, completed=sim.t,
+                                           t=sim.t / TWO_PI, end=t_end / TWO_PI, speed="")
+        self._last = 0.0
+
+    def update(self):
+        now = time.perf_counter()
+        if now - self._last < 0.2 and self.sim.t < self.t_end:
+            return
+        self._last = now
+        wall = max(now - self.wall0, 1e-9)
+        steps = self.sim.n_steps - self.steps0
+        orbits_per_min = (self.sim.t - self.t0) / TWO_PI / wall * 60.0
+        speed = (f"{steps * self.sim.n / wall:.3g} particle-steps/s, "
+                 f"{orbits_per_min:.2f} orbits/min")
+        self.progress.update(self.task, completed=self.sim.t, t=self.sim.t / TWO_PI, speed=speed)
+
+    def close(self):
+        self.update()
+        self.progress.stop()
