@@ -164,7 +164,8 @@ class Simulation:
     # --- measurements -----------------------------------------------------------------------
 
     def sample(self) -> dict:
-        """One timeseries row: rms peculiar velocities and the step statistics since the last."""
+        """One timeseries row: rms peculiar velocities and the step statistics since the last
+        (dt is the step the criteria chose, before landing on a cadence time shortened it)."""
         u = peculiar(self.pos, self.vel)
         rms = np.sqrt(np.mean(u * u, axis=0))
         return {"t": self.t, "vx_rms": float(rms[0]), "vy_rms": float(rms[1]),
@@ -240,25 +241,26 @@ class Simulation:
         wall0 = time.perf_counter()
         steps0 = self.n_steps
         try:
-            while self.t < t_end:
+            while self.t < t_end - _slack(t_end):
                 t_next = min(_event_time(self._i_sample, cfg.sample_every),
                              _event_time(self._i_snapshot, cfg.snapshot_every),
                              _event_time(self._i_checkpoint, cfg.checkpoint_every), t_end)
                 acc, jerk = self.derivatives()
-                h = self.timestep(acc, jerk)
+                h = h_crit = self.timestep(acc, jerk)
                 remaining = t_next - self.t
-                landing = h >= remaining
+                landing = h >= remaining - _slack(self.t)
                 if landing:
                     h = remaining
                 elif h > 0.5 * remaining:
                     h = 0.5 * remaining  # two even steps rather than a long and a sliver
                 n_coll, overlap = self.step(h, acc, jerk)
+                self._last_dt = h_crit
                 if landing:
                     self.t = t_next
                 self._coll_since_sample += n_coll
                 self._overlap_since_sample = max(self._overlap_since_sample, overlap)
                 if landing:
-                    self._record_events(final=self.t >= t_end)
+                    self._record_events(final=self.t >= t_end - _slack(t_end))
                     if bar is not None:
                         bar.update()
         finally:
@@ -271,7 +273,7 @@ class Simulation:
     def _record_events(self, force_snapshot: bool = False, final: bool = False) -> None:
         cfg = self.config
         t = self.t
-        due = lambda i, every: t >= _event_time(i, every)  # noqa: E731
+        due = lambda i, every: t >= _event_time(i, every) - _slack(t)  # noqa: E731
         if due(self._i_sample, cfg.sample_every):
             self.writer.append_sample(self.sample())
             self._coll_since_sample = 0
@@ -294,12 +296,18 @@ def _event_time(i: int, every_orbits: float) -> float:
     return i * (every_orbits * TWO_PI)
 
 
+def _slack(t: float) -> float:
+    """Cadence times this close to t count as reached: 40 orbits and the 2500th sample at
+    0.016 orbits are the same moment, though their floats differ in the last bit."""
+    return 1e-9 * max(1.0, abs(t))
+
+
 def _next_index(t: float, every_orbits: float) -> int:
-    """Index of the first cadence time strictly after t."""
+    """Index of the first cadence time after t (beyond the slack)."""
     i = int(math.floor(t / (every_orbits * TWO_PI))) + 1
-    while _event_time(i, every_orbits) <= t:
+    while _event_time(i, every_orbits) <= t + _slack(t):
         i += 1
-    while _event_time(i - 1, every_orbits) > t:
+    while _event_time(i - 1, every_orbits) > t + _slack(t):
         i -= 1
     return i
 

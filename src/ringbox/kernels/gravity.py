@@ -41,32 +41,31 @@ def _pair(xi, yi, zi, vxi, vyi, vzi, xj, yj, zj, vxj, vyj, vzj, lx, ly, inv_lx, 
             (dvx - rv3 * dx) * rinv3, (dvy - rv3 * dy) * rinv3, (dvz - rv3 * dz) * rinv3)
 
 
+@nb.njit(inline="always", fastmath=True)
+def _row(i, x, y, z, vx, vy, vz, lx, ly, inv_lx, inv_ly, offset, shear_lx):
+    """Sum of the pair terms of every j on particle i (the self pair contributes nothing)."""
+    ax = ay = az = jx = jy = jz = 0.0
+    xi, yi, zi, vxi, vyi, vzi = x[i], y[i], z[i], vx[i], vy[i], vz[i]
+    for j in range(x.shape[0]):
+        px, py, pz, qx, qy, qz = _pair(xi, yi, zi, vxi, vyi, vzi, x[j], y[j], z[j], vx[j],
+                                       vy[j], vz[j], lx, ly, inv_lx, inv_ly, offset, shear_lx)
+        ax += px
+        ay += py
+        az += pz
+        jx += qx
+        jy += qy
+        jz += qz
+    return ax, ay, az, jx, jy, jz
+
+
 @nb.njit(parallel=True, fastmath=True, cache=True)
 def gravity_direct(pos, vel, lx, ly, offset, gm, acc, jerk):
     """acc[i], jerk[i] = sum over j != i of G m r_ij / r^3 and its time derivative (overwrites)."""
-    n = pos.shape[0]
-    inv_lx = 1.0 / lx
-    inv_ly = 1.0 / ly
-    shear_lx = SHEAR * lx
-    x = pos[:, 0].copy()
-    y = pos[:, 1].copy()
-    z = pos[:, 2].copy()
-    vx = vel[:, 0].copy()
-    vy = vel[:, 1].copy()
-    vz = vel[:, 2].copy()
-    for i in nb.prange(n):
-        ax = ay = az = jx = jy = jz = 0.0
-        xi, yi, zi, vxi, vyi, vzi = x[i], y[i], z[i], vx[i], vy[i], vz[i]
-        for j in range(n):
-            px, py, pz, qx, qy, qz = _pair(xi, yi, zi, vxi, vyi, vzi, x[j], y[j], z[j],
-                                           vx[j], vy[j], vz[j], lx, ly, inv_lx, inv_ly,
-                                           offset, shear_lx)
-            ax += px
-            ay += py
-            az += pz
-            jx += qx
-            jy += qy
-            jz += qz
+    x, y, z = pos[:, 0].copy(), pos[:, 1].copy(), pos[:, 2].copy()
+    vx, vy, vz = vel[:, 0].copy(), vel[:, 1].copy(), vel[:, 2].copy()
+    for i in nb.prange(x.shape[0]):
+        ax, ay, az, jx, jy, jz = _row(i, x, y, z, vx, vy, vz, lx, ly, 1.0 / lx, 1.0 / ly,
+                                      offset, SHEAR * lx)
         acc[i, 0] = gm * ax
         acc[i, 1] = gm * ay
         acc[i, 2] = gm * az
@@ -87,49 +86,43 @@ def gravity_delta(pos, vel, old_pos, old_vel, changed, lx, ly, offset, gm, acc, 
     inv_lx = 1.0 / lx
     inv_ly = 1.0 / ly
     shear_lx = SHEAR * lx
+    x, y, z = pos[:, 0].copy(), pos[:, 1].copy(), pos[:, 2].copy()
+    vx, vy, vz = vel[:, 0].copy(), vel[:, 1].copy(), vel[:, 2].copy()
     is_changed = np.zeros(n, dtype=np.bool_)
     for c in range(m):
         is_changed[changed[c]] = True
     for i in nb.prange(n):
-        xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
-        vxi, vyi, vzi = vel[i, 0], vel[i, 1], vel[i, 2]
-        ax = ay = az = jx = jy = jz = 0.0
         if is_changed[i]:
-            for j in range(n):
-                px, py, pz, qx, qy, qz = _pair(xi, yi, zi, vxi, vyi, vzi, pos[j, 0], pos[j, 1],
-                                               pos[j, 2], vel[j, 0], vel[j, 1], vel[j, 2],
-                                               lx, ly, inv_lx, inv_ly, offset, shear_lx)
-                ax += px
-                ay += py
-                az += pz
-                jx += qx
-                jy += qy
-                jz += qz
-            acc[i, 0] = gm * ax
-            acc[i, 1] = gm * ay
-            acc[i, 2] = gm * az
-            jerk[i, 0] = gm * jx
-            jerk[i, 1] = gm * jy
-            jerk[i, 2] = gm * jz
-        else:
-            for c in range(m):
-                j = changed[c]
-                px, py, pz, qx, qy, qz = _pair(xi, yi, zi, vxi, vyi, vzi, pos[j, 0], pos[j, 1],
-                                               pos[j, 2], vel[j, 0], vel[j, 1], vel[j, 2],
-                                               lx, ly, inv_lx, inv_ly, offset, shear_lx)
-                ox, oy, oz, rx, ry, rz = _pair(xi, yi, zi, vxi, vyi, vzi, old_pos[c, 0],
-                                               old_pos[c, 1], old_pos[c, 2], old_vel[c, 0],
-                                               old_vel[c, 1], old_vel[c, 2], lx, ly, inv_lx,
-                                               inv_ly, offset, shear_lx)
-                ax += px - ox
-                ay += py - oy
-                az += pz - oz
-                jx += qx - rx
-                jy += qy - ry
-                jz += qz - rz
-            acc[i, 0] += gm * ax
-            acc[i, 1] += gm * ay
-            acc[i, 2] += gm * az
-            jerk[i, 0] += gm * jx
-            jerk[i, 1] += gm * jy
-            jerk[i, 2] += gm * jz
+            continue
+        ax = ay = az = jx = jy = jz = 0.0
+        for c in range(m):
+            j = changed[c]
+            px, py, pz, qx, qy, qz = _pair(x[i], y[i], z[i], vx[i], vy[i], vz[i], x[j], y[j],
+                                           z[j], vx[j], vy[j], vz[j], lx, ly, inv_lx, inv_ly,
+                                           offset, shear_lx)
+            ox, oy, oz, rx, ry, rz = _pair(x[i], y[i], z[i], vx[i], vy[i], vz[i],
+                                           old_pos[c, 0], old_pos[c, 1], old_pos[c, 2],
+                                           old_vel[c, 0], old_vel[c, 1], old_vel[c, 2],
+                                           lx, ly, inv_lx, inv_ly, offset, shear_lx)
+            ax += px - ox
+            ay += py - oy
+            az += pz - oz
+            jx += qx - rx
+            jy += qy - ry
+            jz += qz - rz
+        acc[i, 0] += gm * ax
+        acc[i, 1] += gm * ay
+        acc[i, 2] += gm * az
+        jerk[i, 0] += gm * jx
+        jerk[i, 1] += gm * jy
+        jerk[i, 2] += gm * jz
+    for c in nb.prange(m):
+        i = changed[c]
+        ax, ay, az, jx, jy, jz = _row(i, x, y, z, vx, vy, vz, lx, ly, inv_lx, inv_ly, offset,
+                                      shear_lx)
+        acc[i, 0] = gm * ax
+        acc[i, 1] = gm * ay
+        acc[i, 2] = gm * az
+        jerk[i, 0] = gm * jx
+        jerk[i, 1] = gm * jy
+        jerk[i, 2] = gm * jz
