@@ -13,11 +13,14 @@ approach of any pair in one step below eta_coll of a diameter (2 max |u| bounds 
 speed), hence overlaps shallow.
 
 Collisions change velocities (and overlap removal positions) after the corrector, so the
-gravity and jerk computed at the predicted state are stale for the particles involved. They are
-brought up to date exactly by ``gravity_delta``: rows of the changed particles are recomputed,
-every other row swaps the old pair term of each changed particle for the new one (cost O(N k)
-for k changed particles, against O(N^2) for a fresh evaluation). The Hill terms are recomputed
-from the state whenever they are needed, so they are never stale.
+gravity and jerk computed at the predicted state are stale for the particles involved (the jerk
+above all: it depends on relative velocities, which a collision reverses). ``gravity_delta``
+brings them up to date: rows of the changed particles are recomputed at the post-collision
+state, every other row swaps the old pair term of each changed particle for the new one (cost
+O(N k) for k changed particles, against O(N^2) for a fresh evaluation). What remains is the
+scheme's own O(h^4) difference between the predicted and the corrected state, as in any
+Hermite code. The Hill terms are recomputed from the state whenever they are needed, so they
+are never stale.
 """
 
 from __future__ import annotations

@@ -20,7 +20,7 @@ import math
 import numba as nb
 import numpy as np
 
-from .images import SHEAR
+from .images import nearest_image
 
 
 @nb.njit(cache=True)
@@ -85,11 +85,9 @@ def find_pairs(pos, lx, ly, offset, reach):
                     j = order[s]
                     if j <= i:
                         continue
-                    dx = pos[j, 0] - pos[i, 0]
-                    k = -math.floor(dx / lx + 0.5)
-                    dx += k * lx
-                    dy = pos[j, 1] - pos[i, 1] - k * offset
-                    dy -= ly * math.floor(dy / ly + 0.5)
+                    dx, dy, _dvy, _k = nearest_image(pos[j, 0] - pos[i, 0],
+                                                     pos[j, 1] - pos[i, 1], 0.0, lx, ly,
+                                                     1.0 / lx, 1.0 / ly, offset)
                     dz = pos[j, 2] - pos[i, 2]
                     r2 = dx * dx + dy * dy + dz * dz
                     if r2 < reach2:
@@ -129,22 +127,18 @@ def resolve_collisions(pos, vel, lx, ly, offset, diameter, epsilon, sweeps):
     old_vel = np.empty((2 * pairs.shape[0], 3))
     n_changed = 0
     n_coll = 0
-    shear_lx = SHEAR * lx
     for _sweep in range(sweeps):
         for p in range(pairs.shape[0]):
             i = pairs[p, 0]
             j = pairs[p, 1]
-            dx = pos[j, 0] - pos[i, 0]
-            k = -math.floor(dx / lx + 0.5)
-            dx += k * lx
-            dy = pos[j, 1] - pos[i, 1] - k * offset
-            dy -= ly * math.floor(dy / ly + 0.5)
+            dx, dy, dvy, _k = nearest_image(pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1],
+                                            vel[j, 1] - vel[i, 1], lx, ly, 1.0 / lx, 1.0 / ly,
+                                            offset)
             dz = pos[j, 2] - pos[i, 2]
             r = math.sqrt(dx * dx + dy * dy + dz * dz)
             if r > diameter or r == 0.0:
                 continue
             dvx = vel[j, 0] - vel[i, 0]
-            dvy = vel[j, 1] - vel[i, 1] - k * shear_lx
             dvz = vel[j, 2] - vel[i, 2]
             nx = dx / r
             ny = dy / r

@@ -11,7 +11,7 @@ import math
 import numba as nb
 import numpy as np
 
-from .images import SHEAR
+from .images import SHEAR, nearest_image
 
 _TINY = 1e-300
 
@@ -19,14 +19,10 @@ _TINY = 1e-300
 @nb.njit(inline="always", fastmath=True)
 def _pair(xi, yi, zi, vxi, vyi, vzi, xj, yj, zj, vxj, vyj, vzj, lx, ly, inv_lx, inv_ly, offset,
           shear_lx):
-    dx = xj - xi
-    k = -np.rint(dx * inv_lx)
-    dx += k * lx
-    dy = yj - yi - k * offset
-    dy -= ly * np.rint(dy * inv_ly)
+    dx, dy, dvy, _k = nearest_image(xj - xi, yj - yi, vyj - vyi, lx, ly, inv_lx, inv_ly,
+                                     offset)
     dz = zj - zi
     dvx = vxj - vxi
-    dvy = vyj - vyi - k * shear_lx
     dvz = vzj - vzi
     # the self pair (r2 = 0) contributes nothing; a guard instead of a branch keeps the loop
     # vectorised (measured: 1.0e9 pairs/s against 2.9e8 with two loops around j = i)

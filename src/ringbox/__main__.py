@@ -1,0 +1,6 @@
+"""``python -m ringbox``: the ringbox command."""
+
+from ringbox.cli import main
+
+if __name__ == "__main__":
+    main()
