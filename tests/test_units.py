@@ -8,15 +8,19 @@ import numpy as np
 import pytest
 
 from ringbox import units
+from ringbox.reference import paper_values, table
 
-PAPER = json.loads(
-    (Path(__file__).resolve().parents[2] / "shared/reference/paper_values.json").read_text()
-)
+PAPER = paper_values()
+SHARED = Path(__file__).resolve().parents[2] / "shared/reference/paper_values.json"
 
 
-def rows(table):
-    t = PAPER[table]
-    return [dict(zip(t["columns"], r, strict=True)) for r in t["rows"]]
+def rows(name):
+    return table(name)
+
+
+@pytest.mark.skipif(not SHARED.exists(), reason="no ../shared beside this checkout")
+def test_shipped_paper_values_are_the_shared_copy():
+    assert json.loads(SHARED.read_text()) == PAPER
 
 
 def test_mass_follows_from_hill_scaling():

@@ -5,9 +5,11 @@ paper's N), direct self-gravity, Hermite. Each row is run (or resumed) into
 runs/validation/table1/, then vx_rms(t) is averaged after the relaxation time chosen by
 ringbox.analysis.relaxation_time (flat series), and compared with paper_values.json.
 
-    python validation/table1.py                      # rows 0.1-0.4, the default numerics
-    python validation/table1.py --halve              # the same with alpha, eta_coll, dt_max halved
-    python validation/table1.py --rows 0.4 --orbits 20
+    python validation/table1.py            # everything: rows 0.1-0.4, the step-size study
+                                           # (rows 0.1, 0.4 with alpha, eta_coll, dt_max
+                                           # halved), then docs/validation/table1.{md,json,png}
+    python validation/table1.py --rows 0.4 --halve-rows ""   # one row, no study
+    python validation/table1.py --report   # only rebuild the report from the run files
 
 Cost on the 2-core development machine: about 15-20 s per orbit at N = 1600, less below
 (see docs/validation/table1.md for the measured wall times). Rows already finished are read
@@ -25,20 +27,16 @@ import numpy as np
 
 from ringbox.analysis import equilibrium
 from ringbox.config import RingConfig
+from ringbox.reference import table
 from ringbox.runfile import open_run
 from ringbox.simulation import Simulation
 
 ROOT = Path(__file__).resolve().parent.parent
-PAPER = json.loads((ROOT.parent / "shared" / "reference" / "paper_values.json").read_text()) \
-    if (ROOT.parent / "shared" / "reference" / "paper_values.json").exists() else None
 ORBITS = {0.1: 40.0, 0.2: 30.0, 0.3: 25.0, 0.4: 20.0, 0.5: 20.0, 0.6: 20.0}
 
 
 def paper_rows():
-    if PAPER is None:
-        raise SystemExit("needs ../shared/reference/paper_values.json beside the repository")
-    cols = PAPER["table1_vs_tau"]["columns"]
-    return {r[0]: dict(zip(cols, r, strict=True)) for r in PAPER["table1_vs_tau"]["rows"]}
+    return {r["tau"]: r for r in table("table1_vs_tau")}
 
 
 def run_row(tau: float, n: int, orbits: float, halve: bool, outdir: Path):
@@ -63,7 +61,8 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rows", default="0.1,0.2,0.3,0.4")
     ap.add_argument("--orbits", type=float, default=None)
-    ap.add_argument("--halve", action="store_true")
+    ap.add_argument("--halve-rows", default="0.1,0.4",
+                    help="rows also run with alpha, eta_coll and dt_max halved")
     ap.add_argument("--out", default=str(ROOT / "runs" / "validation" / "table1"))
     ap.add_argument("--report", action="store_true",
                     help="run nothing: rebuild docs/validation/table1.md from the run files")
@@ -73,15 +72,19 @@ def main():
     if args.report:
         return report(outdir)
     paper = paper_rows()
-    for tau in (float(s) for s in args.rows.split(",")):
+    rows = [(float(s), False) for s in args.rows.split(",") if s]
+    rows += [(float(s), True) for s in args.halve_rows.split(",") if s]
+    for tau, halve in rows:
         row = paper[tau]
         orbits = args.orbits or ORBITS[tau]
-        path, wall = run_row(tau, int(row["N"]), orbits, args.halve, outdir)
+        path, wall = run_row(tau, int(row["N"]), orbits, halve, outdir)
         result = measure(path, row, wall)
-        print(f"tau {tau}: vx_rms {result['vx_rms']:.3f} +- {result['vx_fluct']:.3f} (err "
-              f"{result['vx_err']:.3f}, from {result['t_min_orbits']:.1f} orbits); paper "
-              f"{row['vx_rms']} +- {row['vx_err']}; ratio {result['ratio']:.3f}; max overlap "
+        print(f"tau {tau}{' halved' if halve else ''}: vx_rms {result['vx_rms']:.3f} +- "
+              f"{result['vx_fluct']:.3f} (err {result['vx_err']:.3f}, from "
+              f"{result['t_min_orbits']:.1f} orbits); paper {row['vx_rms']} +- "
+              f"{row['vx_err']}; ratio {result['ratio']:.3f}; max overlap "
               f"{result['max_overlap']:.3%}")
+    report(outdir)
 
 
 def measure(path: Path, row: dict, wall: float | None = None) -> dict:
@@ -158,9 +161,10 @@ def plot_series(outdir: Path, results: list[dict], path: Path) -> None:
 
     fig = Figure(figsize=(8, 5), layout="constrained")
     ax = fig.add_subplot()
-    for k, r in enumerate(results):
+    taus = sorted({r["tau"] for r in results})
+    for r in results:
         ts = open_run(outdir / Path(r["run_file"]).name).timeseries
-        color = f"C{k}"
+        color = f"C{taus.index(r['tau'])}"
         t = ts.t / (2 * np.pi)
         ax.plot(t, ts.vx_rms, color=color, lw=0.6, ls="--" if r["halved"] else "-",
                 label=f"tau {r['tau']}" + (" (halved steps)" if r["halved"] else ""))

@@ -311,7 +311,8 @@ def resume_cmd(run_file, orbits):
     if not (math.isfinite(target) and target > 0):
         raise RingboxError(f"--orbits must be a positive number, got {target!r}.")
     t = float(run.checkpoint["t"])
-    if t >= target * TWO_PI * (1.0 - 1e-12):
+    t_end = target * TWO_PI
+    if t >= t_end - 1e-9 * max(1.0, t_end):  # the slack Simulation.run allows its end
         click.echo(f"'{path}' already reached t = {t / TWO_PI:.6g} orbits (asked for "
                    f"{target:g}); nothing to do.")
         return

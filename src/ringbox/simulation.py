@@ -232,7 +232,8 @@ class Simulation:
         if changes:
             self.config = self.config.replace(**changes)
         cfg = self.config
-        t_end = cfg.orbits * TWO_PI
+        t_end = _on_cadence(cfg.orbits * TWO_PI,
+                            (cfg.sample_every, cfg.snapshot_every, cfg.checkpoint_every))
         if self.writer is None:
             path = Path(output) if output is not None else default_output_path()
             self.writer = RunWriter.create(path, cfg.to_dict(), force=force,
@@ -305,6 +306,13 @@ def _slack(t: float) -> float:
     return 1e-9 * max(1.0, abs(t))
 
 
+def _on_cadence(t: float, cadences) -> float:
+    """The earliest cadence time within the slack of t, else t: the very float a longer run
+    lands on there, so that a run stopped at t and resumed repeats the longer one bit for bit."""
+    near = [_event_time(round(t / (every * TWO_PI)), every) for every in cadences]
+    return min((x for x in near if abs(x - t) <= _slack(t)), default=t)
+
+
 def _next_index(t: float, every_orbits: float) -> int:
     """Index of the first cadence time after t (beyond the slack)."""
     i = int(math.floor(t / (every_orbits * TWO_PI))) + 1
@@ -319,6 +327,7 @@ class _Progress:
     """A rich progress bar with simulated time and speed (to stderr)."""
 
     def __init__(self, sim: Simulation, t_end: float):
+        from rich.console import Console
         from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
         self.sim = sim
@@ -329,7 +338,8 @@ class _Progress:
         self.progress = Progress(
             TextColumn("[bold]ringbox[/]"), BarColumn(),
             TextColumn("t = {task.fields[t]:.2f} / {task.fields[end]:.2f} orbits"),
-            TextColumn("{task.fields[speed]}"), TimeRemainingColumn(), transient=False)
+            TextColumn("{task.fields[speed]}"), TimeRemainingColumn(), transient=False,
+            console=Console(stderr=True))
         self.progress.start()
         self.task = self.progress.add_task("run", total=t_end, completed=sim.t,
                                            t=sim.t / TWO_PI, end=t_end / TWO_PI, speed="")

@@ -1,0 +1,22 @@
+"""The paper's tables and figure facts (Daisaka & Ida 1999), shipped with the package.
+
+``data/paper_values.json`` is a copy of the project's ``shared/reference/paper_values.json``, so
+an installed ringbox (and CI on a bare clone) can compare with the paper.
+"""
+
+from __future__ import annotations
+
+import json
+from functools import cache
+from importlib import resources
+
+
+@cache
+def paper_values() -> dict:
+    return json.loads(resources.files("ringbox").joinpath("data/paper_values.json").read_text())
+
+
+def table(name: str) -> list[dict]:
+    """Rows of a paper table as dicts keyed by its columns (e.g. ``table("table1_vs_tau")``)."""
+    t = paper_values()[name]
+    return [dict(zip(t["columns"], row, strict=True)) for row in t["rows"]]
