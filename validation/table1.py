@@ -150,6 +150,29 @@ def report(outdir: Path) -> None:
             f"{'yes' if abs(r['ratio'] - 1) <= 0.1 else 'NO'} | {r['vz_rms']:.3f} | "
             f"{r['max_overlap']:.2%} | {r['steps_per_orbit']:.0f} | "
             f"{r['wall_s'] if r['wall_s'] is not None else '-'} |")
+    lines += [
+        "",
+        "Wall times are of the runs as made: mostly one numba thread each, two runs at once,",
+        "beside other work on the 2-core machine (`.wall` beside each run file); the speed of a",
+        "quiet machine is in the README's performance section.",
+        "",
+        "## Step-size study",
+        "",
+        "The same rows with `alpha`, `eta_coll` and `dt_max` all halved (twice the steps). The",
+        "defaults pass when the change of the mean is below the fluctuation of the series.",
+        "",
+        "| tau | default | halved | change | fluctuation | change / stat. error | passes |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    by_key = {(r["tau"], r["halved"]): r for r in results}
+    for tau in sorted({r["tau"] for r in results}):
+        if (tau, True) in by_key and (tau, False) in by_key:
+            d, h = by_key[(tau, False)], by_key[(tau, True)]
+            change = h["vx_rms"] - d["vx_rms"]
+            stat = float(np.hypot(d["vx_err"], h["vx_err"]))
+            lines.append(f"| {tau} | {d['vx_rms']:.3f} | {h['vx_rms']:.3f} | {change:+.3f} | "
+                         f"{d['vx_fluct']:.3f} | {change / stat:+.1f} | "
+                         f"{'yes' if abs(change) < d['vx_fluct'] else 'NO'} |")
     (docs / "table1.md").write_text("\n".join(lines) + "\n")
     plot_series(outdir, results, docs / "table1.png")
     print((docs / "table1.md").read_text())

@@ -55,15 +55,20 @@ def bench_case(n: int, repeats: int = 7, steps: int = 20) -> dict:
         for _ in range(steps):
             sim.step(sim.timestep())
 
-    t_kernel = _median_time(kernel, repeats)
-    t_step = _median_time(full_steps, repeats) / steps
+    # interleaved, so a burst of load elsewhere hits both figures alike
+    kernel_times, step_times = [], []
+    for _ in range(repeats):
+        kernel_times.append(_median_time(kernel, 1))
+        step_times.append(_median_time(full_steps, 1) / steps)
+    t_kernel = float(np.median(kernel_times))
+    t_step = float(np.median(step_times))
     return {"n": n, "case": label, "kernel_s": t_kernel, "pairs_per_s": n * (n - 1) / t_kernel,
             "step_s": t_step, "particle_steps_per_s": n / t_step,
             "step_over_kernel": t_step / t_kernel}
 
 
 def main(quick: bool = False) -> list[dict]:
-    repeats, steps = (3, 5) if quick else (7, 20)
+    repeats, steps = (3, 5) if quick else (9, 10)
     print(f"ringbox bench: {platform.processor() or platform.machine()}, "
           f"{numba.get_num_threads()} numba threads, float64, medians of {repeats}")
     header = (f"{'N':>6}  {'case':<18} {'kernel ms':>10} {'pairs/s':>10} {'step ms':>9} "

@@ -18,6 +18,13 @@ from .kernels.images import shear_offset, wrap_inplace
 from .units import SHEAR
 
 
+def peculiar(pos: np.ndarray, vel: np.ndarray) -> np.ndarray:
+    """Peculiar velocities (vx, vy + 1.5 x, vz) of full rotating-frame velocities."""
+    u = np.array(vel, dtype=float)
+    u[..., 1] += SHEAR * np.asarray(pos)[..., 0]
+    return u
+
+
 @dataclass(frozen=True)
 class ShearingBox:
     lx: float

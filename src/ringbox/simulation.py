@@ -34,7 +34,7 @@ import numba
 import numpy as np
 
 from . import units
-from .box import ShearingBox
+from .box import ShearingBox, peculiar
 from .config import ConfigError, RingConfig
 from .initial import initial_conditions
 from .integrators.hermite import hermite_step
@@ -44,15 +44,12 @@ from .kernels.hill import total_acc, total_jerk
 from .runfile import RunWriter, default_output_path, open_run
 
 TWO_PI = 2.0 * math.pi
+# Above this fraction of particles changed by collisions in one step, a fresh O(N^2) sum is
+# cheaper than the O(N k) update (measured at N = 2460: the update costs 0.31 of a fresh sum
+# at k/N = 0.12, 0.57 at 0.24, 0.76 at 0.37; benchmarks/bench_delta.py).
+DELTA_MAX_FRACTION = 0.5
 TIMESERIES_COLUMNS = ("t", "vx_rms", "vy_rms", "vz_rms", "dt", "n_collisions", "max_overlap",
                       "n_steps")
-
-
-def peculiar(pos: np.ndarray, vel: np.ndarray) -> np.ndarray:
-    """Peculiar velocities (vx, vy + 1.5 x, vz) of full rotating-frame velocities."""
-    u = vel.copy()
-    u[:, 1] += units.SHEAR * pos[:, 0]
-    return u
 
 
 class Simulation:
@@ -154,8 +151,11 @@ class Simulation:
                 x1, v1, self.box.lx, self.box.ly, offset, 2.0 * cfg.r_p, cfg.epsilon,
                 cfg.collision_sweeps)
             if len(changed) and cfg.gravity == "direct":
-                gravity_delta(x1, v1, old_pos, old_vel, changed, self.box.lx, self.box.ly,
-                              offset, units.G * units.MASS, g1, jg1)
+                if len(changed) <= DELTA_MAX_FRACTION * len(x1):
+                    gravity_delta(x1, v1, old_pos, old_vel, changed, self.box.lx, self.box.ly,
+                                  offset, units.G * units.MASS, g1, jg1)
+                else:
+                    g1, jg1 = self._gravity(x1, v1, t1)
             if len(changed):
                 self.box.wrap(x1, v1, t1)
         self.pos, self.vel, self.g, self.jg = x1, v1, g1, jg1

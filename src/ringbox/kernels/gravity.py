@@ -38,10 +38,12 @@ def _pair(xi, yi, zi, vxi, vyi, vzi, xj, yj, zj, vxj, vyj, vzj, lx, ly, inv_lx, 
 
 
 @nb.njit(inline="always", fastmath=True)
-def _row(i, x, y, z, vx, vy, vz, lx, ly, inv_lx, inv_ly, offset, shear_lx):
-    """Sum of the pair terms of every j on particle i (the self pair contributes nothing)."""
+def _sum_pairs(xi, yi, zi, vxi, vyi, vzi, x, y, z, vx, vy, vz, lx, ly, inv_lx, inv_ly, offset,
+               shear_lx):
+    """Sum of the pair terms of the particles in (x, ..., vz) on a particle at (xi, ..., vzi);
+    a particle at the very same place (itself) contributes nothing. Contiguous arrays, one
+    branch-free loop: this is the vectorised inner loop of every kernel here."""
     ax = ay = az = jx = jy = jz = 0.0
-    xi, yi, zi, vxi, vyi, vzi = x[i], y[i], z[i], vx[i], vy[i], vz[i]
     for j in range(x.shape[0]):
         px, py, pz, qx, qy, qz = _pair(xi, yi, zi, vxi, vyi, vzi, x[j], y[j], z[j], vx[j],
                                        vy[j], vz[j], lx, ly, inv_lx, inv_ly, offset, shear_lx)
@@ -54,14 +56,20 @@ def _row(i, x, y, z, vx, vy, vz, lx, ly, inv_lx, inv_ly, offset, shear_lx):
     return ax, ay, az, jx, jy, jz
 
 
+@nb.njit(inline="always")
+def _columns(a):
+    return a[:, 0].copy(), a[:, 1].copy(), a[:, 2].copy()
+
+
 @nb.njit(parallel=True, fastmath=True, cache=True)
 def gravity_direct(pos, vel, lx, ly, offset, gm, acc, jerk):
     """acc[i], jerk[i] = sum over j != i of G m r_ij / r^3 and its time derivative (overwrites)."""
-    x, y, z = pos[:, 0].copy(), pos[:, 1].copy(), pos[:, 2].copy()
-    vx, vy, vz = vel[:, 0].copy(), vel[:, 1].copy(), vel[:, 2].copy()
+    x, y, z = _columns(pos)
+    vx, vy, vz = _columns(vel)
+    inv_lx, inv_ly, shear_lx = 1.0 / lx, 1.0 / ly, SHEAR * lx
     for i in nb.prange(x.shape[0]):
-        ax, ay, az, jx, jy, jz = _row(i, x, y, z, vx, vy, vz, lx, ly, 1.0 / lx, 1.0 / ly,
-                                      offset, SHEAR * lx)
+        ax, ay, az, jx, jy, jz = _sum_pairs(x[i], y[i], z[i], vx[i], vy[i], vz[i], x, y, z, vx,
+                                            vy, vz, lx, ly, inv_lx, inv_ly, offset, shear_lx)
         acc[i, 0] = gm * ax
         acc[i, 1] = gm * ay
         acc[i, 2] = gm * az
@@ -74,51 +82,47 @@ def gravity_direct(pos, vel, lx, ly, offset, gm, acc, jerk):
 def gravity_delta(pos, vel, old_pos, old_vel, changed, lx, ly, offset, gm, acc, jerk):
     """Bring acc and jerk up to date after the particles listed in ``changed`` moved or changed
     velocity (collisions): rows of changed particles are recomputed in full; every other row
-    swaps the old contribution of each changed particle for its new one. O(N len(changed)).
+    swaps the old contribution of the changed particles for their new one. Cost about 3 N k
+    pair terms for k changed particles, against N^2 for a fresh ``gravity_direct``.
     ``old_pos``/``old_vel`` hold the previous states of the changed particles, in order.
     """
     n = pos.shape[0]
     m = changed.shape[0]
-    inv_lx = 1.0 / lx
-    inv_ly = 1.0 / ly
-    shear_lx = SHEAR * lx
-    x, y, z = pos[:, 0].copy(), pos[:, 1].copy(), pos[:, 2].copy()
-    vx, vy, vz = vel[:, 0].copy(), vel[:, 1].copy(), vel[:, 2].copy()
+    inv_lx, inv_ly, shear_lx = 1.0 / lx, 1.0 / ly, SHEAR * lx
+    x, y, z = _columns(pos)
+    vx, vy, vz = _columns(vel)
+    # the changed particles, new and old, gathered contiguously so the inner loops vectorise
+    new = np.empty((6, m))
+    for c in range(m):
+        for d in range(3):
+            new[d, c] = pos[changed[c], d]
+            new[3 + d, c] = vel[changed[c], d]
+    xo, yo, zo = _columns(old_pos)
+    vxo, vyo, vzo = _columns(old_vel)
     is_changed = np.zeros(n, dtype=np.bool_)
     for c in range(m):
         is_changed[changed[c]] = True
     for i in nb.prange(n):
         if is_changed[i]:
+            ax, ay, az, jx, jy, jz = _sum_pairs(x[i], y[i], z[i], vx[i], vy[i], vz[i], x, y, z,
+                                                vx, vy, vz, lx, ly, inv_lx, inv_ly, offset,
+                                                shear_lx)
+            acc[i, 0] = gm * ax
+            acc[i, 1] = gm * ay
+            acc[i, 2] = gm * az
+            jerk[i, 0] = gm * jx
+            jerk[i, 1] = gm * jy
+            jerk[i, 2] = gm * jz
             continue
-        ax = ay = az = jx = jy = jz = 0.0
-        for c in range(m):
-            j = changed[c]
-            px, py, pz, qx, qy, qz = _pair(x[i], y[i], z[i], vx[i], vy[i], vz[i], x[j], y[j],
-                                           z[j], vx[j], vy[j], vz[j], lx, ly, inv_lx, inv_ly,
-                                           offset, shear_lx)
-            ox, oy, oz, rx, ry, rz = _pair(x[i], y[i], z[i], vx[i], vy[i], vz[i],
-                                           old_pos[c, 0], old_pos[c, 1], old_pos[c, 2],
-                                           old_vel[c, 0], old_vel[c, 1], old_vel[c, 2],
-                                           lx, ly, inv_lx, inv_ly, offset, shear_lx)
-            ax += px - ox
-            ay += py - oy
-            az += pz - oz
-            jx += qx - rx
-            jy += qy - ry
-            jz += qz - rz
-        acc[i, 0] += gm * ax
-        acc[i, 1] += gm * ay
-        acc[i, 2] += gm * az
-        jerk[i, 0] += gm * jx
-        jerk[i, 1] += gm * jy
-        jerk[i, 2] += gm * jz
-    for c in nb.prange(m):
-        i = changed[c]
-        ax, ay, az, jx, jy, jz = _row(i, x, y, z, vx, vy, vz, lx, ly, inv_lx, inv_ly, offset,
-                                      shear_lx)
-        acc[i, 0] = gm * ax
-        acc[i, 1] = gm * ay
-        acc[i, 2] = gm * az
-        jerk[i, 0] = gm * jx
-        jerk[i, 1] = gm * jy
-        jerk[i, 2] = gm * jz
+        ax, ay, az, jx, jy, jz = _sum_pairs(x[i], y[i], z[i], vx[i], vy[i], vz[i], new[0],
+                                            new[1], new[2], new[3], new[4], new[5], lx, ly,
+                                            inv_lx, inv_ly, offset, shear_lx)
+        bx, by, bz, kx, ky, kz = _sum_pairs(x[i], y[i], z[i], vx[i], vy[i], vz[i], xo, yo, zo,
+                                            vxo, vyo, vzo, lx, ly, inv_lx, inv_ly, offset,
+                                            shear_lx)
+        acc[i, 0] += gm * (ax - bx)
+        acc[i, 1] += gm * (ay - by)
+        acc[i, 2] += gm * (az - bz)
+        jerk[i, 0] += gm * (jx - kx)
+        jerk[i, 1] += gm * (jy - ky)
+        jerk[i, 2] += gm * (jz - kz)

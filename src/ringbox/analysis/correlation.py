@@ -1,0 +1,225 @@
+"""Autocorrelation of particle positions and the wavelength and pitch of the wakes
+(Eqs. 14-19, Figs. 13, 14, Table 4).
+
+Eq. 19: Corr(r, s) = n_p(r, s) / (N^2 / (Nx Ny)), n_p the number of ordered pairs (i, j) whose
+separation (x_j - x_i, y_j - y_i) falls in the bin (r, s) of an Nx x Ny division of the box-sized
+window centred on particle i ("the superposition of the particle distribution viewed from each
+particle"). In the shearing box j is seen through its image in that window (DESIGN.md: the image
+at radial offset k lx is shifted in y by -k offset). A uniform distribution gives Corr ~ 1.
+
+Choices where the paper is silent:
+
+- Bins are centred on the lags: bin (p, q) is centred at (p dr, q ds), dr = lx / Nx,
+  ds = ly / Ny, with p = -(Nx // 2) ... Nx - 1 - Nx // 2 (so r = 0 is a bin centre, not an
+  edge), and the window is [-lx/2 - dr/2, lx/2 - dr/2) for even Nx ([-lx/2, lx/2) for odd),
+  likewise in s; ``r_edges``, ``s_edges`` say so exactly.
+- Self-pairs (i = j, a spike of N at the origin: N_x N_y / N in Corr) are left out unless
+  ``include_self``; the normalisation stays the paper's N^2, so a uniform ring gives
+  (N - 1) / N.
+- Two estimators. ``method="pairs"`` is Eq. 19 to the letter: each pair's continuous
+  separation is binned (O(N^2), in chunks; for N up to ~5000). ``method="fft"`` (the
+  default; N = 42,780 takes well under a second) bins the particles on the Nx x Ny grid first
+  and counts pairs by the difference of their cell indices, i.e. n_p(p, q) = sum_i sum_m
+  H[i, m] H_img[i + p, m + q]: a pair then lands in lag p when its separation lies within
+  one bin of p dr (with triangular weight on average), so the map is Eq. 19's convolved with a
+  one-bin triangle, below the map's resolution. The shear is exact: the image rows i + p >= Nx
+  (or < 0) are the histogram of the particles re-binned at y -+ offset (not a shifted copy of the
+  grid, so a fractional-bin offset costs nothing), the y sums are FFTs (y is periodic at fixed
+  x) and the x sums an FFT cross-correlation of the rows with the three-box strip of
+  images. (This is equivalent to working in the sheared coordinate y' = y + offset x / lx, in
+  which the shearing box is doubly periodic, without re-gridding the lag map back to y.)
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage, signal
+
+from ..box import ShearingBox
+
+
+def _nbins(nbins, lx, ly) -> tuple[int, int]:
+    if nbins is None:
+        return max(1, int(round(lx))), max(1, int(round(ly)))
+    if np.ndim(nbins) == 0:
+        return int(nbins), int(nbins)
+    nx, ny = (int(v) for v in nbins)
+    return nx, ny
+
+
+def lag_edges(lx: float, ly: float, nbins) -> tuple[np.ndarray, np.ndarray]:
+    """Bin edges (r_edges, s_edges) of ``autocorrelation_map``: bins centred on p lx / Nx."""
+    nx, ny = _nbins(nbins, lx, ly)
+    r_edges = (np.arange(nx + 1) - nx // 2 - 0.5) * (lx / nx)
+    s_edges = (np.arange(ny + 1) - ny // 2 - 0.5) * (ly / ny)
+    return r_edges, s_edges
+
+
+def _cells(y, ly, ny):
+    ds = ly / ny
+    return np.floor(np.mod(y + 0.5 * ly, ly) / ds).astype(np.int64) % ny
+
+
+def _pair_counts_fft(pos, lx, ly, offset, nx, ny):
+    n = len(pos)
+    x, y = pos[:, 0], pos[:, 1]
+    cx = np.clip(np.floor((x + 0.5 * lx) / (lx / nx)).astype(np.int64), 0, nx - 1)
+    size = nx * ny
+
+    def hist(cy):
+        return np.bincount(cx * ny + cy, minlength=size).reshape(nx, ny).astype(float)
+
+    h = hist(_cells(y, ly, ny))
+    # rows -nx..-1: the image at -lx (y + offset); nx..2nx-1: the image at +lx (y - offset)
+    strip = np.concatenate([hist(_cells(y + offset, ly, ny)), h, hist(_cells(y - offset, ly, ny))])
+    length = 3 * nx  # i + d < 3 nx for every lag used: no circular wrap in x
+    a = np.fft.rfft2(h, s=(length, ny))
+    b = np.fft.rfft2(strip, s=(length, ny))
+    full = np.fft.irfft2(np.conj(a) * b, s=(length, ny))
+    p0, q0 = -(nx // 2), -(ny // 2)
+    counts = full[nx + p0:2 * nx + p0]  # row d = nx + p holds lag p
+    counts = np.roll(counts, -q0, axis=1)  # column (q0 + b) mod ny holds lag q0 + b
+    counts = np.rint(counts)
+    assert abs(counts.sum() - n * n) < 0.5  # every ordered pair once, self-pairs included
+    return counts
+
+
+def _pair_counts_direct(pos, lx, ly, t, nx, ny, chunk_pairs=2_000_000):
+    n = len(pos)
+    box = ShearingBox(lx, ly)
+    dr, ds = lx / nx, ly / ny
+    p0, q0 = -(nx // 2), -(ny // 2)
+    # shift the window so that displacement's |dx| <= lx/2 selects dx in the bins' x range
+    cx = (p0 - 0.5) * dr + 0.5 * lx
+    p2 = np.zeros((n, 3))
+    p2[:, :2] = pos[:, :2]
+    shifted = p2.copy()
+    shifted[:, 0] += cx
+    zeros_j = np.zeros((1, n, 3))
+    counts = np.zeros(nx * ny, dtype=np.int64)
+    step = max(1, chunk_pairs // n)
+    for start in range(0, n, step):
+        ri = shifted[start:start + step, None, :]
+        zeros_i = np.zeros_like(ri)
+        d, _, _ = box.displacement(ri, p2[None, :, :], zeros_i, zeros_j, t)
+        dx = d[..., 0] + cx
+        a = np.clip(np.floor((dx - (p0 - 0.5) * dr) / dr).astype(np.int64), 0, nx - 1)
+        b = np.floor((d[..., 1] - (q0 - 0.5) * ds) / ds).astype(np.int64) % ny
+        counts += np.bincount((a * ny + b).ravel(), minlength=nx * ny)
+    return counts.reshape(nx, ny).astype(float)
+
+
+def autocorrelation_map(pos, lx: float, ly: float, t: float, nbins=None, *,
+                        method: str = "fft", include_self: bool = False):
+    """Autocorrelation Corr(r, s) of the particle positions (Eq. 19, Fig. 13).
+
+    ``pos`` is (N, 2) or (N, 3) (z is ignored) in the box at time t; ``nbins`` is Nx = Ny, or
+    (Nx, Ny), default about one bin per r_h. Returns ``(r_edges, s_edges, corr)`` with corr of
+    shape (Nx, Ny), corr[a, b] for the bin centred at lag (r, s) = ((a - Nx // 2) dr,
+    (b - Ny // 2) ds), r radial and s azimuthal, normalised by N^2 / (Nx Ny) (see the module
+    docstring for the bins, the self-pairs and the two ``method``\\ s, "fft" and "pairs").
+    """
+    pos = np.asarray(pos, dtype=float)
+    if pos.ndim != 2 or pos.shape[1] not in (2, 3) or len(pos) < 2:
+        raise ValueError("pos must be an (N, 2) or (N, 3) array with N >= 2")
+    nx, ny = _nbins(nbins, lx, ly)
+    n = len(pos)
+    if method == "fft":
+        counts = _pair_counts_fft(pos, lx, ly, ShearingBox(lx, ly).offset(t), nx, ny)
+    elif method == "pairs":
+        counts = _pair_counts_direct(pos, lx, ly, t, nx, ny)
+    else:
+        raise ValueError(f"method must be 'fft' or 'pairs', not {method!r}")
+    if not include_self:
+        counts[nx // 2, ny // 2] -= n
+    r_edges, s_edges = lag_edges(lx, ly, (nx, ny))
+    return r_edges, s_edges, counts / (n * n / (nx * ny))
+
+
+def _parabolic_peak(x, y, i):
+    if 0 < i < len(y) - 1:
+        denom = y[i - 1] - 2.0 * y[i] + y[i + 1]
+        if denom < 0:
+            return x[i] + 0.5 * (x[1] - x[0]) * (y[i - 1] - y[i + 1]) / denom
+    return x[i]
+
+
+def wake_wavelength(r_edges, s_edges, corr, *, s_halfwidth: float | None = None,
+                    smooth: float = 1.0, level: float | None = None,
+                    min_prominence: float = 5.0):
+    """Radial wavelength lambda_ob of the wakes and their pitch angle, from Corr (Fig. 14).
+
+    lambda_ob (Table 4) is the radial spacing of the crests at constant y: the cross section of
+    Corr through s = 0, averaged over |s| <= ``s_halfwidth`` (default two bins) and over +-r
+    (Corr(r, s) = Corr(-r, -s)), smoothed by a Gaussian of ``smooth`` bins; its first maximum
+    at r > 0 whose prominence (height above the deeper of the troughs on either side,
+    ``scipy.signal.find_peaks``) exceeds ``min_prominence`` times the profile's noise, refined
+    by a parabola, is the next crest, and its distance from the central one is lambda_ob. The
+    noise is the robust (MAD) pixel scatter of Corr about a 2-bin Gaussian smoothing of it,
+    divided by the square root of the number of pixels the averaging and smoothing combine;
+    5 (the default) rejects the noise crests of a uniform ring. Crests beyond the window (r
+    beyond ~lx/2) are not seen: the box must hold at least two wavelengths radially.
+
+    For a plane wave of wavelength lambda whose wave vector makes an angle a with the x axis,
+    the crests are the lines x cos a + y sin a = n lambda, so at constant y they are
+    lambda_ob = lambda / cos a apart, they run at the angle a from the y axis (the pitch), and
+    lambda = lambda_ob cos(pitch).
+
+    The pitch angle is the unsigned angle (degrees, 0 = azimuthal, along y) of the central ridge
+    of Corr from the y axis: the ridge is the connected region about the origin where the
+    smoothed Corr exceeds ``level`` (default: halfway from the median of Corr to the height of
+    the first off-centre crest, which is not biased by the pair-binding spike at the origin),
+    cut to a disc of radius lambda_ob so it is symmetric about its own axis; its direction is
+    the major axis of the region's second moments about the origin (in r_h, each pixel of the
+    region counting once, so the height of a spike does not pull the axis).
+
+    Returns ``(lambda_ob, pitch_angle_deg)``, both None when the cross section has no secondary
+    maximum inside the window (no wake, as for tau = 0.3 in Table 4); the pitch alone is None
+    when the origin itself is below ``level``.
+    """
+    r_edges = np.asarray(r_edges, dtype=float)
+    s_edges = np.asarray(s_edges, dtype=float)
+    corr = np.asarray(corr, dtype=float)
+    rc = 0.5 * (r_edges[1:] + r_edges[:-1])
+    sc = 0.5 * (s_edges[1:] + s_edges[:-1])
+    if corr.shape != (len(rc), len(sc)):
+        raise ValueError("corr must have shape (len(r_edges) - 1, len(s_edges) - 1)")
+    ds = sc[1] - sc[0]
+    i0 = int(np.argmin(np.abs(rc)))
+    j0 = int(np.argmin(np.abs(sc)))
+    hw = 2.0 * ds if s_halfwidth is None else float(s_halfwidth)
+    cols = np.abs(sc - sc[j0]) <= hw + 1e-9 * ds
+    profile = corr[:, cols].mean(axis=1)
+    m = min(i0, len(rc) - 1 - i0)  # lags available on both sides
+    folded = 0.5 * (profile[i0:i0 + m + 1] + profile[i0 - m:i0 + 1][::-1])
+    r = rc[i0:i0 + m + 1] - rc[i0]
+    if smooth > 0:
+        folded = ndimage.gaussian_filter1d(folded, smooth, mode="mirror")
+    # noise of the profile: pixel noise of Corr (robust, from the map's small-scale residual)
+    # reduced by the averaging over columns and the smoothing
+    resid = corr - ndimage.gaussian_filter(corr, 2.0, mode="wrap")
+    sigma_pix = 1.4826 * float(np.median(np.abs(resid - np.median(resid))))
+    reduce = np.sqrt(cols.sum() * (2.0 * np.sqrt(np.pi) * smooth if smooth > 0 else 1.0))
+    peaks, _ = signal.find_peaks(folded, prominence=min_prominence * sigma_pix / reduce)
+    peaks = peaks[peaks > 0]
+    if len(peaks) == 0:
+        return None, None
+    k = int(peaks[0])
+    lambda_ob = float(_parabolic_peak(r, folded, k))
+
+    smoothed = ndimage.gaussian_filter(corr, smooth, mode="wrap") if smooth > 0 else corr
+    if level is None:
+        base = float(np.median(corr))
+        level = base + 0.5 * (folded[k] - base)
+    rr, ss = np.meshgrid(rc - rc[i0], sc - sc[j0], indexing="ij")
+    mask = (smoothed > level) & (rr * rr + ss * ss <= lambda_ob**2)
+    labels, _ = ndimage.label(mask)
+    if labels[i0, j0] == 0:
+        return lambda_ob, None
+    region = labels == labels[i0, j0]
+    x, y = rr[region], ss[region]
+    moments = np.array([[np.mean(x * x), np.mean(x * y)], [np.mean(x * y), np.mean(y * y)]])
+    _, vecs = np.linalg.eigh(moments)
+    vr, vs = vecs[:, 1]
+    pitch = float(np.degrees(np.arctan2(abs(vr), abs(vs))))
+    return lambda_ob, pitch
