@@ -7,24 +7,15 @@ initial conditions. Justifies simulation.DELTA_MAX_FRACTION.
 """
 
 import sys
-import time
 
 import numpy as np
 
 from ringbox import units
+from ringbox.bench import median_time
 from ringbox.config import RingConfig
 from ringbox.initial import initial_conditions
 from ringbox.kernels.gravity import gravity_delta, gravity_direct
 from ringbox.runfile import open_run
-
-
-def median_time(fn, repeats=7):
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
 
 
 def main():

@@ -30,7 +30,8 @@ CASES = {
 }
 
 
-def _median_time(fn, repeats: int) -> float:
+def median_time(fn, repeats: int = 7) -> float:
+    """Median wall time of ``repeats`` calls of fn."""
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
@@ -58,8 +59,8 @@ def bench_case(n: int, repeats: int = 7, steps: int = 20) -> dict:
     # interleaved, so a burst of load elsewhere hits both figures alike
     kernel_times, step_times = [], []
     for _ in range(repeats):
-        kernel_times.append(_median_time(kernel, 1))
-        step_times.append(_median_time(full_steps, 1) / steps)
+        kernel_times.append(median_time(kernel, 1))
+        step_times.append(median_time(full_steps, 1) / steps)
     t_kernel = float(np.median(kernel_times))
     t_step = float(np.median(step_times))
     return {"n": n, "case": label, "kernel_s": t_kernel, "pairs_per_s": n * (n - 1) / t_kernel,

@@ -57,6 +57,16 @@ def _sum_pairs(xi, yi, zi, vxi, vyi, vzi, x, y, z, vx, vy, vz, lx, ly, inv_lx, i
 
 
 @nb.njit(inline="always")
+def _store(acc, jerk, i, gm, ax, ay, az, jx, jy, jz):
+    acc[i, 0] = gm * ax
+    acc[i, 1] = gm * ay
+    acc[i, 2] = gm * az
+    jerk[i, 0] = gm * jx
+    jerk[i, 1] = gm * jy
+    jerk[i, 2] = gm * jz
+
+
+@nb.njit(inline="always")
 def _columns(a):
     return a[:, 0].copy(), a[:, 1].copy(), a[:, 2].copy()
 
@@ -70,12 +80,7 @@ def gravity_direct(pos, vel, lx, ly, offset, gm, acc, jerk):
     for i in nb.prange(x.shape[0]):
         ax, ay, az, jx, jy, jz = _sum_pairs(x[i], y[i], z[i], vx[i], vy[i], vz[i], x, y, z, vx,
                                             vy, vz, lx, ly, inv_lx, inv_ly, offset, shear_lx)
-        acc[i, 0] = gm * ax
-        acc[i, 1] = gm * ay
-        acc[i, 2] = gm * az
-        jerk[i, 0] = gm * jx
-        jerk[i, 1] = gm * jy
-        jerk[i, 2] = gm * jz
+        _store(acc, jerk, i, gm, ax, ay, az, jx, jy, jz)
 
 
 @nb.njit(parallel=True, fastmath=True, cache=True)
@@ -107,12 +112,7 @@ def gravity_delta(pos, vel, old_pos, old_vel, changed, lx, ly, offset, gm, acc, 
             ax, ay, az, jx, jy, jz = _sum_pairs(x[i], y[i], z[i], vx[i], vy[i], vz[i], x, y, z,
                                                 vx, vy, vz, lx, ly, inv_lx, inv_ly, offset,
                                                 shear_lx)
-            acc[i, 0] = gm * ax
-            acc[i, 1] = gm * ay
-            acc[i, 2] = gm * az
-            jerk[i, 0] = gm * jx
-            jerk[i, 1] = gm * jy
-            jerk[i, 2] = gm * jz
+            _store(acc, jerk, i, gm, ax, ay, az, jx, jy, jz)
             continue
         ax, ay, az, jx, jy, jz = _sum_pairs(x[i], y[i], z[i], vx[i], vy[i], vz[i], new[0],
                                             new[1], new[2], new[3], new[4], new[5], lx, ly,
