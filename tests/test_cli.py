@@ -58,7 +58,7 @@ def tiny_run(tmp_path_factory):
 # --- help and version -----------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("command", [[], ["run"], ["resume"], ["plot"], ["bench"]])
+@pytest.mark.parametrize("command", [[], ["run"], ["resume"], ["plot"], ["analyze"], ["bench"]])
 def test_help_on_every_command(command):
     for flag in ("--help", "-h"):
         result = invoke(*command, flag)

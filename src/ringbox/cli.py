@@ -1,4 +1,4 @@
-"""The ``ringbox`` command (DESIGN.md section 3): run, resume, plot, bench.
+"""The ``ringbox`` command (DESIGN.md section 3): run, resume, analyze, plot, bench.
 
 Every error a user can cause (a bad parameter, a missing or malformed file, an output that
 exists) ends the program with status 2 and one line on stderr, ``ringbox: error: ...``, before
@@ -9,6 +9,7 @@ that need them, so ``--help`` and ``--version`` are quick.
 from __future__ import annotations
 
 import math
+import shutil
 import sys
 import time
 from dataclasses import fields
@@ -335,46 +336,373 @@ def resume_cmd(run_file, orbits):
     _finish(path, time.perf_counter() - wall0)
 
 
+# --- analyze --------------------------------------------------------------------------------
+
+
+def _format_value(key: str, value) -> str:
+    if value is None:
+        return "—"
+    if isinstance(value, bool) or isinstance(value, str):
+        return str(value)
+    if isinstance(value, int):
+        return f"{value:,}" if key == "n" else str(value)
+    if key == "ks_probability" or (value != 0 and abs(value) < 1e-3):
+        return f"{value:.3g}"
+    return f"{value:.4g}"
+
+
+_SECTIONS = {"t_min": "equilibrium (timeseries)", "Q": "stability", "spectrum_peak_period":
+             "spectrum of vx_rms (Fig. 6)", "ks_probability": "velocity distribution",
+             "bulk_vx_rms": "bulk and local motion (snapshots)", "lambda_ob": "wakes",
+             "ellipse_period": "velocity ellipse (Fig. 8b)", "n_snapshots_used": "sampling"}
+
+
+def _print_table(path: Path, d: dict) -> None:
+    import io
+
+    from rich.console import Console
+    from rich.table import Table
+
+    from .summary import QUANTITIES
+
+    tty = sys.stdout.isatty()
+    # Rendered to text and right-stripped, so a pipe or a file gets no padding or colour codes.
+    console = Console(file=io.StringIO(), width=shutil.get_terminal_size((120, 24)).columns
+                      if tty else 120, highlight=False, force_terminal=tty,
+                      color_system="auto" if tty else None)
+    table = Table(title=f"ringbox analyze {path}", title_justify="left", show_edge=False,
+                  pad_edge=False)
+    table.add_column("quantity", no_wrap=True)
+    table.add_column("value", justify="right", no_wrap=True)
+    table.add_column("unit", no_wrap=True)
+    table.add_column("meaning (Daisaka & Ida 1999)")
+    for key, unit, meaning in QUANTITIES:
+        if key in _SECTIONS:
+            table.add_section()
+        table.add_row(key, _format_value(key, d.get(key)), unit, meaning)
+    console.print(table)
+    notes = d.get("notes") or {}
+    for key, why in notes.items():
+        console.print(f"{key}: {why}.", soft_wrap=True)
+    text = console.file.getvalue()
+    click.echo("\n".join(line.rstrip() for line in text.splitlines()))
+
+
+@cli.command("analyze")
+@click.argument("run_file", metavar="RUN.h5", type=click.Path(path_type=Path))
+@click.option("--json", "as_json", is_flag=True,
+              help="Print one JSON object (and nothing else) instead of the table.")
+@click.option("--t-min", "t_min", type=float,
+              help="Start of the equilibrium averages [orbits] (default: the relaxation time "
+                   "of vx_rms, by MSER).")
+def analyze_cmd(run_file, as_json, t_min):
+    """A summary of a run in the paper's quantities: equilibrium dispersions, Q, wavelengths,
+    the spectral period, Gaussianity, bulk and local dispersions, wakes, the velocity ellipse.
+
+    Hill units (r_h, 1/Omega, r_h Omega); times and periods in orbits (t_K); angles in degrees.
+    A quantity that does not apply to the run is '—' (null in --json), with the reason below
+    the table (under "notes" in --json).
+    """
+    import json
+
+    path = Path(run_file)
+    _open(path)
+    from .summary import AnalysisError, summarize
+
+    show = sys.stderr.isatty()
+
+    def progress(done, total):
+        if show:
+            click.echo(f"\ranalysing snapshot {done}/{total}", err=True,
+                       nl=done == total)
+
+    try:
+        d = summarize(path, t_min, progress=progress)
+    except AnalysisError as e:
+        raise RingboxError(str(e)) from None
+    except (OSError, KeyError) as e:
+        raise RingboxError(f"Cannot analyse '{path}' ({e}).") from None
+    if as_json:
+        click.echo(json.dumps(d, allow_nan=False))
+    else:
+        _print_table(path, d)
+
+
 # --- plot -----------------------------------------------------------------------------------
 
+PLOT_KINDS = ("snapshot", "timeseries", "spectrum", "velocity", "ks", "tracks", "bulk",
+              "correlation", "movie")
+MAX_TRACK_SNAPSHOTS = 1000  # tracks use at most the last this many snapshots
+TRACK_MAX_SPACING = TWO_PI / 8  # coarser snapshots are unwrapped without the vx prediction
+MAX_BULK_SNAPSHOTS = 200  # the bulk figure thins the snapshots to at most this many
+MAX_MOVIE_FRAMES = 300  # and the movie to at most this many frames
 
-@cli.command("plot")
+
+class _CannotPlot(Exception):
+    """This kind of figure cannot be made from this run (the reason is the message)."""
+
+
+def _title(run) -> str:
+    cfg = run.config
+    return (f"N = {cfg['n']:,}, tau = {cfg['tau']:.3g}, epsilon = {cfg['epsilon']:.3g}, "
+            f"r_h/2r_p = {cfg['rh_ratio']:.3g}")
+
+
+def _snapshot_index(run, path: Path, index: int) -> int:
+    k = run.n_snapshots
+    if k == 0:
+        raise _CannotPlot(f"'{path}' has no snapshots")
+    if not -k <= index < k:
+        raise RingboxError(f"'{path}' has {k} snapshots; --snapshot must be in "
+                           f"[{-k}, {k - 1}], got {index}.")
+    return index % k
+
+
+def _thinned(n: int, most: int) -> range:
+    return range(0, n, max(1, math.ceil(n / most)))
+
+
+def _parse_ids(text: str | None) -> list[int] | None:
+    if text is None:
+        return None
+    try:
+        ids = [int(v) for v in text.replace(" ", "").split(",") if v]
+    except ValueError:
+        raise RingboxError(f"--ids takes comma-separated particle ids, got {text!r}.") from None
+    if not ids:
+        raise RingboxError("--ids names no particle.")
+    return ids
+
+
+def _kind_timeseries(run, path, png, opts):
+    import numpy as np
+
+    from . import analysis, plots, summary
+
+    ts = run.timeseries
+    if ts.n_rows == 0:
+        raise _CannotPlot(f"'{path}' has no timeseries rows yet")
+    t_min = summary.equilibrium_start(run, opts["t_min"])
+    mean = None
+    if t_min is not None and np.any(ts.t >= t_min):
+        mean = analysis.equilibrium(ts.t, ts.vx_rms, t_min).mean
+    return plots.plot_timeseries(ts.t, ts.vx_rms, png, vy_rms=ts.get("vy_rms"),
+                                 vz_rms=ts.get("vz_rms"), t_min=t_min, vx_mean=mean)
+
+
+def _kind_spectrum(run, path, png, opts):
+    from . import plots, summary
+
+    t_min = summary.equilibrium_start(run, opts["t_min"])
+    try:
+        period, power, peak = summary.spectrum(run, t_min)
+    except summary.AnalysisError as e:
+        raise _CannotPlot(str(e)) from None
+    to = summary.T_ORBIT
+    title = f"{_title(run)}\nvx_rms after t = {(t_min or 0.0) / to:.3g} orbits"
+    return plots.plot_spectrum(
+        period, power, png, peak=None if peak.period is None else peak.period / to,
+        peak_err=None if peak.uncertainty is None else peak.uncertainty / to,
+        significance=peak.significance, title=title)
+
+
+def _kind_velocity(run, path, png, opts):
+    from . import analysis, plots
+    from .box import peculiar
+
+    snap = run.snapshot(_snapshot_index(run, path, opts["index"]))
+    u = peculiar(snap.pos, snap.vel)
+    e = analysis.velocity_ellipse(u[:, 0], u[:, 1])
+    return plots.plot_velocity(u[:, 0], u[:, 1], png, angle=e.angle, axis_ratio=e.axis_ratio,
+                               t=snap.t, title=_title(run))
+
+
+def _kind_ks(run, path, png, opts):
+    import numpy as np
+
+    from . import analysis, plots
+    from .box import peculiar
+
+    last = _snapshot_index(run, path, opts["index"])
+    samples = []
+    for i in range(max(0, last - 2), last + 1):
+        snap = run.snapshot(i)
+        vx = peculiar(snap.pos, snap.vel)[:, 0]
+        if len(vx) < 2 or not np.any(vx):
+            continue
+        rms = np.sqrt(np.mean(vx * vx))
+        samples.append((snap.t, vx / rms, analysis.ks_gaussian(vx)))
+    if not samples:
+        raise _CannotPlot("no snapshot with moving particles")
+    return plots.plot_ks(samples, png, title=_title(run))
+
+
+def _kind_tracks(run, path, png, opts):
+    import numpy as np
+
+    from . import analysis, plots
+    from .box import peculiar
+
+    if run.n_snapshots < 2:
+        raise _CannotPlot(f"'{path}' has fewer than 2 snapshots")
+    first = max(0, run.n_snapshots - MAX_TRACK_SNAPSHOTS)
+    snaps = [run.snapshot(i) for i in range(first, run.n_snapshots)]
+    ids = opts["ids"]
+    if ids is None:
+        pool = np.sort(snaps[0].id)
+        ids = [int(pool[int(q * (len(pool) - 1))]) for q in (1 / 6, 1 / 2, 5 / 6)]
+        ids = list(dict.fromkeys(ids))
+    times, xs, vxs = [], [], []
+    for s in snaps:
+        order = np.argsort(s.id)
+        where = np.searchsorted(s.id, ids, sorter=order)
+        where = np.minimum(where, len(order) - 1)
+        rows = order[where]
+        missing = [i for i, r in zip(ids, rows, strict=True) if s.id[r] != i]
+        if missing:
+            raise RingboxError(f"Particle id {missing[0]} is not in the snapshot at "
+                               f"t = {s.t / TWO_PI:.4g} orbits of '{path}'.")
+        times.append(s.t)
+        xs.append(s.pos[rows, 0])
+        vxs.append(peculiar(s.pos[rows], s.vel[rows])[:, 0])
+    times, vxs = np.array(times), np.array(vxs)
+    lx = float(run.config["lx"])
+    spacing = float(np.max(np.diff(times)))
+    note = None
+    if spacing <= TRACK_MAX_SPACING:
+        x = analysis.unwrap_tracks(times, np.array(xs), vxs, lx)
+    else:
+        # unwrap_tracks tells a crossing from motion by the trapezoidal step 0.5 (vx + vx') dt,
+        # which is worse than no prediction once dt is a sizeable part of an epicycle (a whole
+        # orbit brings x back to where it was): with zero velocities it takes the shortest jump.
+        x = analysis.unwrap_tracks(times, np.array(xs), np.zeros_like(vxs), lx)
+        note = (f"snapshots {spacing / TWO_PI:.3g} t_K apart: epicycles not resolved;\n"
+                "each boundary crossing taken as the shortest jump")
+    return plots.plot_tracks(times, x, vxs, ids, lx, png, title=_title(run), note=note)
+
+
+def _kind_bulk(run, path, png, opts):
+    import numpy as np
+
+    from . import analysis, plots
+
+    if run.n_snapshots == 0:
+        raise _CannotPlot(f"'{path}' has no snapshots")
+    cfg = run.config
+    rows = []
+    for i in _thinned(run.n_snapshots, MAX_BULK_SNAPSHOTS):
+        s = run.snapshot(i)
+        try:
+            d = analysis.bulk_local_dispersions(s.pos, s.vel, cfg["lx"], cfg["ly"], s.t)
+        except ValueError:
+            continue
+        rows.append((s.t, d["vx_rms"], d["vx_bulk_rms"], d["vx_local_rms"]))
+    if not rows:
+        raise _CannotPlot("the 10 nearest neighbours reach beyond half the box")
+    t, total, bulk, local = (np.array(c) for c in zip(*rows, strict=True))
+    ts = run.timeseries
+    return plots.plot_bulk(t, total, bulk, local, png, series_t=ts.get("t"),
+                           series_vx=ts.get("vx_rms"), title=_title(run))
+
+
+def _kind_correlation(run, path, png, opts):
+    from . import analysis, plots
+
+    snap = run.snapshot(_snapshot_index(run, path, opts["index"]))
+    cfg = run.config
+    if len(snap.pos) < 2:
+        raise _CannotPlot("fewer than 2 particles")
+    r_edges, s_edges, corr = analysis.autocorrelation_map(snap.pos, cfg["lx"], cfg["ly"], snap.t)
+    lam, pitch = analysis.wake_wavelength(r_edges, s_edges, corr)
+    return plots.plot_correlation(r_edges, s_edges, corr, png, lambda_ob=lam, pitch=pitch,
+                                  t=snap.t, title=_title(run))
+
+
+def _kind_movie(run, path, out, opts):
+    from . import plots
+
+    if run.n_snapshots == 0:
+        raise _CannotPlot(f"'{path}' has no snapshots")
+    frames = ((s.t, s.pos) for s in (run.snapshot(i)
+                                     for i in _thinned(run.n_snapshots, MAX_MOVIE_FRAMES)))
+    try:
+        return plots.plot_movie(frames, run.config["lx"], run.config["ly"], _r_p(run.config),
+                                out, title=f"tau = {run.config['tau']:.3g}")
+    except RuntimeError as e:  # .mp4 without ffmpeg
+        raise RingboxError(f"{e}.") from None
+
+
+_KINDS = {"timeseries": _kind_timeseries, "spectrum": _kind_spectrum,
+          "velocity": _kind_velocity, "ks": _kind_ks, "tracks": _kind_tracks,
+          "bulk": _kind_bulk, "correlation": _kind_correlation, "movie": _kind_movie}
+
+PLOT_HELP = """PNG figures of a run (the movie: an animated GIF).
+
+\b
+  snapshot     face-on and edge-on view of one snapshot (Fig. 2)
+  timeseries   velocity dispersions in time, t_min and the mean marked (Fig. 4)
+  spectrum     power spectrum of vx_rms(t) after t_min, the peak marked (Fig. 6)
+  velocity     (vx, vy + 1.5 x) of one snapshot, the major axis drawn (Fig. 8b)
+  ks           cumulative distribution of vx / vx_rms against the Gaussian (Fig. 8c)
+  tracks       x(t), vx(t) of a few particles, continuous across the boundary (Figs. 8d, 8e)
+  bulk         bulk and local vx dispersions over the snapshots (Fig. 11)
+  correlation  autocorrelation map and its cross sections, lambda_ob marked (Figs. 13, 14)
+  movie        face-on view over all snapshots, RUN-movie.gif (.mp4 with -o, needs ffmpeg)
+  all          every kind but movie (add --movie for it too)
+
+Files are RUN-<kind>.png next to the run file (the snapshot: RUN-snapshot-NNNNNN.png) unless
+-o names one. With --kind all, a kind that this run cannot give (too short a timeseries for a
+spectrum, say) is skipped with a note on stderr.
+"""
+
+
+@cli.command("plot", help=PLOT_HELP)
 @click.argument("run_file", metavar="RUN.h5", type=click.Path(path_type=Path))
-@click.option("--kind", type=click.Choice(["snapshot", "timeseries", "all"]), default="all",
+@click.option("--kind", type=click.Choice([*PLOT_KINDS, "all"]), default="all",
               show_default=True, help="Which figure(s).")
 @click.option("--snapshot", "index", type=int, default=-1, show_default=True,
-              help="Snapshot index for --kind snapshot (negative counts from the end).")
+              help="Snapshot index for snapshot, velocity, ks (the last of three) and "
+                   "correlation (negative counts from the end).")
+@click.option("--ids", help="Comma-separated particle ids for --kind tracks (default: three "
+                            "spread over the ids).")
+@click.option("--t-min", "t_min", type=float,
+              help="Start of the equilibrium part [orbits] for timeseries and spectrum "
+                   "(default: the relaxation time of vx_rms).")
+@click.option("--movie", "with_movie", is_flag=True, help="With --kind all, make the movie too.")
 @click.option("--output", "-o", type=click.Path(dir_okay=False, path_type=Path),
-              help="PNG to write (one figure only; default RUN-snapshot-NNNNNN.png, "
-                   "RUN-timeseries.png).")
-def plot_cmd(run_file, kind, index, output):
-    """PNG figures of a run: a face-on/edge-on snapshot, the velocity dispersions in time."""
+              help="File to write (one kind only; default RUN-<kind>.png, RUN-movie.gif).")
+def plot_cmd(run_file, kind, index, ids, t_min, with_movie, output):
     if output is not None and kind == "all":
-        raise RingboxError("--output names one file; give --kind snapshot or --kind timeseries.")
+        raise RingboxError("--output names one file; give one --kind, not all.")
     if output is not None and not output.parent.is_dir():
         raise RingboxError(f"The directory of --output '{output}' does not exist.")
+    opts = {"index": index, "ids": _parse_ids(ids), "t_min": t_min}
     path = Path(run_file)
     run = _open(path)
-    written = []
-    if kind in ("snapshot", "all"):
-        k = run.n_snapshots
-        if not -k <= index < k:
-            raise RingboxError(f"'{path}' has {k} snapshots; --snapshot must be in "
-                               f"[{-k}, {k - 1}], got {index}.")
-        i = index % k
-        png = output or path.with_name(f"{path.stem}-snapshot-{i:06d}.png")
-        written.append(_plot_snapshot(run, i, png))
-    if kind in ("timeseries", "all"):
-        from . import plots
+    from .summary import AnalysisError
 
-        ts = run.timeseries
-        if ts.n_rows == 0:
-            raise RingboxError(f"'{path}' has no timeseries rows yet.")
-        png = output or path.with_name(f"{path.stem}-timeseries.png")
-        written.append(plots.plot_timeseries(ts.t, ts.vx_rms, png, vy_rms=ts.get("vy_rms"),
-                                             vz_rms=ts.get("vz_rms")))
-    for png in written:
-        click.echo(f"picture: {png}")
+    if kind == "all":
+        kinds = [k for k in PLOT_KINDS if k != "movie" or with_movie]
+    else:
+        kinds = [kind]
+    for k in kinds:
+        try:
+            if k == "snapshot":
+                i = _snapshot_index(run, path, index)
+                png = output or path.with_name(f"{path.stem}-snapshot-{i:06d}.png")
+                written = _plot_snapshot(run, i, png)
+            else:
+                suffix = ".gif" if k == "movie" else ".png"
+                png = output or path.with_name(f"{path.stem}-{k}{suffix}")
+                written = _KINDS[k](run, path, png, opts)
+        except AnalysisError as e:
+            raise RingboxError(str(e)) from None
+        except _CannotPlot as e:
+            if kind != "all":
+                raise RingboxError(f"No {k} figure of '{path}': {e}.") from None
+            click.echo(f"ringbox: note: skipped the {k} figure: {e}.", err=True)
+            continue
+        click.echo(f"picture: {written}")
 
 
 # --- bench ----------------------------------------------------------------------------------

@@ -146,7 +146,7 @@ def _parabolic_peak(x, y, i):
 
 def wake_wavelength(r_edges, s_edges, corr, *, s_halfwidth: float | None = None,
                     smooth: float = 1.0, level: float | None = None,
-                    min_prominence: float = 5.0):
+                    min_prominence: float = 7.0):
     """Radial wavelength lambda_ob of the wakes and their pitch angle, from Corr (Fig. 14).
 
     lambda_ob (Table 4) is the radial spacing of the crests at constant y: the cross section of
@@ -156,9 +156,11 @@ def wake_wavelength(r_edges, s_edges, corr, *, s_halfwidth: float | None = None,
     ``scipy.signal.find_peaks``) exceeds ``min_prominence`` times the profile's noise, refined
     by a parabola, is the next crest, and its distance from the central one is lambda_ob. The
     noise is the robust (MAD) pixel scatter of Corr about a 2-bin Gaussian smoothing of it,
-    divided by the square root of the number of pixels the averaging and smoothing combine;
-    5 (the default) rejects the noise crests of a uniform ring. Crests beyond the window (r
-    beyond ~lx/2) are not seen: the box must hold at least two wavelengths radially.
+    divided by the square root of the number of pixels the averaging and smoothing combine.
+    With ~100 lags searched, noise crests of uniform rings reach 4.4-6.0 of that (40 random
+    rings each at N = 2460, 5052, 42780): 7 (the default) rejected all of them. Crests beyond
+    the window (r beyond ~lx/2) are not seen: the box must hold at least two wavelengths
+    radially.
 
     For a plane wave of wavelength lambda whose wave vector makes an angle a with the x axis,
     the crests are the lines x cos a + y sin a = n lambda, so at constant y they are
@@ -200,8 +202,11 @@ def wake_wavelength(r_edges, s_edges, corr, *, s_halfwidth: float | None = None,
     resid = corr - ndimage.gaussian_filter(corr, 2.0, mode="wrap")
     sigma_pix = 1.4826 * float(np.median(np.abs(resid - np.median(resid))))
     reduce = np.sqrt(cols.sum() * (2.0 * np.sqrt(np.pi) * smooth if smooth > 0 else 1.0))
-    peaks, _ = signal.find_peaks(folded, prominence=min_prominence * sigma_pix / reduce)
-    peaks = peaks[peaks > 0]
+    # a floor at the window's edge lets a crest near the edge be measured against the trough
+    # inside it rather than against the edge sample
+    padded = np.append(folded, folded.min())
+    peaks, _ = signal.find_peaks(padded, prominence=min_prominence * sigma_pix / reduce)
+    peaks = peaks[(peaks > 0) & (peaks < len(folded) - 1)]
     if len(peaks) == 0:
         return None, None
     k = int(peaks[0])

@@ -1,0 +1,350 @@
+"""The numbers behind ``ringbox analyze``: one run file summarised in the paper's quantities.
+
+``summarize(path)`` reads a run file and returns a flat dict of plain Python values (floats,
+ints, strings, None), ready for ``json.dumps``. Everything is in Hill units (r_h, 1/Omega,
+r_h Omega), except that times and periods are in orbits (t_K = 2 pi / Omega) and angles in
+degrees. A quantity that does not apply to the run (no significant spectral peak, no wakes,
+snapshots too sparse for the ellipse's revolution, ...) is None, never NaN or inf.
+
+What is computed, and from what (the analysis library does the work; this module only chooses
+the data and averages):
+
+- Equilibrium (Tables 1-3): ``analysis.equilibrium`` of vx_rms, vy_rms, vz_rms from the
+  timeseries after ``t_min`` (``analysis.relaxation_time`` of vx_rms unless given). ``Q``
+  (Eq. 1), ``lambda_cr`` (Eq. 21) and ``lambda_un`` (Table 4) from the equilibrium vx_rms and
+  Sigma = n m / (lx ly); ``v_es`` the surface escape velocity.
+- Spectrum (Fig. 6): ``analysis.peak_period`` of vx_rms(t) after t_min, in its default band.
+- Gaussianity (Figs. 8c, 9): ``analysis.ks_gaussian`` of the peculiar vx of the last snapshot.
+- Bulk and local dispersions (Eq. 12, Fig. 11, Table 4) and the wakes (Figs. 13, 14, Table 4):
+  per snapshot after t_min, ``analysis.bulk_local_dispersions`` (k = 10 nearest neighbours)
+  and ``analysis.wake_wavelength`` of ``analysis.autocorrelation_map`` (about one bin per r_h),
+  averaged over those snapshots; more than ``MAX_SNAPSHOTS`` of them are thinned by an integer
+  stride (``snapshot_stride``).
+- Revolution of the velocity ellipse (Fig. 8b): ``analysis.velocity_ellipse`` of every
+  snapshot after t_min (the last ``MAX_ELLIPSE_SNAPSHOTS``, consecutive, never thinned) and
+  ``analysis.ellipse_revolution_period`` of its angles, when the snapshots are at most
+  t_K / ``ELLIPSE_SAMPLES_PER_PERIOD`` apart and there are at least that many, and the period
+  found is itself at least that many spacings long (otherwise the axis's 180-degree ambiguity
+  makes the turning rate unknowable); else None.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from . import analysis, units
+from .box import peculiar
+from .runfile import Run, Snapshot, open_run
+
+T_ORBIT = units.T_ORBIT
+K_NEAREST = 10  # the paper's neighbours (Sec. 3.2), the particle itself not counted
+MAX_SNAPSHOTS = 40  # snapshot-based means use at most this many snapshots (an even stride)
+MAX_ELLIPSE_SNAPSHOTS = 400  # the ellipse's revolution uses at most the last this many
+ELLIPSE_SAMPLES_PER_PERIOD = 8  # snapshots per orbit (and per revolution) the ellipse needs
+
+Progress = Callable[[int, int], None]
+
+
+class AnalysisError(ValueError):
+    """The run file cannot be analysed as asked (for example --t-min after its end)."""
+
+
+# key, unit, meaning (the paper's name or equation): the order of the table and of the JSON
+QUANTITIES: tuple[tuple[str, str, str], ...] = (
+    ("n", "", "number of particles"),
+    ("tau", "", "optical depth N pi r_p^2 / (Lx Ly) (Eq. 5)"),
+    ("epsilon", "", "coefficient of restitution (Eq. 7)"),
+    ("rh_ratio", "", "r_h / 2 r_p (Eq. 6)"),
+    ("lx", "r_h", "radial box size Lx"),
+    ("ly", "r_h", "azimuthal box size Ly"),
+    ("t_end", "t_K", "end of the run"),
+    ("t_min", "t_K", "start of the equilibrium average (MSER relaxation time unless given)"),
+    ("vx_rms", "r_h Omega", "<vx^2>^1/2, time average after t_min (Tables 1-3)"),
+    ("vx_rms_fluct", "r_h Omega", "its fluctuation (std of the series): the paper's error bar"),
+    ("vx_rms_err", "r_h Omega", "statistical error of the mean (autocorrelation time)"),
+    ("vy_rms", "r_h Omega", "<(vy + 1.5 x)^2>^1/2, time average after t_min"),
+    ("vz_rms", "r_h Omega", "<vz^2>^1/2, time average after t_min"),
+    ("Q", "", "Toomre Q = Omega vx_rms / (3.36 G Sigma) (Eq. 1)"),
+    ("lambda_cr", "r_h", "critical wavelength 4 pi^2 G Sigma / Omega^2 (Eq. 21)"),
+    ("lambda_un", "r_h", "most unstable wavelength 2 vx_rms^2 / (G Sigma) (Table 4)"),
+    ("v_es", "r_h Omega", "surface escape velocity sqrt(2 G m / r_p) (Sec. 3.1)"),
+    ("spectrum_peak_period", "t_K", "period of the peak of vx_rms(t)'s spectrum (Fig. 6)"),
+    ("spectrum_peak_err", "t_K", "half width at half maximum of that peak"),
+    ("spectrum_significance", "", "peak / median power (significant above 20)"),
+    ("ks_probability", "", "KS probability that vx / vx_rms is Gaussian (Figs. 8c, 9)"),
+    ("ks_time", "t_K", "time of the snapshot tested (the last)"),
+    ("bulk_vx_rms", "r_h Omega", "bulk vx dispersion, 10 nearest neighbours (Eq. 12, Fig. 11)"),
+    ("local_vx_rms", "r_h Omega", "local (random) vx dispersion <v_l,x^2>^1/2 (Table 4)"),
+    ("local_vx_rms_fluct", "r_h Omega", "its standard deviation over the snapshots"),
+    ("Q_local", "", "Toomre Q of the local dispersion (Sec. 3.4)"),
+    ("lambda_un_local", "r_h", "2 <v_l,x^2> / (G Sigma) (Table 4)"),
+    ("lambda_ob", "r_h", "radial wake spacing from the autocorrelation (Fig. 14, Table 4)"),
+    ("pitch_angle_deg", "deg", "angle of the wakes from the azimuthal direction (Fig. 13)"),
+    ("n_wake_snapshots", "", "snapshots in which a wake crest was found"),
+    ("ellipse_period", "t_K", "revolution period of the (vx, vy + 1.5 x) ellipse (Fig. 8b)"),
+    ("ellipse_sense", "", "its sense of revolution (the paper's bar: clockwise)"),
+    ("ellipse_axis_ratio", "", "mean major / minor axis of that ellipse (free epicycles: 2)"),
+    ("n_snapshots_used", "", "snapshots after t_min in the bulk/local and wake means"),
+    ("snapshot_stride", "", "every how many of the snapshots after t_min were used"),
+)
+# besides these, ``notes`` maps some of the keys that are None to why they are
+KEYS = tuple(q[0] for q in QUANTITIES)
+
+
+def _f(x) -> float | None:
+    """A plain float, or None for None, NaN and infinities (JSON has none of them)."""
+    if x is None:
+        return None
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def _orbits(t) -> float | None:
+    return None if t is None else _f(t / T_ORBIT)
+
+
+def sigma_of(config: dict) -> float:
+    """Surface density n m / (lx ly) of the run's configuration."""
+    return float(units.surface_density(config["n"], config["lx"], config["ly"]))
+
+
+def equilibrium_start(run: Run, t_min_orbits: float | None = None) -> float | None:
+    """Start of the equilibrium average in 1/Omega: t_min_orbits, or the relaxation time of
+    vx_rms (``analysis.relaxation_time``); None when the run has no timeseries."""
+    ts = run.timeseries
+    t_last = max(float(ts.t[-1]) if ts.n_rows else -math.inf,
+                 float(run.snapshot_times[-1]) if run.n_snapshots else -math.inf)
+    if t_min_orbits is not None:
+        if not math.isfinite(t_min_orbits):
+            raise AnalysisError(f"--t-min must be a number of orbits, got {t_min_orbits!r}.")
+        t_min = float(t_min_orbits) * T_ORBIT
+        if t_min > t_last * (1 + 1e-12) + 1e-12:
+            raise AnalysisError(f"--t-min {t_min_orbits:g} orbits is after the run's end "
+                                f"(t = {t_last / T_ORBIT:.4g} orbits).")
+        return t_min
+    if ts.n_rows == 0:
+        return None
+    return float(analysis.relaxation_time(ts.t, ts.vx_rms))
+
+
+def snapshots_after(run: Run, t_min: float | None,
+                    max_snapshots: int | None = MAX_SNAPSHOTS) -> tuple[np.ndarray, int]:
+    """Indices of the snapshots at t >= t_min (all when None), thinned by an integer stride to
+    at most ``max_snapshots``; returns (indices, stride)."""
+    times = run.snapshot_times
+    lo = -math.inf if t_min is None else t_min - 1e-9 * max(1.0, abs(t_min))
+    idx = np.flatnonzero(times >= lo)
+    stride = 1
+    if max_snapshots is not None and len(idx) > max_snapshots:
+        stride = math.ceil(len(idx) / max_snapshots)
+        idx = idx[::stride]
+    return idx, stride
+
+
+def spectrum(run: Run, t_min: float | None):
+    """Power spectrum and peak of vx_rms(t) after t_min (Fig. 6).
+
+    Returns ``(period, power, peak)``: period in t_K and power from
+    ``analysis.power_spectrum(..., return_period=True)``, zero-padded as ``peak_period`` pads
+    it (so the curve's maximum is the peak found) and cut at the series' duration, and peak
+    an ``analysis.PeakPeriod`` in 1/Omega. Raises AnalysisError when the series is too short
+    or not uniformly sampled.
+    """
+    ts = run.timeseries
+    if ts.n_rows == 0:
+        raise AnalysisError("the run has no timeseries")
+    sel = ts.t >= (ts.t[0] if t_min is None else t_min)
+    t, x = ts.t[sel], ts.vx_rms[sel]
+    try:
+        period, power = analysis.power_spectrum(t, x, pad=analysis.spectrum.PAD,
+                                                return_period=True)
+        peak = analysis.peak_period(t, x)
+    except ValueError as e:
+        raise AnalysisError(f"no spectrum of vx_rms after t_min ({len(t)} samples): {e}") from e
+    within = period <= t[-1] - t[0]  # zero padding interpolates; longer periods mean nothing
+    return period[within] / T_ORBIT, power[within], peak
+
+
+def snapshot_stats(snap: Snapshot, lx: float, ly: float, *, k: int = K_NEAREST) -> dict:
+    """Bulk/local dispersions (None where the neighbours reach beyond half the box), the
+    velocity ellipse, and the wake wavelength and pitch of one snapshot."""
+    out = {"t": snap.t, "vx_rms": None, "vx_bulk_rms": None, "vx_local_rms": None}
+    try:
+        d = analysis.bulk_local_dispersions(snap.pos, snap.vel, lx, ly, snap.t, k)
+        out.update({key: d[key] for key in ("vx_rms", "vx_bulk_rms", "vx_local_rms")})
+    except ValueError:
+        u = peculiar(snap.pos, snap.vel)
+        out["vx_rms"] = float(np.sqrt(np.mean(u[:, 0] ** 2)))
+    u = peculiar(snap.pos, snap.vel)
+    ellipse = analysis.velocity_ellipse(u[:, 0], u[:, 1])
+    out["ellipse_angle"], out["ellipse_axis_ratio"] = ellipse.angle, ellipse.axis_ratio
+    out["lambda_ob"], out["pitch"] = None, None
+    if len(snap.pos) >= 2:
+        r_edges, s_edges, corr = analysis.autocorrelation_map(snap.pos, lx, ly, snap.t)
+        out["lambda_ob"], out["pitch"] = analysis.wake_wavelength(r_edges, s_edges, corr)
+    return out
+
+
+def ellipse_indices(run: Run, t_min: float | None) -> np.ndarray:
+    """The consecutive snapshots after t_min (at most the last ``MAX_ELLIPSE_SNAPSHOTS``) that
+    the ellipse's revolution is measured on; empty when they are too few or too far apart."""
+    idx, _ = snapshots_after(run, t_min, None)
+    idx = idx[-MAX_ELLIPSE_SNAPSHOTS:]
+    m = ELLIPSE_SAMPLES_PER_PERIOD
+    times = run.snapshot_times[idx]
+    if len(idx) < m or np.max(np.diff(times)) > T_ORBIT / m * (1 + 1e-6):
+        return idx[:0]
+    return idx
+
+
+def ellipse_series(run: Run, indices):
+    """(times, angles, axis ratios) of the velocity ellipse of the snapshots ``indices``."""
+    idx = np.asarray(indices, dtype=int)
+    times, angles, ratios = [], [], []
+    for i in idx:
+        s = run.snapshot(int(i))
+        u = peculiar(s.pos, s.vel)
+        e = analysis.velocity_ellipse(u[:, 0], u[:, 1])
+        times.append(s.t)
+        angles.append(e.angle)
+        ratios.append(e.axis_ratio)
+    return np.array(times), np.array(angles), np.array(ratios)
+
+
+def ellipse_period(times, angles) -> float | None:
+    """Signed revolution period (1/Omega; negative clockwise) of the ellipse's axis, or None
+    when the snapshots are too few or too far apart to follow it (see the module docstring)."""
+    times = np.asarray(times, dtype=float)
+    m = ELLIPSE_SAMPLES_PER_PERIOD
+    if len(times) < m:
+        return None
+    spacing = float(np.max(np.diff(times)))
+    if spacing > T_ORBIT / m * (1 + 1e-6):
+        return None
+    period = analysis.ellipse_revolution_period(times, angles)
+    if not math.isfinite(period) or abs(period) < m * spacing * (1 - 1e-6):
+        return None
+    return float(period)
+
+
+def _mean(values) -> float | None:
+    values = [v for v in values if v is not None]
+    return float(np.mean(values)) if values else None
+
+
+def summarize(path, t_min_orbits: float | None = None, *, max_snapshots: int = MAX_SNAPSHOTS,
+              progress: Progress | None = None) -> dict:
+    """Summary of the run file at ``path`` in the paper's quantities (see ``QUANTITIES`` for the
+    keys, units and meanings, and the module docstring for how each is measured).
+
+    ``t_min_orbits`` fixes the start of the equilibrium averages (default: the relaxation time
+    of vx_rms). ``progress(done, total)`` is called as the snapshots are analysed.
+    """
+    run = open_run(Path(path))
+    cfg = run.config
+    lx, ly = float(cfg["lx"]), float(cfg["ly"])
+    sigma = sigma_of(cfg)
+    ts = run.timeseries
+    out: dict = dict.fromkeys(KEYS)
+    notes: dict[str, str] = {}
+    out["notes"] = notes
+    t_end = max(float(ts.t[-1]) if ts.n_rows else 0.0,
+                float(run.snapshot_times[-1]) if run.n_snapshots else 0.0)
+    out.update(n=int(cfg["n"]), tau=_f(cfg["tau"]), epsilon=_f(cfg["epsilon"]),
+               rh_ratio=_f(cfg["rh_ratio"]), lx=lx, ly=ly, t_end=_orbits(t_end),
+               v_es=_f(units.escape_velocity(cfg["rh_ratio"])),
+               lambda_cr=_f(units.lambda_cr(sigma)))
+
+    t_min = equilibrium_start(run, t_min_orbits)
+    out["t_min"] = _orbits(t_min)
+    if ts.n_rows and t_min is not None and np.any(ts.t >= t_min):
+        eq = analysis.equilibrium(ts.t, ts.vx_rms, t_min)
+        out.update(vx_rms=_f(eq.mean), vx_rms_fluct=_f(eq.fluct), vx_rms_err=_f(eq.err),
+                   Q=_f(units.toomre_q(eq.mean, sigma)),
+                   lambda_un=_f(units.lambda_un(eq.mean, sigma)))
+        for axis in ("vy_rms", "vz_rms"):
+            if axis in ts:
+                out[axis] = _f(analysis.equilibrium(ts.t, ts[axis], t_min).mean)
+        try:
+            _, _, peak = spectrum(run, t_min)
+        except AnalysisError as e:
+            notes["spectrum_peak_period"] = str(e)
+        else:
+            out["spectrum_significance"] = _f(peak.significance)
+            if peak.period is not None:
+                out["spectrum_peak_period"] = _orbits(peak.period)
+                out["spectrum_peak_err"] = _orbits(peak.uncertainty)
+            else:
+                notes["spectrum_peak_period"] = (
+                    f"no significant peak (highest {peak.significance:.3g} x the median power, "
+                    f"{analysis.SIGNIFICANCE_THRESHOLD:g} needed)")
+    else:
+        notes["vx_rms"] = "the run has no timeseries after t_min"
+
+    if run.n_snapshots == 0:
+        notes["ks_probability"] = "the run has no snapshots"
+        return out
+    last = run.snapshot(-1)
+    vx = peculiar(last.pos, last.vel)[:, 0]
+    if len(vx) >= 2 and np.any(vx):
+        out["ks_probability"] = _f(analysis.ks_gaussian(vx))
+        out["ks_time"] = _orbits(last.t)
+
+    idx, stride = snapshots_after(run, t_min, max_snapshots)
+    stats = []
+    for j, i in enumerate(idx):
+        stats.append(snapshot_stats(run.snapshot(int(i)), lx, ly))
+        if progress is not None:
+            progress(j + 1, len(idx))
+    bulk = [s["vx_bulk_rms"] for s in stats]
+    local = [s["vx_local_rms"] for s in stats if s["vx_local_rms"] is not None]
+    out["bulk_vx_rms"] = _mean(bulk)
+    if not local:
+        notes["local_vx_rms"] = (f"the {K_NEAREST} nearest neighbours reach beyond half the box "
+                                 "(too few particles)")
+    else:
+        v_l = float(np.mean(local))
+        out.update(local_vx_rms=v_l, local_vx_rms_fluct=_f(np.std(local)),
+                   Q_local=_f(units.toomre_q(v_l, sigma)),
+                   lambda_un_local=_f(units.lambda_un(v_l, sigma)))
+    out["lambda_ob"] = _mean(s["lambda_ob"] for s in stats)
+    out["pitch_angle_deg"] = _mean(s["pitch"] for s in stats)
+    n_wake = out["n_wake_snapshots"] = sum(s["lambda_ob"] is not None for s in stats)
+    if 0 < n_wake < 0.5 * len(stats):
+        notes["lambda_ob"] = (
+            f"a wake crest was found in only {n_wake} of the {len(stats)} snapshots after t_min; "
+            "analysis.wake_wavelength's default test also passes some crests of uniform rings, "
+            "so this may be noise (or the box holds barely two wavelengths radially)")
+    if out["lambda_ob"] is None:
+        notes["lambda_ob"] = (f"no wake crest in the autocorrelation of any of the {len(stats)} "
+                              "snapshots after t_min (no wakes, or the box holds fewer than two "
+                              "wavelengths radially)")
+    out["n_snapshots_used"] = len(stats)
+    out["snapshot_stride"] = stride
+
+    out["ellipse_axis_ratio"] = _mean(r for r in (s["ellipse_axis_ratio"] for s in stats)
+                                      if math.isfinite(r))
+    ellipse_idx = ellipse_indices(run, t_min)
+    times, angles, _ = ellipse_series(run, ellipse_idx)
+    period = ellipse_period(times, angles)
+    if period is None:
+        m = ELLIPSE_SAMPLES_PER_PERIOD
+        if len(ellipse_idx) == 0:
+            all_idx, _ = snapshots_after(run, t_min, None)
+            gaps = np.diff(run.snapshot_times[all_idx])
+            gap = f"{gaps.max() / T_ORBIT:.3g} t_K apart" if len(gaps) else "a single one"
+            notes["ellipse_period"] = (
+                f"needs at least {m} snapshots after t_min at most 1/{m} t_K apart; there are "
+                f"{len(all_idx)}, {gap}")
+        else:
+            notes["ellipse_period"] = (
+                f"the major axis does not turn steadily enough to follow with snapshots "
+                f"{np.diff(times).max() / T_ORBIT:.3g} t_K apart")
+    else:
+        out["ellipse_period"] = _orbits(abs(period))
+        out["ellipse_sense"] = "clockwise" if period < 0 else "counterclockwise"
+    return out
