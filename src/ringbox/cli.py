@@ -431,7 +431,7 @@ def analyze_cmd(run_file, as_json, t_min):
 # --- plot -----------------------------------------------------------------------------------
 
 PLOT_KINDS = ("snapshot", "timeseries", "spectrum", "velocity", "ks", "tracks", "bulk",
-              "correlation", "movie")
+              "regions", "correlation", "movie")
 MAX_TRACK_SNAPSHOTS = 1000  # tracks use at most the last this many snapshots
 TRACK_MAX_SPACING = TWO_PI / 8  # coarser snapshots are unwrapped without the vx prediction
 MAX_BULK_SNAPSHOTS = 200  # the bulk figure thins the snapshots to at most this many
@@ -605,6 +605,21 @@ def _kind_bulk(run, path, png, opts):
                            series_vx=ts.get("vx_rms"), title=_title(run))
 
 
+def _kind_regions(run, path, png, opts):
+    from . import analysis, plots
+    from .box import peculiar
+
+    snap = run.snapshot(_snapshot_index(run, path, opts["index"]))
+    cfg = run.config
+    u = peculiar(snap.pos, snap.vel)
+    try:
+        bulk = analysis.bulk_velocity(snap.pos, snap.vel, cfg["lx"], cfg["ly"], snap.t)
+    except ValueError as e:
+        raise _CannotPlot(str(e)) from None
+    return plots.plot_regions(snap.pos, u, bulk, u - bulk, cfg["lx"], cfg["ly"], png, t=snap.t,
+                              title=_title(run))
+
+
 def _kind_correlation(run, path, png, opts):
     from . import analysis, plots
 
@@ -634,7 +649,8 @@ def _kind_movie(run, path, out, opts):
 
 _KINDS = {"timeseries": _kind_timeseries, "spectrum": _kind_spectrum,
           "velocity": _kind_velocity, "ks": _kind_ks, "tracks": _kind_tracks,
-          "bulk": _kind_bulk, "correlation": _kind_correlation, "movie": _kind_movie}
+          "bulk": _kind_bulk, "regions": _kind_regions, "correlation": _kind_correlation,
+          "movie": _kind_movie}
 
 PLOT_HELP = """PNG figures of a run (the movie: an animated GIF).
 

@@ -213,6 +213,55 @@ def plot_velocity(u_x, u_y, path, *, angle=None, axis_ratio=None, t=None, title=
     return _finish(fig, ax, path)
 
 
+# the paper's three marked regions (Fig. 10: radius 5 r_h at (-34, 11), (10, 30), (23, 3) r_h
+# in its 85.2 r_h box), as fractions of the box so they scale to any box
+REGION_CENTRES = ((-34 / 85.2, 11 / 85.2), (10 / 85.2, 30 / 85.2), (23 / 85.2, 3 / 85.2))
+REGION_RADIUS = 5.0  # r_h
+_REGION_STYLE = (("^", "C0"), ("o", "C3"), ("s", "C2"))
+
+
+def region_members(pos, lx, ly, centres=REGION_CENTRES, radius=REGION_RADIUS):
+    """Boolean masks of the particles within ``radius`` (in x, y, periodic in y) of each centre
+    (given as fractions of lx, ly), as marked in the paper's Fig. 10."""
+    pos = np.asarray(pos, dtype=float)
+    masks = []
+    for fx, fy in centres:
+        dx = pos[:, 0] - fx * lx
+        dy = pos[:, 1] - fy * ly
+        dy -= ly * np.rint(dy / ly)
+        masks.append(dx * dx + dy * dy <= radius * radius)
+    return masks
+
+
+def plot_regions(pos, u, u_bulk, u_local, lx, ly, path, *, t=None, title=None) -> Path:
+    """Figs. 10 and 12: particles of three small regions of space marked in real space and in the
+    (vx, vy + 1.5 x) velocity space, total, local and bulk. Neighbours that move coherently (the
+    structured case) gather in the total and bulk velocity spaces and not in the local one."""
+    pos = np.asarray(pos, dtype=float)
+    masks = region_members(pos, lx, ly)
+    fig = Figure(figsize=(13.0, 3.6), layout="constrained")
+    axes = fig.subplots(1, 4)
+    panels = [(pos[:, 0], pos[:, 1], "face-on", r"$x\ [r_h]$", r"$y\ [r_h]$")]
+    for name, v in (("total", u), ("local", u_local), ("bulk", u_bulk)):
+        panels.append((v[:, 0], v[:, 1], f"{name} velocity", r"$v_x\ [r_h\Omega]$",
+                       r"$v_y + 1.5x\ [r_h\Omega]$"))
+    lim = 1.05 * float(np.abs(u[:, :2]).max(initial=1.0))
+    for k, (ax, (a, b, name, xl, yl)) in enumerate(zip(axes, panels, strict=True)):
+        ax.scatter(a, b, s=1, color="0.6", lw=0, alpha=0.6)
+        for mask, (marker, color) in zip(masks, _REGION_STYLE, strict=True):
+            ax.scatter(a[mask], b[mask], s=14, marker=marker, color=color, lw=0)
+        ax.set(xlabel=xl, ylabel=yl, title=name)
+        if k == 0:
+            ax.set(xlim=(-lx / 2, lx / 2), ylim=(-ly / 2, ly / 2))
+        else:
+            ax.set(xlim=(-lim, lim), ylim=(-lim, lim))
+        ax.set_aspect("equal")
+    heading = "marked regions (Figs. 10, 12)" if t is None else \
+        f"marked regions (Figs. 10, 12), {_orbits_label(t)}"
+    fig.suptitle(heading if title is None else f"{title}: {heading}", fontsize="medium")
+    return _finish(fig, axes, path)
+
+
 def plot_ks(samples, path, *, title=None) -> Path:
     """Cumulative distributions of vx / <vx^2>^(1/2) against the Gaussian's, like Fig. 8c.
 
