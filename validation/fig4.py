@@ -97,8 +97,9 @@ def report(args, outdir: Path) -> None:
     for tau in RUNS:
         path = outdir / f"tau{tau:.1f}_n{args.n}.h5"
         summaries[tau] = summarize(path, t_min_orbits=args.t_min)
+        # no movie here: GIFs of a whole run are megabytes (`ringbox plot --kind movie`)
         subprocess.run(["ringbox", "plot", str(path), "--kind", "all", "--t-min",
-                        str(args.t_min), "--movie"], check=True)
+                        str(args.t_min)], check=True)
         for png in outdir.glob(f"{path.stem}-*"):
             shutil.move(str(png), docs / png.name)
     (docs / "summaries.json").write_text(json.dumps(
