@@ -48,8 +48,6 @@ TWO_PI = 2.0 * math.pi
 # cheaper than the O(N k) update (measured at N = 2460: the update costs 0.31 of a fresh sum
 # at k/N = 0.12, 0.57 at 0.24, 0.76 at 0.37; benchmarks/bench_delta.py).
 DELTA_MAX_FRACTION = 0.5
-TIMESERIES_COLUMNS = ("t", "vx_rms", "vy_rms", "vz_rms", "dt", "n_collisions", "max_overlap",
-                      "n_steps")
 
 
 class Simulation:
@@ -242,8 +240,6 @@ class Simulation:
         else:
             self.writer.set_config(cfg.to_dict())
         bar = _Progress(self, t_end) if progress else None
-        wall0 = time.perf_counter()
-        steps0 = self.n_steps
         try:
             while self.t < t_end - _slack(t_end):
                 t_next = min(_event_time(self._i_sample, cfg.sample_every),
@@ -270,8 +266,6 @@ class Simulation:
         finally:
             if bar is not None:
                 bar.close()
-        self.wall_seconds = time.perf_counter() - wall0
-        self.steps_taken = self.n_steps - steps0
         return open_run(self.writer.path)
 
     def _record_events(self, force_snapshot: bool = False, final: bool = False) -> None:
