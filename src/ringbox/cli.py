@@ -18,13 +18,12 @@ from pathlib import Path
 import click
 
 from . import __version__
+from .units import T_ORBIT
 
 try:
     import tomllib
 except ImportError:  # Python 3.10
     import tomli as tomllib
-
-TWO_PI = 2.0 * math.pi
 
 # The run of ``ringbox run`` with no arguments: Daisaka & Ida (1999), Table 3, first row
 # (tau ~ 1.2, epsilon = 0.4, r_h / 2 r_p = 0.675, a 60 x 60 r_h box): wakes within a few orbits.
@@ -162,7 +161,7 @@ def _summary(run, wall: float) -> str:
     cfg = run.config
     ts = run.timeseries
     t_end = run.snapshot_times[-1] if run.n_snapshots else 0.0
-    text = (f"N = {cfg['n']}, tau = {cfg['tau']:.4g}, t = {t_end / TWO_PI:.4g} orbits, "
+    text = (f"N = {cfg['n']}, tau = {cfg['tau']:.4g}, t = {t_end / T_ORBIT:.4g} orbits, "
             f"wall time {wall:.1f} s")
     half = ts.t >= 0.5 * t_end if ts.n_rows else []
     if np.any(half):
@@ -187,7 +186,7 @@ def _interrupted(path: Path) -> None:
 
     where = "its last checkpoint"
     try:
-        where = f"its last checkpoint, t = {open_run(path).checkpoint['t'] / TWO_PI:.4g} orbits"
+        where = f"its last checkpoint, t = {open_run(path).checkpoint['t'] / T_ORBIT:.4g} orbits"
     except Exception:  # noqa: BLE001 - the message is a courtesy; the exit status is what counts
         pass
     click.echo(f"\nringbox: interrupted; '{path}' holds the run up to {where}: continue with "
@@ -312,9 +311,9 @@ def resume_cmd(run_file, orbits):
     if not (math.isfinite(target) and target > 0):
         raise RingboxError(f"--orbits must be a positive number, got {target!r}.")
     t = float(run.checkpoint["t"])
-    t_end = target * TWO_PI
+    t_end = target * T_ORBIT
     if t >= t_end - 1e-9 * max(1.0, t_end):  # the slack Simulation.run allows its end
-        click.echo(f"'{path}' already reached t = {t / TWO_PI:.6g} orbits (asked for "
+        click.echo(f"'{path}' already reached t = {t / T_ORBIT:.6g} orbits (asked for "
                    f"{target:g}); nothing to do.")
         return
 
@@ -325,7 +324,7 @@ def resume_cmd(run_file, orbits):
     except ConfigError as e:
         raise RingboxError(str(e)) from None
     click.echo(f"ringbox {__version__}: resuming '{path}' (N = {sim.n}) from t = "
-               f"{t / TWO_PI:.6g} to {target:g} orbits")
+               f"{t / T_ORBIT:.6g} to {target:g} orbits")
     wall0 = time.perf_counter()
     try:
         sim.run(orbits=target, progress=True)
@@ -433,7 +432,7 @@ def analyze_cmd(run_file, as_json, t_min):
 PLOT_KINDS = ("snapshot", "timeseries", "spectrum", "velocity", "ks", "tracks", "bulk",
               "regions", "correlation", "movie")
 MAX_TRACK_SNAPSHOTS = 1000  # tracks use at most the last this many snapshots
-TRACK_MAX_SPACING = TWO_PI / 8  # coarser snapshots are unwrapped without the vx prediction
+TRACK_MAX_SPACING = T_ORBIT / 8  # coarser snapshots are unwrapped without the vx prediction
 MAX_BULK_SNAPSHOTS = 200  # the bulk figure thins the snapshots to at most this many
 MAX_MOVIE_FRAMES = 300  # and the movie to at most this many frames
 
@@ -561,7 +560,7 @@ def _kind_tracks(run, path, png, opts):
         missing = [i for i, r in zip(ids, rows, strict=True) if s.id[r] != i]
         if missing:
             raise RingboxError(f"Particle id {missing[0]} is not in the snapshot at "
-                               f"t = {s.t / TWO_PI:.4g} orbits of '{path}'.")
+                               f"t = {s.t / T_ORBIT:.4g} orbits of '{path}'.")
         times.append(s.t)
         xs.append(s.pos[rows, 0])
         vxs.append(peculiar(s.pos[rows], s.vel[rows])[:, 0])
@@ -576,7 +575,7 @@ def _kind_tracks(run, path, png, opts):
         # which is worse than no prediction once dt is a sizeable part of an epicycle (a whole
         # orbit brings x back to where it was): with zero velocities it takes the shortest jump.
         x = analysis.unwrap_tracks(times, np.array(xs), np.zeros_like(vxs), lx)
-        note = (f"snapshots {spacing / TWO_PI:.3g} t_K apart: epicycles not resolved;\n"
+        note = (f"snapshots {spacing / T_ORBIT:.3g} t_K apart: epicycles not resolved;\n"
                 "each boundary crossing taken as the shortest jump")
     return plots.plot_tracks(times, x, vxs, ids, lx, png, title=_title(run), note=note)
 

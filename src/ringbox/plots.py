@@ -12,8 +12,8 @@ import numpy as np
 from matplotlib.collections import EllipseCollection
 from matplotlib.figure import Figure
 
-T_ORBIT = 2.0 * np.pi  # one orbit in 1/Omega
-SHEAR = 1.5  # the shear flow vy = -SHEAR x (Omega = 1)
+from .units import SHEAR, T_ORBIT
+
 DPI = 150
 _PARTICLE_COLOR = "#1b2a41"
 

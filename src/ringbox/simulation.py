@@ -43,7 +43,6 @@ from .kernels.gravity import gravity_delta, gravity_direct
 from .kernels.hill import total_acc, total_jerk
 from .runfile import RunWriter, default_output_path, open_run
 
-TWO_PI = 2.0 * math.pi
 # Above this fraction of particles changed by collisions in one step, a fresh O(N^2) sum is
 # cheaper than the O(N k) update (measured at N = 2460: the update costs 0.31 of a fresh sum
 # at k/N = 0.12, 0.57 at 0.24, 0.76 at 0.37; benchmarks/bench_delta.py).
@@ -230,7 +229,7 @@ class Simulation:
         if changes:
             self.config = self.config.replace(**changes)
         cfg = self.config
-        t_end = _on_cadence(cfg.orbits * TWO_PI,
+        t_end = _on_cadence(cfg.orbits * units.T_ORBIT,
                             (cfg.sample_every, cfg.snapshot_every, cfg.checkpoint_every))
         if self.writer is None:
             path = Path(output) if output is not None else default_output_path()
@@ -291,7 +290,7 @@ class Simulation:
 
 def _event_time(i: int, every_orbits: float) -> float:
     """The i-th time of a cadence; the one formula every comparison uses, so landing is exact."""
-    return i * (every_orbits * TWO_PI)
+    return i * (every_orbits * units.T_ORBIT)
 
 
 def _slack(t: float) -> float:
@@ -303,13 +302,13 @@ def _slack(t: float) -> float:
 def _on_cadence(t: float, cadences) -> float:
     """The earliest cadence time within the slack of t, else t: the very float a longer run
     lands on there, so that a run stopped at t and resumed repeats the longer one bit for bit."""
-    near = [_event_time(round(t / (every * TWO_PI)), every) for every in cadences]
+    near = [_event_time(round(t / (every * units.T_ORBIT)), every) for every in cadences]
     return min((x for x in near if abs(x - t) <= _slack(t)), default=t)
 
 
 def _next_index(t: float, every_orbits: float) -> int:
     """Index of the first cadence time after t (beyond the slack)."""
-    i = int(math.floor(t / (every_orbits * TWO_PI))) + 1
+    i = int(math.floor(t / (every_orbits * units.T_ORBIT))) + 1
     while _event_time(i, every_orbits) <= t + _slack(t):
         i += 1
     while _event_time(i - 1, every_orbits) > t + _slack(t):
@@ -336,7 +335,8 @@ class _Progress:
             console=Console(stderr=True))
         self.progress.start()
         self.task = self.progress.add_task("run", total=t_end, completed=sim.t,
-                                           t=sim.t / TWO_PI, end=t_end / TWO_PI, speed="")
+                                           t=sim.t / units.T_ORBIT, end=t_end / units.T_ORBIT,
+                                           speed="")
         self._last = 0.0
 
     def update(self):
@@ -346,10 +346,11 @@ class _Progress:
         self._last = now
         wall = max(now - self.wall0, 1e-9)
         steps = self.sim.n_steps - self.steps0
-        orbits_per_min = (self.sim.t - self.t0) / TWO_PI / wall * 60.0
+        orbits_per_min = (self.sim.t - self.t0) / units.T_ORBIT / wall * 60.0
         speed = (f"{steps * self.sim.n / wall:.3g} particle-steps/s, "
                  f"{orbits_per_min:.2f} orbits/min")
-        self.progress.update(self.task, completed=self.sim.t, t=self.sim.t / TWO_PI, speed=speed)
+        self.progress.update(self.task, completed=self.sim.t, t=self.sim.t / units.T_ORBIT,
+                             speed=speed)
 
     def close(self):
         self.update()

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-TWO_PI = 2.0 * np.pi
+from ..units import T_ORBIT
 
 
 @dataclass(frozen=True)
@@ -74,7 +74,7 @@ def equilibrium(t, x, t_min: float | None = None) -> Equilibrium:
         t_min = relaxation_time(t, x)
     sel = x[t >= t_min]
     if len(sel) == 0:
-        raise ValueError(f"no samples after t_min = {t_min / TWO_PI:.3g} orbits")
+        raise ValueError(f"no samples after t_min = {t_min / T_ORBIT:.3g} orbits")
     tau_int = autocorrelation_time(sel)
     fluct = float(sel.std())
     return Equilibrium(mean=float(sel.mean()), fluct=fluct,

@@ -26,9 +26,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..units import SHEAR
-
-TWO_PI = 2.0 * np.pi
+from ..units import SHEAR, T_ORBIT
 
 
 class OrbitalElements(NamedTuple):
@@ -57,7 +55,7 @@ def orbital_elements(pos, vel, t, *, peculiar: bool = False) -> OrbitalElements:
     u_y = vel[..., 1] if peculiar else vel[..., 1] + SHEAR * x
     b = x + 2.0 * u_y
     e = np.hypot(vx, 2.0 * u_y)
-    varpi = np.mod(np.asarray(t, dtype=float) - np.arctan2(vx, 2.0 * u_y), TWO_PI)
+    varpi = np.mod(np.asarray(t, dtype=float) - np.arctan2(vx, 2.0 * u_y), T_ORBIT)
     return OrbitalElements(e, varpi, b)
 
 
