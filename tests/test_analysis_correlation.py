@@ -7,7 +7,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ringbox.analysis.correlation import autocorrelation_map, lag_edges, wake_wavelength
+from ringbox.analysis.correlation import (
+    MIN_WAKE_CONTRAST,
+    autocorrelation_map,
+    lag_edges,
+    wake_wavelength,
+)
 
 SHEAR = 1.5
 
@@ -141,6 +146,32 @@ def test_sinusoidal_density_gives_its_wavelength_and_pitch(m, q):
     assert np.corrcoef(direct.ravel(), fft.ravel())[0, 1] > 0.9
     lam_d, pitch_d = wake_wavelength(r_e, s_e, direct)
     assert lam_d == pytest.approx(lam_ob, abs=1.0) and pitch_d == pytest.approx(pitch, abs=2.0)
+
+
+def test_faint_wave_is_not_a_wake_but_is_measurable():
+    # density 1 + A cos(k.x) gives Corr = 1 + (A^2 / 2) cos(k.r): A = 0.3 makes crests 0.09
+    # above the troughs, below MIN_WAKE_CONTRAST, yet far above the noise of 20,000 particles
+    lx, ly, m, q = 60.0, 80.0, 3, 2
+    rng = np.random.default_rng(13)
+    pos = sinusoidal_ring(20000, lx, ly, m, q, rng, amp=0.3)
+    maps = autocorrelation_map(pos, lx, ly, 0.0)
+    assert 2 * 0.3**2 / 2 < MIN_WAKE_CONTRAST
+    assert wake_wavelength(*maps) == (None, None)
+    lam_ob, _ = wake_wavelength(*maps, min_contrast=0.0)
+    assert lam_ob == pytest.approx(lx / m, rel=0.03)
+
+
+def test_pitch_survives_an_excluded_volume_hole_at_the_origin():
+    # hard spheres leave the origin bin nearly empty; the ridge is grown from its highest pixel
+    lx, ly, m, q = 60.0, 80.0, 4, -3
+    rng = np.random.default_rng(14)
+    r_e, s_e, corr = autocorrelation_map(sinusoidal_ring(5000, lx, ly, m, q, rng), lx, ly, 0.0)
+    a = np.degrees(np.arctan2(abs(q) / ly, m / lx))
+    i0, j0 = corr.shape[0] // 2, corr.shape[1] // 2
+    corr[i0 - 1:i0 + 2, j0 - 1:j0 + 2] = 0.5
+    lam_ob, pitch = wake_wavelength(r_e, s_e, corr)
+    assert lam_ob == pytest.approx(lx / m, rel=0.03)
+    assert pitch == pytest.approx(a, abs=1.5)
 
 
 def test_uniform_ring_has_no_wavelength():

@@ -47,6 +47,20 @@ def test_relaxation_time_finds_the_end_of_a_decay():
     assert abs(eq.mean - 2.0) < 3 * eq.err + 0.01
 
 
+def test_relaxation_time_is_not_fooled_by_a_regular_oscillation():
+    # Fig. 4's structured case: a drop within 1 orbit, growth until ~3 orbits, then a steady
+    # level with a large 0.6 t_K oscillation, sampled at the paper's 0.016 t_K
+    t_k = 2 * np.pi
+    rng = np.random.default_rng(4)
+    t = np.arange(0, 10 * t_k, 0.016 * t_k)
+    level = 2.5 + 2.0 * np.clip((t / t_k - 1.0) / 2.0, 0.0, 1.0)
+    x = level + 1.0 * np.sin(2 * np.pi * t / (0.6 * t_k)) + ar1(len(t), 0.9, 0.05, rng)
+    x[t < t_k] += 3.0 * (1 - t[t < t_k] / t_k)
+    t0 = relaxation_time(t, x) / t_k
+    assert 3.0 <= t0 <= 5.0  # after the growth ends (MSER-5 batches: 2.4)
+    assert abs(equilibrium(t, x).mean - 4.5) < 0.1
+
+
 def test_relaxation_time_of_a_stationary_series_is_early():
     rng = np.random.default_rng(3)
     t = np.arange(4000) * 0.1

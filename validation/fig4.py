@@ -86,6 +86,9 @@ def checks(s03: dict, s12: dict) -> list[tuple[str, bool, str]]:
          f"bulk {s12['bulk_vx_rms']:.3f}, local {s12['local_vx_rms']:.3f}"),
         ("tau 0.3: bulk vx dispersion does not dominate", s03["bulk_vx_rms"] < s03["local_vx_rms"],
          f"bulk {s03['bulk_vx_rms']:.3f}, local {s03['local_vx_rms']:.3f}"),
+        ("tau 0.3: no wakes, no lambda_ob (Table 4: -)", s03["lambda_ob"] is None,
+         f"{s03['lambda_ob']} (crest in {s03['n_wake_snapshots']} of "
+         f"{s03['n_snapshots_used']} snapshots)"),
     ]
 
 
@@ -106,8 +109,9 @@ def report(args, outdir: Path) -> None:
         {str(k): v for k, v in summaries.items()}, indent=2))
     rows = checks(summaries[0.3], summaries[1.2])
     keys = ["n", "tau", "lx", "t_end", "t_min", "vx_rms", "vx_rms_fluct", "Q",
-            "spectrum_peak_period", "ks_probability", "bulk_vx_rms", "local_vx_rms", "Q_local",
-            "lambda_cr", "lambda_ob", "pitch_angle_deg"]
+            "spectrum_peak_period", "spectrum_candidate_period", "spectrum_significance",
+            "spectrum_power_fraction", "ks_probability", "bulk_vx_rms", "local_vx_rms", "Q_local",
+            "lambda_cr", "lambda_ob", "pitch_angle_deg", "n_wake_snapshots", "n_snapshots_used"]
     lines = [f"# Fig. 4 pair at N = {args.n}: unstructured (tau 0.3) and structured (tau 1.2)",
              "", f"Made by `python validation/fig4.py --n {args.n} --orbits {args.orbits:g}`"
              f" (averages from t = {args.t_min:g} orbits); epsilon 0.4, r_h/2r_p 0.675,"

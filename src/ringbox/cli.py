@@ -502,7 +502,8 @@ def _kind_spectrum(run, path, png, opts):
     return plots.plot_spectrum(
         period, power, png, peak=None if peak.period is None else peak.period / to,
         peak_err=None if peak.uncertainty is None else peak.uncertainty / to,
-        significance=peak.significance, title=title)
+        candidate=peak.candidate / to, significance=peak.significance,
+        power_fraction=peak.power_fraction, title=title)
 
 
 def _kind_velocity(run, path, png, opts):

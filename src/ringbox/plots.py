@@ -142,37 +142,51 @@ def _orbits_label(t) -> str:
     return f"t = {t / T_ORBIT:.2f} orbits"
 
 
-def plot_spectrum(period, power, path, *, peak=None, peak_err=None, significance=None,
-                  title=None) -> Path:
+def plot_spectrum(period, power, path, *, peak=None, peak_err=None, candidate=None,
+                  significance=None, power_fraction=None, title=None) -> Path:
     """Power spectrum of vx_rms(t) against period in orbits, like Fig. 6, the peak marked.
 
     ``period`` (t_K) and ``power`` as ``analysis.power_spectrum(..., return_period=True)``
     gives them (period converted to orbits); ``peak`` and ``peak_err`` in t_K (None: no
-    significant peak), ``significance`` the peak-to-median ratio.
+    regular oscillation); ``candidate`` (t_K), ``significance`` and ``power_fraction`` as
+    ``analysis.peak_period`` returns them: the most significant peak, shown dotted when it is
+    not a regular oscillation.
     """
+    from .analysis.spectrum import MIN_POWER_FRACTION, SIGNIFICANCE_THRESHOLD
+
     period = np.asarray(period, dtype=float)
     power = np.asarray(power, dtype=float)
     keep = (power > 0) & np.isfinite(period)
     fig = Figure(figsize=(6.0, 3.8), layout="constrained")
     ax = fig.subplots()
     ax.loglog(period[keep], power[keep], lw=1.0, color=_PARTICLE_COLOR)
+    stats = []
+    if significance is not None:
+        stats.append(f"{significance:,.0f} x red-noise background")
+    if power_fraction is not None:
+        stats.append(f"{100 * power_fraction:.0f}% of the variance")
     if peak is not None:
         label = f"peak {peak:.3g}"
         if peak_err is not None:
             label += rf" $\pm$ {peak_err:.2g}"
         label += r" $T_K$"
-        if significance is not None:
-            label += f"\npeak / median power = {significance:,.0f}"
+        if stats:
+            label += "\n" + ", ".join(stats)
         ax.axvline(peak, color="C3", ls="--", lw=1.0, label=label)
         if peak_err is not None:
             ax.axvspan(max(peak - peak_err, period[keep].min(initial=peak)), peak + peak_err,
                        color="C3", alpha=0.15, lw=0)
         ax.legend(frameon=False, loc="lower right")
     else:
-        note = "no significant peak"
-        if significance is not None:
-            note += f" (highest {significance:.3g} x median; 20 needed)"
-        ax.text(0.02, 0.96, note, transform=ax.transAxes, va="top")
+        note = "no regular oscillation"
+        if candidate is not None:
+            ax.axvline(candidate, color="0.5", ls=":", lw=1.0)
+            note += f"\nstrongest peak {candidate:.3g} $T_K$"
+            if stats:
+                note += ": " + ", ".join(stats)
+            note += (f"\n(needs > {SIGNIFICANCE_THRESHOLD:g} x and "
+                     f">= {100 * MIN_POWER_FRACTION:.0f}%)")
+        ax.text(0.02, 0.96, note, transform=ax.transAxes, va="top", fontsize="small")
     ax.set(xlabel=r"period $[T_K]$", ylabel=r"power of $\langle v_x^2\rangle^{1/2}$ "
            r"$[(r_h\Omega)^2/\Omega]$")
     if title:

@@ -41,6 +41,13 @@ from .box import peculiar
 from .runfile import Run, Snapshot, open_run
 
 T_ORBIT = units.T_ORBIT
+
+#: Share of the snapshots after t_min in which ``analysis.wake_wavelength`` must find a crest
+#: for the run to have wakes (and a lambda_ob, the mean over those snapshots): a wake pattern
+#: persists, noise and faint passing structure do not (measured with
+#: validation/wake_contrast.py: 3% of the snapshots of Fig. 4's non-structured tau 0.3 run,
+#: 90-100% of Table 1's tau 0.3 and 0.4 runs).
+MIN_WAKE_PERSISTENCE = 0.5
 K_NEAREST = 10  # the paper's neighbours (Sec. 3.2), the particle itself not counted
 MAX_SNAPSHOTS = 40  # snapshot-based means use at most this many snapshots (an even stride)
 MAX_ELLIPSE_SNAPSHOTS = 400  # the ellipse's revolution uses at most the last this many
@@ -74,7 +81,9 @@ QUANTITIES: tuple[tuple[str, str, str], ...] = (
     ("v_es", "r_h Omega", "surface escape velocity sqrt(2 G m / r_p) (Sec. 3.1)"),
     ("spectrum_peak_period", "t_K", "period of the peak of vx_rms(t)'s spectrum (Fig. 6)"),
     ("spectrum_peak_err", "t_K", "half width at half maximum of that peak"),
-    ("spectrum_significance", "", "peak / median power (significant above 20)"),
+    ("spectrum_significance", "", "strongest peak / fitted red-noise background (> 15: real)"),
+    ("spectrum_power_fraction", "", "share of the variance in that peak (>= 0.5: regular)"),
+    ("spectrum_candidate_period", "t_K", "period of that peak, regular or not"),
     ("ks_probability", "", "KS probability that vx / vx_rms is Gaussian (Figs. 8c, 9)"),
     ("ks_time", "t_K", "time of the snapshot tested (the last)"),
     ("bulk_vx_rms", "r_h Omega", "bulk vx dispersion, 10 nearest neighbours (Eq. 12, Fig. 11)"),
@@ -275,13 +284,18 @@ def summarize(path, t_min_orbits: float | None = None, *, max_snapshots: int = M
             notes["spectrum_peak_period"] = str(e)
         else:
             out["spectrum_significance"] = _f(peak.significance)
+            out["spectrum_power_fraction"] = _f(peak.power_fraction)
+            out["spectrum_candidate_period"] = _orbits(peak.candidate)
             if peak.period is not None:
                 out["spectrum_peak_period"] = _orbits(peak.period)
                 out["spectrum_peak_err"] = _orbits(peak.uncertainty)
             else:
                 notes["spectrum_peak_period"] = (
-                    f"no significant peak (highest {peak.significance:.3g} x the median power, "
-                    f"{analysis.SIGNIFICANCE_THRESHOLD:g} needed)")
+                    f"no regular oscillation: the strongest peak, at "
+                    f"{peak.candidate / units.T_ORBIT:.3g} t_K, is {peak.significance:.3g} x the "
+                    f"red-noise background ({analysis.SIGNIFICANCE_THRESHOLD:g} needed) and "
+                    f"carries {100 * peak.power_fraction:.0f}% of the variance "
+                    f"({100 * analysis.MIN_POWER_FRACTION:.0f}% needed)")
     else:
         notes["vx_rms"] = "the run has no timeseries after t_min"
 
@@ -311,15 +325,16 @@ def summarize(path, t_min_orbits: float | None = None, *, max_snapshots: int = M
         out.update(local_vx_rms=v_l, local_vx_rms_fluct=_f(np.std(local)),
                    Q_local=_f(units.toomre_q(v_l, sigma)),
                    lambda_un_local=_f(units.lambda_un(v_l, sigma)))
-    out["lambda_ob"] = _mean(s["lambda_ob"] for s in stats)
-    out["pitch_angle_deg"] = _mean(s["pitch"] for s in stats)
     n_wake = out["n_wake_snapshots"] = sum(s["lambda_ob"] is not None for s in stats)
-    if 0 < n_wake < 0.5 * len(stats):
+    if stats and n_wake >= MIN_WAKE_PERSISTENCE * len(stats):
+        out["lambda_ob"] = _mean(s["lambda_ob"] for s in stats)
+        out["pitch_angle_deg"] = _mean(s["pitch"] for s in stats)
+    elif n_wake:
         notes["lambda_ob"] = (
-            f"a wake crest was found in only {n_wake} of the {len(stats)} snapshots after t_min; "
-            "analysis.wake_wavelength's default test also passes some crests of uniform rings, "
-            "so this may be noise (or the box holds barely two wavelengths radially)")
-    if out["lambda_ob"] is None:
+            f"a wake crest was found in only {n_wake} of the {len(stats)} snapshots after t_min "
+            f"({100 * MIN_WAKE_PERSISTENCE:.0f}% needed): faint or passing structure, or the "
+            "box holds barely two wavelengths radially")
+    else:
         notes["lambda_ob"] = (f"no wake crest in the autocorrelation of any of the {len(stats)} "
                               "snapshots after t_min (no wakes, or the box holds fewer than two "
                               "wavelengths radially)")

@@ -11,14 +11,16 @@ from .neighbours import (
 )
 from .orbits import OrbitalElements, orbital_elements, unwrap_tracks
 from .spectrum import (
+    MIN_POWER_FRACTION,
     SIGNIFICANCE_THRESHOLD,
     PeakPeriod,
     peak_period,
     power_spectrum,
-    white_noise_ratio,
+    red_noise_significance,
 )
 
 __all__ = [
+    "MIN_POWER_FRACTION",
     "SIGNIFICANCE_THRESHOLD",
     "Ellipse",
     "Equilibrium",
@@ -40,5 +42,5 @@ __all__ = [
     "unwrap_tracks",
     "velocity_ellipse",
     "wake_wavelength",
-    "white_noise_ratio",
+    "red_noise_significance",
 ]

@@ -144,9 +144,25 @@ def _parabolic_peak(x, y, i):
     return x[i]
 
 
+#: Least height of a wake crest above the trough between it and the central ridge, in Corr
+#: (whose mean is 1), for the crest to count as a wake: "clear waves" (Sec. 3.4), not the
+#: faint, shifting structure of the non-structured case. Calibrated on the case the paper calls
+#: non-structured (validation/wake_contrast.py, every snapshot after 3 orbits, crests that pass
+#: the noise test): Fig. 4's tau 0.3 at N 2460 has median 0.108, 90th percentile 0.136 (3% of
+#: its snapshots reach 0.15), against medians 0.22, 0.40 and 0.34 for Table 1's tau 0.3 and 0.4
+#: and Fig. 4's tau 1.2. The margin is thin for one snapshot; ``summary`` asks in addition for a
+#: crest in at least half the snapshots.
+MIN_WAKE_CONTRAST = 0.15
+
+#: Radius, in bins, around the origin in which the central ridge is seeded at its highest
+#: pixel: the origin bin itself is depleted by the particles' excluded volume (2 r_p ~ 1.5 r_h
+#: for r_h/2r_p = 0.675, against bins of ~1 r_h).
+RIDGE_SEED_BINS = 3
+
+
 def wake_wavelength(r_edges, s_edges, corr, *, s_halfwidth: float | None = None,
                     smooth: float = 1.0, level: float | None = None,
-                    min_prominence: float = 7.0):
+                    min_prominence: float = 7.0, min_contrast: float = MIN_WAKE_CONTRAST):
     """Radial wavelength lambda_ob of the wakes and their pitch angle, from Corr (Fig. 14).
 
     lambda_ob (Table 4) is the radial spacing of the crests at constant y: the cross section of
@@ -154,7 +170,10 @@ def wake_wavelength(r_edges, s_edges, corr, *, s_halfwidth: float | None = None,
     (Corr(r, s) = Corr(-r, -s)), smoothed by a Gaussian of ``smooth`` bins; its first maximum
     at r > 0 whose prominence (height above the deeper of the troughs on either side,
     ``scipy.signal.find_peaks``) exceeds ``min_prominence`` times the profile's noise, refined
-    by a parabola, is the next crest, and its distance from the central one is lambda_ob. The
+    by a parabola, is the next crest, and its distance from the central one is lambda_ob; it
+    must also stand ``min_contrast`` above the trough between it and the central crest (the
+    highest point within ``RIDGE_SEED_BINS`` of the origin)
+    (``MIN_WAKE_CONTRAST``: faint structure is not a wake). The
     noise is the robust (MAD) pixel scatter of Corr about a 2-bin Gaussian smoothing of it,
     divided by the square root of the number of pixels the averaging and smoothing combine.
     With ~100 lags searched, noise crests of uniform rings reach 4.4-6.0 of that (40 random
@@ -171,13 +190,14 @@ def wake_wavelength(r_edges, s_edges, corr, *, s_halfwidth: float | None = None,
     of Corr from the y axis: the ridge is the connected region about the origin where the
     smoothed Corr exceeds ``level`` (default: halfway from the median of Corr to the height of
     the first off-centre crest, which is not biased by the pair-binding spike at the origin),
-    cut to a disc of radius lambda_ob so it is symmetric about its own axis; its direction is
+    grown from the highest pixel within ``RIDGE_SEED_BINS`` of the origin, cut to a disc of
+    radius lambda_ob so it is symmetric about its own axis; its direction is
     the major axis of the region's second moments about the origin (in r_h, each pixel of the
     region counting once, so the height of a spike does not pull the axis).
 
     Returns ``(lambda_ob, pitch_angle_deg)``, both None when the cross section has no secondary
     maximum inside the window (no wake, as for tau = 0.3 in Table 4); the pitch alone is None
-    when the origin itself is below ``level``.
+    when the ridge's seed is below ``level``.
     """
     r_edges = np.asarray(r_edges, dtype=float)
     s_edges = np.asarray(s_edges, dtype=float)
@@ -206,7 +226,11 @@ def wake_wavelength(r_edges, s_edges, corr, *, s_halfwidth: float | None = None,
     # inside it rather than against the edge sample
     padded = np.append(folded, folded.min())
     peaks, _ = signal.find_peaks(padded, prominence=min_prominence * sigma_pix / reduce)
-    peaks = peaks[(peaks > 0) & (peaks < len(folded) - 1)]
+    # the central crest: the highest point near the origin (the origin bin itself can be
+    # depleted by the particles' excluded volume)
+    kc = int(np.argmax(folded[:RIDGE_SEED_BINS + 1]))
+    peaks = peaks[(peaks > kc) & (peaks < len(folded) - 1)]
+    peaks = [k for k in peaks if folded[k] - folded[kc:k].min() >= min_contrast]
     if len(peaks) == 0:
         return None, None
     k = int(peaks[0])
@@ -219,9 +243,11 @@ def wake_wavelength(r_edges, s_edges, corr, *, s_halfwidth: float | None = None,
     rr, ss = np.meshgrid(rc - rc[i0], sc - sc[j0], indexing="ij")
     mask = (smoothed > level) & (rr * rr + ss * ss <= lambda_ob**2)
     labels, _ = ndimage.label(mask)
-    if labels[i0, j0] == 0:
+    near = (rr * rr + ss * ss <= (RIDGE_SEED_BINS * max(rc[1] - rc[0], ds))**2)
+    seed = np.unravel_index(np.argmax(np.where(near, smoothed, -np.inf)), smoothed.shape)
+    if labels[seed] == 0:
         return lambda_ob, None
-    region = labels == labels[i0, j0]
+    region = labels == labels[seed]
     x, y = rr[region], ss[region]
     moments = np.array([[np.mean(x * x), np.mean(x * y)], [np.mean(x * y), np.mean(y * y)]])
     _, vecs = np.linalg.eigh(moments)

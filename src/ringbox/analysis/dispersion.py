@@ -43,15 +43,31 @@ def autocorrelation_time(x: np.ndarray) -> float:
     return max(tau, 1.0)
 
 
-def relaxation_time(t: np.ndarray, x: np.ndarray, batch: int = 5,
+#: Batch length of ``relaxation_time``, in orbits. MSER-5's five-sample batches (0.08 t_K at
+#: the paper's cadence) leave the ~0.6 t_K oscillation of structured runs in the batch means,
+#: and MSER then truncates inside the first trough (0.24 t_K measured on Fig. 4's tau 1.2 run,
+#: before the dispersion has grown back). One-orbit batches average that oscillation (and the
+#: epicyclic one) out, so MSER judges the trend: 3.0 t_K on that run, where the growth ends
+#: (Fig. 4), and Table 1's equilibria move by at most 1% (measured on the runs of
+#: docs/validation/table1.md: 0.4%, 0.8%, 0.04%, 1.0% for tau 0.1-0.4).
+RELAX_BATCH_ORBITS = 1.0
+
+
+def relaxation_time(t: np.ndarray, x: np.ndarray, batch_orbits: float = RELAX_BATCH_ORBITS,
                     max_fraction: float = 0.5) -> float:
-    """Start of the equilibrium part of a series by MSER-5 (White 1997): over batch means of
-    ``batch`` samples, the truncation d that minimises sum_{i>=d} (x_i - mean_d)^2 / (n - d)^2,
-    i.e. the squared standard error of the truncated mean, which grows when the relaxing start
-    is kept (bias) and when too much is thrown away (variance). d is at most ``max_fraction``
-    of the run. Returns that time (same units as t)."""
+    """Start of the equilibrium part of a series by MSER (White 1997) over batch means: the
+    truncation d that minimises sum_{i>=d} (x_i - mean_d)^2 / (n - d)^2 over the batch means
+    x_i, i.e. the squared standard error of the truncated mean, which grows when the relaxing
+    start is kept (bias) and when too much is thrown away (variance). Batches span
+    ``batch_orbits`` (at least 5 samples, and short enough to make 8 batches), d is at most
+    ``max_fraction`` of the run. Returns that time (same units as t)."""
     t = np.asarray(t, dtype=float)
     x = np.asarray(x, dtype=float)
+    if len(x) < 2:
+        return float(t[0]) if len(t) else 0.0
+    dt = (t[-1] - t[0]) / (len(t) - 1)
+    batch = int(round(batch_orbits * T_ORBIT / dt)) if dt > 0 else 5
+    batch = max(5, min(batch, len(x) // 8))
     m = len(x) // batch
     if m < 4:
         return float(t[0])

@@ -6,13 +6,15 @@ The paper measures the period of the regular oscillation of <vx^2>^(1/2)(t) (sam
 
 - ``power_spectrum`` is the one-sided periodogram of the series after removing its mean and
   linear trend, tapered by a window (Hann by default) and optionally zero-padded;
-- ``peak_period`` takes the highest peak between ``min_period`` and ``max_period``, refines it by
+- ``peak_period`` finds the most significant peak between ``min_period`` and ``max_period``
+  against a fitted AR(1) red-noise background, calls it a regular oscillation when it is
+  both significant and carries at least half of the series' variance, refines its period by
   a parabola through the log power of the three bins around it (exact for a Gaussian-shaped
-  peak, and the Hann main lobe is close to one), quotes the peak's half width at half maximum
-  as the uncertainty, and judges significance by the ratio of the peak power to the median
-  power of the searched band;
-- ``white_noise_ratio`` measures, by simulation, the distribution of that ratio for white noise
-  of a given length, which is what the significance threshold is judged against.
+  peak, and the Hann main lobe is close to one), and quotes the peak's half width at half
+  maximum as the uncertainty;
+- ``red_noise_significance`` measures, by simulation, the null distributions of both tests
+  for AR(1) noise of a given length and lag-1 correlation, which is what the thresholds are
+  judged against.
 
 Times and periods are in the units of ``t`` (1/Omega for ringbox series; divide by 2 pi for
 orbits). Frequencies are in cycles per unit of ``t`` (not angular).
@@ -25,14 +27,23 @@ from typing import NamedTuple
 
 import numpy as np
 
-#: Peak-to-median power ratio above which ``peak_period`` calls a peak significant. Gaussian
-#: white noise searched over the default band exceeds it rarely: its 99% point, measured with
-#: ``white_noise_ratio`` (1000-6000 series each), is 14.6, 14.3, 14.6, 15.8, 17.8 and 18.1 for
-#: 64, 128, 300, 1250, 4000 and 10^4 samples (it grows only slowly with the length, and short
-#: series have a noisy median), so 20 keeps the false-alarm rate below 1% for series up to
-#: ~10^4 samples (160 orbits at the paper's 0.016 t_K cadence; 0.3% measured there) and near
-#: 0.1% for 300-1250 samples. ``tests/test_analysis_spectrum.py`` re-measures this.
-SIGNIFICANCE_THRESHOLD = 20.0
+#: Significance (peak power over the fitted AR(1) red-noise background) above which a peak is
+#: not noise. Its 99% point for AR(1) noise searched over the default band, measured with
+#: ``red_noise_significance`` (1000 series each, r = 0, 0.9, 0.98, 0.995), is 9.8-10.5 for
+#: 64-438 samples, 10.8-12.1 for 1250 and 12.0-12.5 for 4000 (it does not depend on r: the
+#: background is fitted), so 15 keeps the false-alarm rate below 1% up to ~10^4 samples.
+SIGNIFICANCE_THRESHOLD = 15.0
+
+#: Share of the series' variance a peak must carry to count as a regular oscillation.
+MIN_POWER_FRACTION = 0.5
+
+#: Half width, in natural 1/T bins, of the band a peak's power is summed over (the Hann main
+#: lobe is +-2 bins; one more takes in a slowly drifting period).
+PEAK_BINS = 3
+
+#: Upper clip of the fitted lag-1 autocorrelation, so a series dominated by one slow
+#: oscillation does not produce a degenerate (r -> 1) background.
+MAX_LAG1 = 0.999
 
 #: Default zero-padding factor of ``peak_period``: the periodogram is evaluated on a grid this
 #: many times finer than the natural 1/T spacing, so the peak and its half width are sampled.
@@ -40,9 +51,11 @@ PAD = 8
 
 
 class PeakPeriod(NamedTuple):
-    period: float | None  # None when the peak is not significant
+    period: float | None  # None unless the peak is a regular oscillation (both tests pass)
     uncertainty: float | None  # half width at half maximum of the peak, as a period
-    significance: float  # peak power / median power in the searched band
+    significance: float  # peak power / fitted red-noise background
+    power_fraction: float  # share of the series' variance in the peak
+    candidate: float  # period of the most significant peak, whatever the tests say
 
 
 def _uniform_step(t: np.ndarray) -> float:
@@ -116,66 +129,121 @@ def _band(freq: np.ndarray, n: int, dt: float, min_period, max_period) -> np.nda
     return np.flatnonzero(band)
 
 
-def white_noise_ratio(n: int, min_period: float | None = None, max_period: float | None = None,
-                      *, n_sims: int = 2000, seed: int = 0, pad: int = PAD,
-                      window: str = "hann", dt: float = 1.0) -> np.ndarray:
-    """Peak-to-median power ratios (the significance of ``peak_period``) of ``n_sims`` Gaussian
-    white-noise series of ``n`` samples, step ``dt``, searched over the same band: the null
-    distribution a peak's significance is judged against. ``np.quantile(ratios, 0.99)`` is the
-    threshold with a 1% false-alarm rate for that length."""
-    freq = np.fft.rfftfreq(int(pad) * n, dt)
+def _lag1(y: np.ndarray) -> np.ndarray:
+    """Lag-1 autocorrelation along the last axis (series already detrended), clipped to
+    [0, MAX_LAG1]: the AR(1) parameter of the red-noise background."""
+    r = np.sum(y[..., 1:] * y[..., :-1], axis=-1) / np.sum(y * y, axis=-1)
+    return np.clip(r, 0.0, MAX_LAG1)
+
+
+def _detect(x: np.ndarray, dt: float, min_period, max_period, pad: int, window: str):
+    """(freq, power, i, significance, power_fraction) along the last axis of x.
+
+    i is the padded bin of the most significant peak in the band: the highest ratio of the
+    power to the fitted AR(1) background. Its significance is that ratio, and its power
+    fraction the share of the series' (detrended, windowed) variance within +-PEAK_BINS
+    natural bins of it.
+    """
+    n = x.shape[-1]
+    freq, power = _periodogram(x, dt, window, "linear", pad)
     idx = _band(freq, n, dt, min_period, max_period)
+    s = np.arange(n) - 0.5 * (n - 1)
+    y = x - x.mean(axis=-1, keepdims=True)
+    y = y - np.sum(y * s, axis=-1, keepdims=True) / np.sum(s * s) * s
+    r = _lag1(y)[..., None]
+    shape = (1.0 - r * r) / (1.0 - 2.0 * r * np.cos(2.0 * np.pi * freq * dt) + r * r)
+    # a periodogram ordinate is S(f) chi^2_2 / 2, whose median is S(f) ln 2: the median is not
+    # pulled up by the peak itself the way a mean would be
+    rel = power[..., idx] / shape[..., idx]
+    scale = np.median(rel, axis=-1, keepdims=True) / math.log(2.0)
+    ratio = rel / np.where(scale > 0, scale, np.inf)
+    k = np.argmax(ratio, axis=-1)
+    i = idx[k]
+    significance = np.take_along_axis(ratio, k[..., None], axis=-1)[..., 0]
+    half = PEAK_BINS * int(pad)
+    lo = np.maximum(i - half, 1)
+    hi = np.minimum(i + half + 1, power.shape[-1])
+    csum = np.concatenate([np.zeros(power.shape[:-1] + (1,)), np.cumsum(power, axis=-1)],
+                          axis=-1)
+    total = csum[..., -1] - csum[..., 1]
+    peak = (np.take_along_axis(csum, hi[..., None], axis=-1)[..., 0]
+            - np.take_along_axis(csum, lo[..., None], axis=-1)[..., 0])
+    fraction = np.where(total > 0, peak / np.where(total > 0, total, 1.0), 0.0)
+    return freq, power, i, significance, fraction
+
+
+def red_noise_significance(n: int, r: float = 0.0, min_period: float | None = None,
+                           max_period: float | None = None, *, n_sims: int = 2000,
+                           seed: int = 0, pad: int = PAD, window: str = "hann",
+                           dt: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """Significances and power fractions that ``peak_period`` finds in ``n_sims`` series of
+    AR(1) noise x_k = r x_(k-1) + e_k (r = 0: white noise) of ``n`` samples, step ``dt``,
+    searched over the same band: the null distributions the two thresholds are judged
+    against. Returns (significance, power_fraction) arrays."""
+    if not 0.0 <= r < 1.0:
+        raise ValueError("need 0 <= r < 1")
     rng = np.random.default_rng(seed)
+    burn = int(math.ceil(10.0 / max(1e-12, -math.log(r)))) if r > 0 else 0
     batch = max(1, 2_000_000 // (pad * n))
-    out = []
+    sig, frac = [], []
     for start in range(0, n_sims, batch):
-        x = rng.normal(size=(min(batch, n_sims - start), n))
-        _, power = _periodogram(x, dt, window, "linear", pad)
-        p = power[:, idx]
-        out.append(p.max(axis=1) / np.median(p, axis=1))
-    return np.concatenate(out)
+        e = rng.normal(size=(min(batch, n_sims - start), n + burn))
+        if r > 0:
+            x = np.empty_like(e)
+            x[:, 0] = e[:, 0] / math.sqrt(1.0 - r * r)
+            for k in range(1, e.shape[1]):
+                x[:, k] = r * x[:, k - 1] + e[:, k]
+            e = x[:, burn:]
+        _, _, _, s, f = _detect(e, dt, min_period, max_period, pad, window)
+        sig.append(s)
+        frac.append(f)
+    return np.concatenate(sig), np.concatenate(frac)
 
 
 def peak_period(t, x, min_period: float | None = None, max_period: float | None = None, *,
-                threshold: float = SIGNIFICANCE_THRESHOLD, pad: int = PAD,
+                threshold: float = SIGNIFICANCE_THRESHOLD,
+                min_power_fraction: float = MIN_POWER_FRACTION, pad: int = PAD,
                 window: str = "hann") -> PeakPeriod:
-    """Period of the highest spectral peak of x(t) between min_period and max_period (Fig. 6).
+    """Period of the regular oscillation of x(t) between min_period and max_period (Fig. 6).
 
     The search band defaults to [4 dt, T / 4] (T the series' duration): a peak must be sampled
-    by at least four points per cycle and repeat at least four times in the series. The peak
-    bin of the zero-padded (``pad``) periodogram is refined by a parabola through the log power
-    of it and its two neighbours (a Gaussian-shaped peak is a parabola in log power).
+    by at least four points per cycle and repeat at least four times in the series.
 
-    Uncertainty: the peak's half width at half maximum, measured on both sides by linear
-    interpolation of the power and averaged, converted to a period as P^2 HWHM_f. This is the
-    spectral resolution (~0.72 / T in frequency for a Hann window and a pure sine, broader when
-    the oscillation itself drifts or is damped, as Fig. 7d's wider peaks are), not a
-    statistical standard error: the centre of a clear peak is known much better than its width.
+    Detection. A dispersion that relaxes and fluctuates has a red spectrum, so the highest
+    power is no test (it sits at the band's low-frequency end). The background is an AR(1)
+    process fitted to the detrended series (its lag-1 autocorrelation r gives the shape
+    (1 - r^2) / (1 - 2 r cos(2 pi f dt) + r^2), the median of power / shape its level, a
+    periodogram ordinate being background x chi^2_2 / 2 with median ln 2), and the candidate
+    is the bin of highest power / background: its ``significance``. Two conditions make it
+    the period of a regular oscillation, as the paper's strong peak at tau = 1.2 is:
+    - significance > ``threshold`` (not noise: <1% false alarms, see SIGNIFICANCE_THRESHOLD);
+    - ``power_fraction`` >= ``min_power_fraction``: the peak (+-PEAK_BINS natural bins)
+      carries at least half of the series' variance, i.e. the oscillation dominates the
+      fluctuation. A pure sine of amplitude A in white noise of variance s^2 has the fraction
+      (A^2 / 2) / (A^2 / 2 + s^2). A weak but real oscillation (the paper's "no peak" at
+      tau = 0.3 still holds one of ~1.5% amplitude near 0.5 t_K) fails this one.
 
-    Significance: peak power / median power over the searched band. The peak is significant
-    when this exceeds ``threshold`` (``SIGNIFICANCE_THRESHOLD`` = 20: white noise of up to ~10^4
-    samples stays below it with more than 99% probability; see that constant, and
-    ``white_noise_ratio`` to measure the null distribution for another length or band).
-    Red noise, as a relaxing dispersion has, raises the low-frequency power; narrow the band
-    (or start the series later) before trusting a peak near ``max_period``.
+    The period is refined by a parabola through the log power of the peak bin of the
+    zero-padded (``pad``) periodogram and its two neighbours (a Gaussian-shaped peak is a
+    parabola in log power). Uncertainty: the peak's half width at half maximum, measured on
+    both sides by linear interpolation of the power and averaged, converted to a period as
+    P^2 HWHM_f. This is the spectral resolution (~0.72 / T in frequency for a Hann window and
+    a pure sine, broader when the oscillation itself drifts or is damped, as Fig. 7d's wider
+    peaks are), not a statistical standard error.
 
-    Returns ``PeakPeriod(period, uncertainty, significance)``; period and
-    uncertainty are None when the peak is not significant.
+    Returns ``PeakPeriod(period, uncertainty, significance, power_fraction, candidate)``;
+    ``candidate`` is the refined period of the most significant peak whatever the tests say,
+    period and uncertainty are it and its width when both tests pass, else None.
     """
     t = np.asarray(t, dtype=float)
     x = np.asarray(x, dtype=float)
     if x.shape != t.shape:
         raise ValueError("t and x must have the same shape")
     dt = _uniform_step(t)
-    freq, power = _periodogram(x, dt, window, "linear", pad)
-    idx = _band(freq, len(t), dt, min_period, max_period)
-    median = float(np.median(power[idx]))
-    i = int(idx[np.argmax(power[idx])])
+    freq, power, i, significance, fraction = _detect(x, dt, min_period, max_period, pad,
+                                                    window)
+    i, significance, fraction = int(i), float(significance), float(fraction)
     peak = float(power[i])
-    significance = peak / median if median > 0 else math.inf
-    if not significance > threshold:
-        return PeakPeriod(None, None, float(significance))
-    # parabolic refinement of the log power around the peak bin
     df = freq[1] - freq[0]
     f_peak = freq[i]
     if 0 < i < len(power) - 1 and np.all(power[i - 1:i + 2] > 0):
@@ -183,6 +251,9 @@ def peak_period(t, x, min_period: float | None = None, max_period: float | None 
         denom = la - 2.0 * lb + lc
         if denom < 0:
             f_peak = freq[i] + 0.5 * df * (la - lc) / denom
+    candidate = 1.0 / f_peak
+    if not (significance > threshold and fraction >= min_power_fraction):
+        return PeakPeriod(None, None, significance, fraction, float(candidate))
     # half width at half maximum on each side, by linear interpolation of the power
     half = 0.5 * peak
     widths = []
@@ -197,5 +268,5 @@ def peak_period(t, x, min_period: float | None = None, max_period: float | None 
     if power[j] <= half:
         widths.append(freq[j] - df * (half - power[j]) / (power[j - 1] - power[j]) - f_peak)
     hwhm_f = float(np.mean(widths)) if widths else df
-    period = 1.0 / f_peak
-    return PeakPeriod(float(period), float(period**2 * hwhm_f), float(significance))
+    return PeakPeriod(float(candidate), float(candidate**2 * hwhm_f), significance, fraction,
+                      float(candidate))
