@@ -168,7 +168,6 @@ BAD = {
     "over-determined": (["--n", "100", "--tau", "0.3", "--lx", "30", "--ly", "30"],
                         ["Over-determined", "n = 100", "tau = 0.3"]),
     "box too small": (["--n", "4", "--lx", "2", "--ly", "2"], ["at least 3 particle diameters"]),
-    "gravity tree": (["--gravity", "tree"], ["tree", "not implemented"]),
     "integrator sei": (["--integrator", "sei"], ["sei", "not implemented"]),
     "gravity unknown": (["--gravity", "fmm"], ["--gravity", "fmm"]),
     "n not a number": (["--n", "abc"], ["--n", "abc", "ringbox run --help"]),

@@ -109,6 +109,7 @@ def test_frozen():
     [("epsilon", 1.5), ("epsilon", -0.1), ("rh_ratio", 0.0), ("lx", -1.0), ("n", 0),
      ("seed", -1), ("gravity", "pm"), ("integrator", "leapfrog"), ("alpha", 0.0),
      ("dt_max", -1.0), ("eta_coll", 1.0), ("eta_coll", 0.0), ("collision_sweeps", 0),
+     ("tree_theta", -0.1), ("tree_theta", 1.5),
      ("slab_thickness", 2.0), ("max_filling", 0.5), ("max_filling", 0.0), ("v_init", -1.0),
      ("q_init_min", -1.0), ("orbits", 0.0), ("sample_every", 0.0), ("snapshot_every", -1.0),
      ("checkpoint_every", 0.0), ("tau", -0.1), ("tau", float("nan")), ("lx", float("inf"))],

@@ -31,6 +31,7 @@ DEFAULT_ALPHA = 0.02
 DEFAULT_DT_MAX = 0.02
 DEFAULT_ETA_COLL = 0.05
 DEFAULT_COLLISION_SWEEPS = 1
+DEFAULT_TREE_THETA = 0.5  # kernels.tree.TREE_THETA; docs/performance/tree_accuracy.md
 DEFAULT_SLAB_THICKNESS = 20.0
 DEFAULT_MAX_FILLING = 0.25
 DEFAULT_V_INIT = 5.0
@@ -111,6 +112,8 @@ _RULES = {
     "dt_max": (_real, "> 0", lambda x: x > 0),
     "eta_coll": (_real, "in (0, 1)", lambda x: 0 < x < 1),
     "collision_sweeps": (_integer, ">= 1", lambda x: x >= 1),
+    # above 1 a node could be taken whole by a particle inside it (kernels/tree.py)
+    "tree_theta": (_real, "in [0, 1]", lambda x: 0 <= x <= 1),
     "slab_thickness": (_real, "> 2 (particle radii)", lambda x: x > 2),
     "max_filling": (_real, "in (0, 0.5)", lambda x: 0 < x < 0.5),
     "v_init": (_real, ">= 0", lambda x: x >= 0),
@@ -170,6 +173,7 @@ class RingConfig:
     dt_max: float = DEFAULT_DT_MAX  # step cap, 1/Omega
     eta_coll: float = DEFAULT_ETA_COLL  # largest approach per step, as a fraction of 2 r_p
     collision_sweeps: int = DEFAULT_COLLISION_SWEEPS
+    tree_theta: float = DEFAULT_TREE_THETA  # opening angle of gravity="tree" (0: exact)
     slab_thickness: float = DEFAULT_SLAB_THICKNESS  # full thickness of the initial slab, in r_p
     max_filling: float = DEFAULT_MAX_FILLING  # largest volume filling factor of that slab
     v_init: float = DEFAULT_V_INIT  # initial peculiar components uniform in [-v_init, v_init]

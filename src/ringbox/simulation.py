@@ -41,12 +41,17 @@ from .integrators.hermite import hermite_step
 from .kernels.collisions import resolve_collisions
 from .kernels.gravity import gravity_delta, gravity_direct
 from .kernels.hill import total_acc, total_jerk
+from .kernels.tree import gravity_tree
 from .runfile import RunWriter, default_output_path, open_run
 
 # Above this fraction of particles changed by collisions in one step, a fresh O(N^2) sum is
 # cheaper than the O(N k) update (measured at N = 2460: the update costs 0.31 of a fresh sum
 # at k/N = 0.12, 0.57 at 0.24, 0.76 at 0.37; benchmarks/bench_delta.py).
 DELTA_MAX_FRACTION = 0.5
+# With gravity="tree" the update (the changed rows recomputed in full, the others corrected by
+# exact pair terms: consistent with the tree's field to its own error) wins below this many
+# changed particles, whatever N (benchmarks/tree_delta.py; docs/performance/tree_accuracy.md).
+TREE_DELTA_MAX_CHANGED = 1000
 
 
 class Simulation:
@@ -71,8 +76,6 @@ class Simulation:
                 raise ConfigError("pos and vel must be finite.")
             if config.n != len(pos):
                 config = config.replace(n=len(pos))
-        if config.gravity == "tree":
-            raise ConfigError("gravity='tree' is not implemented yet; use 'direct' or 'none'.")
         if config.integrator != "hermite":
             raise ConfigError(f"integrator={config.integrator!r} is not implemented yet; use "
                               "'hermite'.")
@@ -107,7 +110,19 @@ class Simulation:
         if self.config.gravity == "direct":
             gravity_direct(pos, vel, self.box.lx, self.box.ly, self.box.offset(t), units.G *
                            units.MASS, g, jg)
+        elif self.config.gravity == "tree":
+            gravity_tree(pos, vel, self.box.lx, self.box.ly, self.box.offset(t), units.G *
+                         units.MASS, g, jg, self.config.tree_theta)
         return g, jg
+
+    def _update_is_cheaper(self, k: int, n: int) -> bool:
+        """Whether the O(N k) update after collisions beats a fresh evaluation. It costs
+        about 3 N k pair terms: against a direct sum (N^2) that is a fraction of N, against a
+        tree (about N times a cost per particle that grows only like log N) a number of
+        changed particles."""
+        if k > DELTA_MAX_FRACTION * n:
+            return False
+        return self.config.gravity != "tree" or k <= TREE_DELTA_MAX_CHANGED
 
     def derivatives(self):
         """Full acceleration and jerk of Eq. (2) at the current state."""
@@ -147,8 +162,8 @@ class Simulation:
             n_coll, overlap, changed, old_pos, old_vel = resolve_collisions(
                 x1, v1, self.box.lx, self.box.ly, offset, 2.0 * cfg.r_p, cfg.epsilon,
                 cfg.collision_sweeps)
-            if len(changed) and cfg.gravity == "direct":
-                if len(changed) <= DELTA_MAX_FRACTION * len(x1):
+            if len(changed) and cfg.gravity != "none":
+                if self._update_is_cheaper(len(changed), len(x1)):
                     gravity_delta(x1, v1, old_pos, old_vel, changed, self.box.lx, self.box.ly,
                                   offset, units.G * units.MASS, g1, jg1)
                 else:

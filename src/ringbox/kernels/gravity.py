@@ -17,13 +17,10 @@ _TINY = 1e-300
 
 
 @nb.njit(inline="always", fastmath=True)
-def _pair(xi, yi, zi, vxi, vyi, vzi, xj, yj, zj, vxj, vyj, vzj, lx, ly, inv_lx, inv_ly, offset,
-          shear_lx):
-    dx, dy, dvy, _k = nearest_image(xj - xi, yj - yi, vyj - vyi, lx, ly, inv_lx, inv_ly,
-                                     offset)
-    dz = zj - zi
-    dvx = vxj - vxi
-    dvz = vzj - vzi
+def _pair_term(dx, dy, dz, dvx, dvy, dvz):
+    """r / r^3 and its time derivative v / r^3 - 3 (r.v) r / r^5 for separation r = (dx, dy,
+    dz) and relative velocity v (without G m); the one pair formula, also the tree's monopole
+    term (kernels/tree.py)."""
     # the self pair (r2 = 0) contributes nothing; a guard instead of a branch keeps the loop
     # vectorised (measured: 1.0e9 pairs/s against 2.9e8 with two loops around j = i)
     r2 = max(dx * dx + dy * dy + dz * dz, _TINY)
@@ -35,6 +32,14 @@ def _pair(xi, yi, zi, vxi, vyi, vzi, xj, yj, zj, vxj, vyj, vzj, lx, ly, inv_lx, 
     rv3 = 3.0 * (dx * dvx + dy * dvy + dz * dvz) * rinv2
     return (dx * rinv3, dy * rinv3, dz * rinv3,
             (dvx - rv3 * dx) * rinv3, (dvy - rv3 * dy) * rinv3, (dvz - rv3 * dz) * rinv3)
+
+
+@nb.njit(inline="always", fastmath=True)
+def _pair(xi, yi, zi, vxi, vyi, vzi, xj, yj, zj, vxj, vyj, vzj, lx, ly, inv_lx, inv_ly, offset,
+          shear_lx):
+    dx, dy, dvy, _k = nearest_image(xj - xi, yj - yi, vyj - vyi, lx, ly, inv_lx, inv_ly,
+                                     offset)
+    return _pair_term(dx, dy, zj - zi, vxj - vxi, dvy, vzj - vzi)
 
 
 @nb.njit(inline="always", fastmath=True)

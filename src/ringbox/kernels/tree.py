@@ -1,0 +1,533 @@
+"""Barnes-Hut tree self-gravity over nearest images, with the jerk: ``gravity_tree``.
+
+It approximates the field of ``gravity.gravity_direct``: every particle j acts on i once,
+through its image nearest to i (``images.nearest_image``), i.e. from the box-sized window
+centred on i across the shearing boundaries.
+
+Tree: a quadtree in (x, y) over the box. A ring is a thin sheet (a few r_h thick, tens to
+thousands of r_h wide), so splitting in z would only add levels until the cells reach the
+sheet's thickness; z enters each node through its mass-weighted mean and its extent (the node
+size in the opening test is the largest of its x, y and z extents). Built from 2-D Morton keys
+(21 bits per axis), sorted; one level at a time, each level's nodes in parallel (prange);
+the moments bottom-up, each level in parallel. Nodes hold their particles' tight bounding box,
+count, centre of mass and mean velocity (equal masses).
+
+Walk (prange over particles, each row written by one iteration only, in a fixed order, so the
+result does not depend on the thread count): once per image shift (k, m) of the box, the image
+at (x + k lx, y - k offset + m ly) moving with vy - 1.5 k lx, k in -1..1, m in -2..2 (shifts
+whose image misses i's window are rejected at the root). A node is
+- skipped if its shifted box lies outside i's window,
+- taken whole as a monopole (mass, centre of mass, mean velocity: the pair term of the direct
+  sum, so the jerk is the exact time derivative of the monopole force) if its shifted box lies
+  inside i's window and it passes the opening test d > s / theta + delta (d: distance from i to
+  its centre of mass, s: its size, delta: centre of mass to box centre; Barnes 1994's guard
+  against a far-off centre of mass),
+- taken split by the window edge when it straddles one edge (x or y, not both) and passes the
+  opening test with the part inside: the particles of a node in the top levels are also kept
+  sorted by x and by y with prefix sums of their moments, so the part on the window's side of
+  the edge is two binary searches away (see _SplitLevels); the search applies the
+  nearest-image rule to the particles themselves, so the split agrees with it exactly,
+- else opened; a leaf's particles are each tested with the nearest-image rule itself and counted
+  only at the shift the rule gives them.
+So every particle is counted exactly once, at its nearest image, and theta -> 0 reproduces the
+direct sum to rounding. Whole-node decisions keep a margin (EDGE_MARGIN) from the window edge so
+that rounding can never put a particle of an accepted node on the other side of the rule.
+
+Positions must lie within half a box of the box (predicted, not yet wrapped states do).
+"""
+
+import math
+
+import numba as nb
+import numpy as np
+
+from .gravity import _pair_term
+from .images import SHEAR, nearest_image
+
+TREE_THETA = 0.5  # default opening angle: config.DEFAULT_TREE_THETA (tests/test_tree.py checks)
+TREE_LEAF_SIZE = 32  # most particles in a leaf (docs/performance/tree_accuracy.md)
+EDGE_MARGIN = 1e-9  # whole-node window tests keep this fraction of lx + ly from the edges
+
+_BITS = 21  # Morton key bits per axis: 42-bit keys, cells down to box / 2^21
+_BLOCK = 32  # particles per walk task: each task allocates one stack
+_STACK = 4 * (_BITS + 2)  # depth-first stack: at most 3 siblings wait per level
+
+# node_f columns
+_CNT, _CX, _CY, _CZ, _VX, _VY, _VZ, _X0, _X1, _Y0, _Y1, _Z0, _Z1, _RC2 = range(14)
+_NF = 14
+# node_i columns: particle range [start, end), first child (-1: leaf), children, level
+_START, _END, _CHILD, _NCHILD, _LEVEL = range(5)
+_NI = 5
+
+
+@nb.njit(inline="always")
+def _spread2(v):
+    """The bits of v (< 2^21) moved to the even bit positions (2-D interleave)."""
+    v &= 0x1FFFFF
+    v = (v | (v << 16)) & 0x0000FFFF0000FFFF
+    v = (v | (v << 8)) & 0x00FF00FF00FF00FF
+    v = (v | (v << 4)) & 0x0F0F0F0F0F0F0F0F
+    v = (v | (v << 2)) & 0x3333333333333333
+    v = (v | (v << 1)) & 0x5555555555555555
+    return v
+
+
+@nb.njit(parallel=True, cache=True)
+def _morton_keys(pos, lx, ly):
+    n = pos.shape[0]
+    keys = np.empty(n, dtype=np.int64)
+    scale = float(1 << _BITS)
+    top = (1 << _BITS) - 1
+    for i in nb.prange(n):
+        ix = int(math.floor((pos[i, 0] / lx + 0.5) * scale))
+        iy = int(math.floor((pos[i, 1] / ly + 0.5) * scale))
+        ix = min(max(ix, 0), top)  # a predicted state may stick out of the box a little
+        iy = min(max(iy, 0), top)
+        keys[i] = (_spread2(ix) << 1) | _spread2(iy)
+    return keys
+
+
+@nb.njit(parallel=True, cache=True)
+def _gather(pos, vel, order):
+    n = order.shape[0]
+    s = np.empty((6, n))
+    for p in nb.prange(n):
+        i = order[p]
+        for d in range(3):
+            s[d, p] = pos[i, d]
+            s[3 + d, p] = vel[i, d]
+    return s
+
+
+@nb.njit(cache=True)
+def _lower_bound(keys, a, b, value):
+    """First index in [a, b) with keys[index] >= value (keys sorted)."""
+    while a < b:
+        mid = (a + b) >> 1
+        if keys[mid] < value:
+            a = mid + 1
+        else:
+            b = mid
+    return a
+
+
+@nb.njit(cache=True)
+def _topology(keys, leaf_size):
+    """Nodes in breadth-first order (each level contiguous, a node's children contiguous);
+    returns node_i (n_nodes, _NI) and the first node of each level (levels + 1,).
+
+    Serial: it costs O(nodes) binary searches (under 1% of a walk, measured), and a parallel
+    region per level costs more than that on a loaded machine (each waits for a descheduled
+    thread)."""
+    n = keys.shape[0]
+    cap = max(64, 2 * (n // max(leaf_size, 1)) + 64)
+    node_i = np.empty((cap, _NI), dtype=np.int64)
+    node_i[0, _START], node_i[0, _END], node_i[0, _CHILD] = 0, n, -1
+    node_i[0, _NCHILD], node_i[0, _LEVEL] = 0, 0
+    level_start = [0, 1]
+    bounds = np.empty(5, dtype=np.int64)
+    top = 1
+    level = 0
+    while level < _BITS:
+        shift = 2 * (_BITS - 1 - level)
+        for nd in range(level_start[-2], level_start[-1]):
+            s, e = node_i[nd, _START], node_i[nd, _END]
+            if e - s <= leaf_size:
+                continue
+            prefix = keys[s] >> (shift + 2)
+            bounds[0], bounds[4] = s, e
+            for c in range(1, 4):
+                bounds[c] = _lower_bound(keys, s, e, ((prefix << 2) | c) << shift)
+            if top + 4 > node_i.shape[0]:
+                grown = np.empty((2 * node_i.shape[0], _NI), dtype=np.int64)
+                grown[:top] = node_i[:top]
+                node_i = grown
+            node_i[nd, _CHILD] = top
+            for c in range(4):
+                if bounds[c + 1] > bounds[c]:
+                    node_i[top, _START] = bounds[c]
+                    node_i[top, _END] = bounds[c + 1]
+                    node_i[top, _CHILD] = -1
+                    node_i[top, _NCHILD] = 0
+                    node_i[top, _LEVEL] = level + 1
+                    top += 1
+            node_i[nd, _NCHILD] = top - node_i[nd, _CHILD]
+        if top == level_start[-1]:
+            break
+        level_start.append(top)
+        level += 1
+    return node_i[:top].copy(), np.array(level_start, dtype=np.int64)
+
+
+@nb.njit(inline="always")
+def _finish(node_f, nd, theta):
+    """Means from sums, and the squared opening radius (s / theta + delta)^2."""
+    inv = 1.0 / node_f[nd, _CNT]
+    for d in range(6):
+        node_f[nd, _CX + d] *= inv
+    size = max(node_f[nd, _X1] - node_f[nd, _X0], node_f[nd, _Y1] - node_f[nd, _Y0],
+               node_f[nd, _Z1] - node_f[nd, _Z0])
+    delta = math.sqrt((node_f[nd, _CX] - 0.5 * (node_f[nd, _X0] + node_f[nd, _X1])) ** 2
+                      + (node_f[nd, _CY] - 0.5 * (node_f[nd, _Y0] + node_f[nd, _Y1])) ** 2
+                      + (node_f[nd, _CZ] - 0.5 * (node_f[nd, _Z0] + node_f[nd, _Z1])) ** 2)
+    rc = size / theta + delta if theta > 0.0 else np.inf
+    node_f[nd, _RC2] = rc * rc
+
+
+@nb.njit(inline="always")
+def _empty_moments(node_f, nd):
+    for f in range(_NF):
+        node_f[nd, f] = 0.0
+    node_f[nd, _X0] = node_f[nd, _Y0] = node_f[nd, _Z0] = np.inf
+    node_f[nd, _X1] = node_f[nd, _Y1] = node_f[nd, _Z1] = -np.inf
+
+
+@nb.njit(parallel=True, fastmath=True, cache=True)
+def _moments(s, node_i, theta):
+    """node_f: count, centre of mass, mean velocity, tight box, squared opening radius.
+    Leaves (all the particle work) in one parallel region; then the internal nodes, children
+    before parents (breadth-first order reversed), from their children's moments."""
+    n_nodes = node_i.shape[0]
+    node_f = np.empty((n_nodes, _NF))
+    for nd in nb.prange(n_nodes):
+        if node_i[nd, _CHILD] >= 0:
+            continue
+        _empty_moments(node_f, nd)
+        for p in range(node_i[nd, _START], node_i[nd, _END]):
+            node_f[nd, _CNT] += 1.0
+            for d in range(6):
+                node_f[nd, _CX + d] += s[d, p]
+            for d in range(3):
+                node_f[nd, _X0 + 2 * d] = min(node_f[nd, _X0 + 2 * d], s[d, p])
+                node_f[nd, _X1 + 2 * d] = max(node_f[nd, _X1 + 2 * d], s[d, p])
+        _finish(node_f, nd, theta)
+    for nd in range(n_nodes - 1, -1, -1):
+        c0 = node_i[nd, _CHILD]
+        if c0 < 0:
+            continue
+        _empty_moments(node_f, nd)
+        for c in range(c0, c0 + node_i[nd, _NCHILD]):
+            w = node_f[c, _CNT]
+            node_f[nd, _CNT] += w
+            for d in range(6):
+                node_f[nd, _CX + d] += w * node_f[c, _CX + d]
+            for d in range(3):
+                node_f[nd, _X0 + 2 * d] = min(node_f[nd, _X0 + 2 * d], node_f[c, _X0 + 2 * d])
+                node_f[nd, _X1 + 2 * d] = max(node_f[nd, _X1 + 2 * d], node_f[c, _X1 + 2 * d])
+        _finish(node_f, nd, theta)
+    return node_f
+
+
+def split_levels(theta):
+    """Levels 1..L whose nodes can be split by a window edge: a node straddling an edge is
+    at least half a box side from i, so it is taken (whole or split) once its size is below
+    about theta / 2 of the box, from level log2(2 / theta) on; two levels more cover clumped
+    (smaller) nodes and off-centre parts. Finer straddling nodes are opened as usual."""
+    if theta <= 0.0:
+        return 0
+    return max(1, math.ceil(math.log2(2.0 / theta)) + 2)
+
+
+@nb.njit(parallel=True, fastmath=True, cache=True)
+def _split_data(s, node_i, n_levels):
+    """For the nodes of levels 1..n_levels: their particles sorted by x (axis 0) and by y
+    (axis 1), perm[axis, level - 1, q] (indices into s), that coordinate in that order,
+    coord[axis, level - 1, q] (contiguous, for the binary searches), and the running sums of
+    x, y, z, vx, vy, vz along each order within each node, pre[axis, level - 1, q, :]
+    (inclusive)."""
+    n = s.shape[1]
+    perm = np.empty((2, n_levels, n), dtype=np.int64)
+    coord = np.empty((2, n_levels, n))
+    pre = np.empty((2, n_levels, n, 6))
+    nodes = np.nonzero((node_i[:, _LEVEL] >= 1) & (node_i[:, _LEVEL] <= n_levels))[0]
+    for t in nb.prange(2 * nodes.shape[0]):
+        axis = t % 2
+        nd = nodes[t // 2]
+        lev = node_i[nd, _LEVEL] - 1
+        a, b = node_i[nd, _START], node_i[nd, _END]
+        idx = np.argsort(s[axis, a:b])
+        run = np.zeros(6)
+        for q in range(b - a):
+            p = a + idx[q]
+            perm[axis, lev, a + q] = p
+            coord[axis, lev, a + q] = s[axis, p]
+            for d in range(6):
+                run[d] += s[d, p]
+                pre[axis, lev, a + q, d] = run[d]
+    return perm, coord, pre
+
+
+def build_tree(pos, vel, lx, ly, theta=TREE_THETA, leaf_size=TREE_LEAF_SIZE):
+    """The tree of a state: (order, sorted (6, N) states, node_i, node_f, split data)."""
+    keys = _morton_keys(pos, lx, ly)
+    order = np.argsort(keys, kind="mergesort")  # stable: ties keep the particles' order
+    s = _gather(pos, vel, order)
+    node_i, level_start = _topology(keys[order], leaf_size)
+    node_f = _moments(s, node_i, theta)
+    n_split = min(split_levels(theta), len(level_start) - 2)
+    split = _split_data(s, node_i, n_split)
+    return order, s, node_i, node_f, split
+
+
+@nb.njit(inline="always")
+def _image_index(s, p, axis, xi, yi, lx, ly, inv_lx, inv_ly, offset):
+    """The rule's image index of particle p seen from i: k (axis 0) or m (axis 1)."""
+    dy0 = s[1, p] - yi
+    _dx, dy, _dvy, k = nearest_image(s[0, p] - xi, dy0, 0.0, lx, ly, inv_lx, inv_ly, offset)
+    if axis == 0:
+        return k
+    # the rule's y image index: dy - (dy0 - k offset) is m ly up to rounding
+    return np.rint((dy - (dy0 - k * offset)) * inv_ly)
+
+
+@nb.njit(inline="always")
+def _first_below(perm, coord, a, b, axis, limit, strict, cut, s, xi, yi, lx, ly, inv_lx,
+                 inv_ly, offset):
+    """First q in [a, b) whose particle's image index is < limit (strict) or <= limit. The
+    index falls (weakly) along the sorted order; a binary search on the coordinate against
+    ``cut`` (where the index changes, up to rounding) lands next to the answer, and the rule
+    itself then settles it exactly, a step or two at most."""
+    lo, hi = a, b
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if coord[mid] < cut:
+            lo = mid + 1
+        else:
+            hi = mid
+    q = lo
+    while q > a:
+        v = _image_index(s, perm[q - 1], axis, xi, yi, lx, ly, inv_lx, inv_ly, offset)
+        if not (v < limit if strict else v <= limit):
+            break
+        q -= 1
+    while q < b:
+        v = _image_index(s, perm[q], axis, xi, yi, lx, ly, inv_lx, inv_ly, offset)
+        if v < limit if strict else v <= limit:
+            break
+        q += 1
+    return q
+
+
+@nb.njit(inline="always", fastmath=True)
+def _leaf_sum(xi, yi, zi, vxi, vyi, vzi, s, a, b, ks, ms, lx, ly, inv_lx, inv_ly, offset):
+    """Pair terms of particles a..b-1 whose nearest image (by the rule itself) is at (ks, ms),
+    and how many those are."""
+    ax = ay = az = jx = jy = jz = cw = 0.0
+    for p in range(a, b):
+        dy0 = s[1, p] - yi
+        dx, dy, dvy, k = nearest_image(s[0, p] - xi, dy0, s[4, p] - vyi, lx, ly, inv_lx,
+                                       inv_ly, offset)
+        # the rule's y image index: dy - (dy0 - k offset) is m ly up to rounding
+        m = np.rint((dy - (dy0 - k * offset)) * inv_ly)
+        w = 1.0 if (k == ks and m == ms) else 0.0
+        px, py, pz, qx, qy, qz = _pair_term(dx, dy, s[2, p] - zi, s[3, p] - vxi, dvy,
+                                            s[5, p] - vzi)
+        ax += w * px
+        ay += w * py
+        az += w * pz
+        jx += w * qx
+        jy += w * qy
+        jz += w * qz
+        cw += w
+    return ax, ay, az, jx, jy, jz, cw
+
+
+@nb.njit(inline="always")
+def _part_sum(pre, lo, hi, a, d):
+    """Sum of quantity d over positions lo..hi-1 of a node starting at a (running sums)."""
+    return pre[hi - 1, d] - (pre[lo - 1, d] if lo > a else 0.0)
+
+
+@nb.njit(inline="always", fastmath=True)
+def _split_part(perm, coord, pre, node_f, nd, a, b, axis, ks, ms, inv_theta, s, xi, yi, lx,
+                ly, inv_lx, inv_ly, offset):
+    """The part of node nd (particles a..b-1, sorted along ``axis``) whose image is at (ks,
+    ms): count, centre of mass, mean velocity and opening radius s / theta + delta of the
+    part (count 0: none)."""
+    # image index ks (ms) is where x - xi (y - yi + ks offset) lies within half a box side
+    # of -ks lx (-ms ly)
+    if axis == 0:
+        limit, c = ks, xi - ks * lx
+        half = 0.5 * lx
+    else:
+        limit, c = ms, yi + ks * offset - ms * ly
+        half = 0.5 * ly
+    lo = _first_below(perm, coord, a, b, axis, limit, False, c - half, s, xi, yi, lx, ly,
+                      inv_lx, inv_ly, offset)
+    hi = _first_below(perm, coord, lo, b, axis, limit, True, c + half, s, xi, yi, lx, ly,
+                      inv_lx, inv_ly, offset)
+    if hi == lo:
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    inv = 1.0 / (hi - lo)
+    cx = _part_sum(pre, lo, hi, a, 0) * inv
+    cy = _part_sum(pre, lo, hi, a, 1) * inv
+    cz = _part_sum(pre, lo, hi, a, 2) * inv
+    cvx = _part_sum(pre, lo, hi, a, 3) * inv
+    cvy = _part_sum(pre, lo, hi, a, 4) * inv
+    cvz = _part_sum(pre, lo, hi, a, 5) * inv
+    # the part's box: its own extent along the axis, the node's across it
+    x0, x1 = node_f[nd, _X0], node_f[nd, _X1]
+    y0, y1 = node_f[nd, _Y0], node_f[nd, _Y1]
+    if axis == 0:
+        x0, x1 = s[0, perm[lo]], s[0, perm[hi - 1]]
+    else:
+        y0, y1 = s[1, perm[lo]], s[1, perm[hi - 1]]
+    z0, z1 = node_f[nd, _Z0], node_f[nd, _Z1]
+    size = max(x1 - x0, y1 - y0, z1 - z0)
+    delta = math.sqrt((cx - 0.5 * (x0 + x1)) ** 2 + (cy - 0.5 * (y0 + y1)) ** 2
+                      + (cz - 0.5 * (z0 + z1)) ** 2)
+    return float(hi - lo), cx, cy, cz, cvx, cvy, cvz, size * inv_theta + delta
+
+
+@nb.njit(fastmath=True, cache=True)
+def _walk_block(p0, p1, stack, s, order, node_i, node_f, perm, coord, pre, inv_theta, lx, ly,
+                offset, gm, acc, jerk, stats):
+    """Rows p0..p1-1 (tree order) of the field; a function of its own so that the parfor
+    pass of _walk sees no reductions in it."""
+    n_split = perm.shape[1]
+    inv_lx, inv_ly = 1.0 / lx, 1.0 / ly
+    hx, hy = 0.5 * lx, 0.5 * ly
+    marg = EDGE_MARGIN * (lx + ly)
+    count = stats.shape[0] > 1
+    for p in range(p0, p1):
+        n_mono = n_split_taken = n_leaf = n_open = 0
+        seen = 0.0
+        xi, yi, zi = s[0, p], s[1, p], s[2, p]
+        vxi, vyi, vzi = s[3, p], s[4, p], s[5, p]
+        ax = ay = az = jx = jy = jz = 0.0
+        for ks in range(-1, 2):
+            sx = ks * lx - xi  # shifted x minus xi
+            svy = -ks * SHEAR * lx
+            for ms in range(-2, 3):
+                sy = -ks * offset + ms * ly - yi
+                stack[0] = 0
+                top = 1
+                while top > 0:
+                    top -= 1
+                    nd = stack[top]
+                    x0 = node_f[nd, _X0] + sx
+                    x1 = node_f[nd, _X1] + sx
+                    y0 = node_f[nd, _Y0] + sy
+                    y1 = node_f[nd, _Y1] + sy
+                    if x1 < -hx - marg or x0 > hx + marg or y1 < -hy - marg \
+                            or y0 > hy + marg:
+                        continue
+                    x_in = x0 > -hx + marg and x1 < hx - marg
+                    y_in = y0 > -hy + marg and y1 < hy - marg
+                    w = 0.0
+                    if x_in and y_in:
+                        cx = node_f[nd, _CX]
+                        cy = node_f[nd, _CY]
+                        cz = node_f[nd, _CZ]
+                        dx, dy, dz = cx + sx, cy + sy, cz - zi
+                        if dx * dx + dy * dy + dz * dz > node_f[nd, _RC2]:
+                            w = node_f[nd, _CNT]
+                            cvx = node_f[nd, _VX]
+                            cvy = node_f[nd, _VY]
+                            cvz = node_f[nd, _VZ]
+                    else:
+                        lev = node_i[nd, _LEVEL]
+                        if (x_in or y_in) and 1 <= lev <= n_split:
+                            axis = 1 if x_in else 0
+                            cnt, cx, cy, cz, cvx, cvy, cvz, rc = _split_part(
+                                perm[axis, lev - 1], coord[axis, lev - 1], pre[axis, lev - 1],
+                                node_f, nd,
+                                node_i[nd, _START], node_i[nd, _END], axis, ks, ms,
+                                inv_theta, s, xi, yi, lx, ly, inv_lx, inv_ly, offset)
+                            if cnt == 0.0:
+                                continue  # none of this node's particles is seen here
+                            dx, dy, dz = cx + sx, cy + sy, cz - zi
+                            if dx * dx + dy * dy + dz * dz > rc * rc:
+                                w = cnt
+                    if w > 0.0:
+                        if x_in and y_in:
+                            n_mono += 1
+                        else:
+                            n_split_taken += 1
+                        seen += w
+                        px, py, pz, qx, qy, qz = _pair_term(
+                            dx, dy, dz, cvx - vxi, cvy + svy - vyi, cvz - vzi)
+                        ax += w * px
+                        ay += w * py
+                        az += w * pz
+                        jx += w * qx
+                        jy += w * qy
+                        jz += w * qz
+                    elif node_i[nd, _CHILD] < 0:
+                        n_leaf += node_i[nd, _END] - node_i[nd, _START]
+                        bx, by, bz, kx, ky, kz, cw = _leaf_sum(
+                            xi, yi, zi, vxi, vyi, vzi, s, node_i[nd, _START],
+                            node_i[nd, _END], ks, ms, lx, ly, inv_lx, inv_ly, offset)
+                        seen += cw
+                        ax += bx
+                        ay += by
+                        az += bz
+                        jx += kx
+                        jy += ky
+                        jz += kz
+                    else:
+                        n_open += 1
+                        c0 = node_i[nd, _CHILD]
+                        for c in range(c0, c0 + node_i[nd, _NCHILD]):
+                            stack[top] = c
+                            top += 1
+        i = order[p]
+        if count:
+            stats[i, 0] = n_mono
+            stats[i, 1] = n_split_taken
+            stats[i, 2] = n_leaf
+            stats[i, 3] = n_open
+            stats[i, 4] = int(seen)
+        acc[i, 0] = gm * ax
+        acc[i, 1] = gm * ay
+        acc[i, 2] = gm * az
+        jerk[i, 0] = gm * jx
+        jerk[i, 1] = gm * jy
+        jerk[i, 2] = gm * jz
+
+
+
+
+@nb.njit(parallel=True, cache=True)
+def _walk(s, order, node_i, node_f, split, theta, lx, ly, offset, gm, acc, jerk, stats):
+    perm, coord, pre = split
+    n = order.shape[0]
+    inv_theta = 1.0 / theta if theta > 0.0 else np.inf
+    n_blocks = (n + _BLOCK - 1) // _BLOCK
+    # tasks interleaved over the Morton order, so that each thread's contiguous share of
+    # tasks spreads over the whole box (clumps do not load one thread)
+    stride = 16
+    per = (n_blocks + stride - 1) // stride
+    for t in nb.prange(per * stride):
+        blk = (t % per) * stride + t // per  # a permutation of range(per * stride)
+        if blk < n_blocks:
+            stack = np.empty(_STACK, dtype=np.int64)
+            _walk_block(blk * _BLOCK, min(n, (blk + 1) * _BLOCK), stack, s, order, node_i,
+                        node_f, perm, coord, pre, inv_theta, lx, ly, offset, gm, acc, jerk,
+                        stats)
+
+
+def gravity_tree(pos, vel, lx, ly, offset, gm, acc, jerk, theta=TREE_THETA,
+                 leaf_size=TREE_LEAF_SIZE):
+    """acc[i], jerk[i] = the tree's approximation of gravity_direct's sum (overwrites).
+
+    Same arguments as ``gravity.gravity_direct``, then the opening angle and the leaf size.
+    theta = 0 opens every node: the direct sum, to rounding.
+    """
+    order, s, node_i, node_f, split = build_tree(pos, vel, lx, ly, theta, leaf_size)
+    _walk(s, order, node_i, node_f, split, theta, lx, ly, offset, gm, acc, jerk, _NO_STATS)
+
+
+_NO_STATS = np.zeros((1, 5), dtype=np.int64)
+
+
+def tree_stats(pos, vel, lx, ly, offset, theta=TREE_THETA, leaf_size=TREE_LEAF_SIZE):
+    """Work per particle of one walk, (N, 5): nodes taken whole, nodes taken split, leaf
+    particles visited (pair terms, counted or masked), nodes opened; and the number of
+    particles the field counted (whole, split or one by one, itself included), which is N
+    when each is counted exactly once. For the benchmarks and the tests."""
+    acc, jerk = np.empty_like(pos), np.empty_like(pos)
+    stats = np.zeros((len(pos), 5), dtype=np.int64)
+    order, s, node_i, node_f, split = build_tree(pos, vel, lx, ly, theta, leaf_size)
+    _walk(s, order, node_i, node_f, split, theta, lx, ly, offset, 1.0, acc, jerk, stats)
+    return stats

@@ -1,0 +1,180 @@
+"""Barnes-Hut tree gravity (kernels/tree.py) against the direct nearest-image sum.
+
+The direct kernel is itself checked against explicit image enumeration (test_gravity.py). Here:
+- theta = 0 opens every node, so the tree must be the direct sum to rounding (1e-12), which
+  holds only if every particle is counted exactly once at its nearest image;
+- each particle is counted exactly once at every theta (the walk's own count of the particles
+  it took, whole nodes, split nodes and single ones, is N for every row);
+- at the default theta the error stays within what docs/performance/tree_accuracy.md states,
+  and a wrong image shift (offset 0) is far outside it, so the comparison has teeth;
+- the result does not depend on the thread count; a Simulation with gravity="tree" runs and
+  resumes bit for bit.
+States: random with many particles near faces and corners, and clumped (tilted sinusoidal
+crests, as wakes are), at a nonzero shear offset.
+"""
+
+import math
+
+import numba
+import numpy as np
+import pytest
+
+from ringbox import RingConfig, Simulation, open_run
+from ringbox.box import ShearingBox
+from ringbox.config import DEFAULT_TREE_THETA
+from ringbox.kernels.gravity import gravity_direct
+from ringbox.kernels.tree import TREE_THETA, gravity_tree, tree_stats
+
+SHEAR = 1.5
+GM = 1.5
+LX, LY = 61.0, 47.0
+T = 5.3  # 1.5 LX T = 484.95 = 15.95 (mod 47): a nonzero shear offset
+OFFSET = ShearingBox(LX, LY).offset(T)
+
+# stated errors at the default theta (docs/performance/tree_accuracy.md gives the measured
+# ones); per-particle |a_tree - a_direct| / |a_direct|, median and 99th percentile
+ACC_MEDIAN, ACC_P99 = 0.02, 0.15
+JERK_MEDIAN, JERK_P99 = 0.05, 0.6
+
+
+def _with_velocities(pos, rng):
+    vel = rng.normal(0.0, 0.5, pos.shape)
+    vel[:, 1] -= SHEAR * pos[:, 0]
+    return np.ascontiguousarray(pos), np.ascontiguousarray(vel)
+
+
+def random_state(n, seed, lx=LX, ly=LY):
+    """Uniform in the box, a third of the particles within 1 of a face, a few at the corners."""
+    rng = np.random.default_rng(seed)
+    pos = np.column_stack([rng.uniform(-lx / 2, lx / 2, n), rng.uniform(-ly / 2, ly / 2, n),
+                           rng.normal(0.0, 0.7, n)])
+    edge = rng.random(n) < 1 / 3
+    side = rng.choice([-1.0, 1.0], n)
+    on_x = rng.random(n) < 0.5
+    pos[edge & on_x, 0] = side[edge & on_x] * (lx / 2 - rng.uniform(0, 1, (edge & on_x).sum()))
+    pos[edge & ~on_x, 1] = side[edge & ~on_x] * (ly / 2 - rng.uniform(0, 1,
+                                                                     (edge & ~on_x).sum()))
+    corners = np.array([[-lx / 2, -ly / 2], [np.nextafter(lx / 2, 0), -ly / 2],
+                        [-lx / 2, np.nextafter(ly / 2, 0)], [lx / 2 - 0.3, ly / 2 - 0.2]])
+    pos[:4, :2] = corners
+    return _with_velocities(pos, rng)
+
+
+def clumped_state(n, seed, lx=LX, ly=LY, crests=3, width=1.0):
+    """Particles on tilted sinusoidal crests (a wake-like state): x = x_c + A sin(2 pi y / ly)
+    + y tan(20 deg) + Gaussian width, for crests x_c spaced lx / crests, wrapped into the box."""
+    rng = np.random.default_rng(seed)
+    y = rng.uniform(-ly / 2, ly / 2, n)
+    xc = (rng.integers(0, crests, n) + 0.5) * lx / crests - lx / 2
+    x = xc + 2.0 * np.sin(2 * np.pi * y / ly) + y * math.tan(math.radians(20.0))
+    x += rng.normal(0.0, width, n)
+    x = (x + lx / 2) % lx - lx / 2
+    pos = np.column_stack([x, y, rng.normal(0.0, 0.5, n)])
+    return _with_velocities(pos, rng)
+
+
+def direct(pos, vel, offset=OFFSET, lx=LX, ly=LY):
+    acc, jerk = np.full_like(pos, np.nan), np.full_like(pos, np.nan)
+    gravity_direct(pos, vel, lx, ly, offset, GM, acc, jerk)
+    return acc, jerk
+
+
+def tree(pos, vel, theta, leaf_size=32, offset=OFFSET, lx=LX, ly=LY):
+    acc, jerk = np.full_like(pos, np.nan), np.full_like(pos, np.nan)
+    gravity_tree(pos, vel, lx, ly, offset, GM, acc, jerk, theta, leaf_size)
+    return acc, jerk
+
+
+def errors(a, b):
+    """Per-particle |a_i - b_i| / |b_i|."""
+    return np.linalg.norm(a - b, axis=1) / np.linalg.norm(b, axis=1)
+
+
+STATES = {"random": random_state, "clumped": clumped_state}
+
+
+@pytest.mark.parametrize("leaf_size", [1, 4, 32])
+@pytest.mark.parametrize("kind", STATES)
+def test_theta_zero_is_the_direct_sum(kind, leaf_size):
+    pos, vel = STATES[kind](600, seed=1)
+    acc, jerk = direct(pos, vel)
+    acc_t, jerk_t = tree(pos, vel, 0.0, leaf_size)
+    assert np.max(errors(acc_t, acc)) < 1e-12
+    assert np.max(errors(jerk_t, jerk)) < 1e-12
+
+
+@pytest.mark.parametrize("theta", [0.2, 0.5, 1.0])
+@pytest.mark.parametrize("leaf_size", [1, 4, 32])
+@pytest.mark.parametrize("kind", STATES)
+def test_every_particle_counted_exactly_once(kind, leaf_size, theta):
+    pos, vel = STATES[kind](1500, seed=2)
+    stats = tree_stats(pos, vel, LX, LY, OFFSET, theta, leaf_size)
+    assert np.all(stats[:, 4] == len(pos))
+    if theta >= 0.5 and leaf_size <= 4:
+        assert stats[:, 1].sum() > 0  # the edge splits were exercised
+
+
+@pytest.mark.parametrize("kind", STATES)
+def test_default_theta_within_the_stated_error(kind):
+    pos, vel = STATES[kind](3000, seed=3)
+    acc, jerk = direct(pos, vel)
+    acc_t, jerk_t = tree(pos, vel, TREE_THETA)
+    ea, ej = errors(acc_t, acc), errors(jerk_t, jerk)
+    assert np.median(ea) < ACC_MEDIAN and np.percentile(ea, 99) < ACC_P99
+    assert np.median(ej) < JERK_MEDIAN and np.percentile(ej, 99) < JERK_P99
+    # teeth: the direct field with the wrong image shift is far outside those bounds
+    acc0, _ = direct(pos, vel, offset=0.0)
+    assert np.percentile(errors(acc0, acc), 99) > 3 * ACC_P99
+
+
+def test_error_falls_with_theta():
+    pos, vel = clumped_state(3000, seed=4)
+    acc, _ = direct(pos, vel)
+    med = [np.median(errors(tree(pos, vel, th)[0], acc)) for th in (1.0, 0.5, 0.25)]
+    assert med[0] > 2 * med[1] > 4 * med[2]
+
+
+def test_thread_count_independent():
+    pos, vel = clumped_state(4000, seed=5)
+    threads = numba.get_num_threads()
+    try:
+        ref = tree(pos, vel, TREE_THETA)
+        numba.set_num_threads(1)
+        one = tree(pos, vel, TREE_THETA)
+    finally:
+        numba.set_num_threads(threads)
+    assert np.array_equal(ref[0], one[0]) and np.array_equal(ref[1], one[1])
+
+
+def test_predicted_positions_just_outside_the_box():
+    """The Hermite predictor hands the kernel unwrapped positions, a little outside."""
+    pos, vel = random_state(600, seed=6)
+    pos[:50, 0] += np.sign(pos[:50, 0]) * 0.4
+    pos[50:100, 1] += np.sign(pos[50:100, 1]) * 0.4
+    acc, jerk = direct(pos, vel)
+    acc_t, jerk_t = tree(pos, vel, 0.0, 4)
+    assert np.max(errors(acc_t, acc)) < 1e-12 and np.max(errors(jerk_t, jerk)) < 1e-12
+
+
+def test_config_default_is_the_kernel_default():
+    assert DEFAULT_TREE_THETA == TREE_THETA
+    assert RingConfig(gravity="tree").tree_theta == TREE_THETA
+
+
+SMALL = dict(n=200, lx=30.0, ly=30.0, rh_ratio=0.82, epsilon=0.5, gravity="tree",
+             collisions=True, sample_every=0.01, checkpoint_every=0.02)
+
+
+def test_simulation_with_tree_runs_and_resumes_bit_for_bit(tmp_path):
+    ref = Simulation(RingConfig(**SMALL, orbits=0.04)).run(output=tmp_path / "full.h5")
+    assert ref.config["gravity"] == "tree"
+    ts = ref.timeseries
+    assert np.all(np.isfinite(ts["vx_rms"])) and ts["n_collisions"].sum() > 0
+    path = tmp_path / "part.h5"
+    Simulation(RingConfig(**SMALL, orbits=0.02)).run(output=path)
+    run = Simulation.resume(path).run(orbits=0.04)
+    for name in ts:
+        assert np.array_equal(run.timeseries[name], ts[name]), name
+    assert np.array_equal(run.snapshot(-1).pos, ref.snapshot(-1).pos)
+    assert np.array_equal(run.snapshot(-1).vel, ref.snapshot(-1).vel)
+    assert np.array_equal(open_run(path).checkpoint["g"], ref.checkpoint["g"])
