@@ -51,7 +51,7 @@ DELTA_MAX_FRACTION = 0.5
 # With gravity="tree" the update (the changed rows recomputed in full, the others corrected by
 # exact pair terms: consistent with the tree's field to its own error) wins below this many
 # changed particles, whatever N (benchmarks/tree_delta.py; docs/performance/tree_accuracy.md).
-TREE_DELTA_MAX_CHANGED = 1000
+TREE_DELTA_MAX_CHANGED = 2000
 
 
 class Simulation:
