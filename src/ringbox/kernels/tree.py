@@ -8,9 +8,10 @@ Tree: a quadtree in (x, y) over the box. A ring is a thin sheet (a few r_h thick
 thousands of r_h wide), so splitting in z would only add levels until the cells reach the
 sheet's thickness; z enters each node through its mass-weighted mean and its extent (the node
 size in the opening test is the largest of its x, y and z extents). Built from 2-D Morton keys
-(21 bits per axis), sorted; one level at a time, each level's nodes in parallel (prange);
-the moments bottom-up, each level in parallel. Nodes hold their particles' tight bounding box,
-count, centre of mass and mean velocity (equal masses).
+(21 bits per axis; keys and the gather in parallel, a stable numpy sort), the nodes breadth-first
+by binary searches on the sorted keys (serial: cheap), the leaves' moments in parallel and the
+internal nodes' from their children's, the split data in parallel over nodes. Nodes hold their
+particles' tight bounding box, count, centre of mass and mean velocity (equal masses).
 
 Walk (prange over particles, each row written by one iteration only, in a fixed order, so the
 result does not depend on the thread count): once per image shift (k, m) of the box, the image
@@ -25,8 +26,9 @@ whose image misses i's window are rejected at the root). A node is
 - taken split by the window edge when it straddles one edge (x or y, not both) and passes the
   opening test with the part inside: the particles of a node in the top levels are also kept
   sorted by x and by y with prefix sums of their moments, so the part on the window's side of
-  the edge is two binary searches away (see _SplitLevels); the search applies the
-  nearest-image rule to the particles themselves, so the split agrees with it exactly,
+  the edge is two binary searches away (``split_levels``, ``_split_data``); the searches end
+  by applying the nearest-image rule to the particles themselves, so the split agrees with it
+  exactly,
 - else opened; a leaf's particles are each tested with the nearest-image rule itself and counted
   only at the shift the rule gives them.
 So every particle is counted exactly once, at its nearest image, and theta -> 0 reproduces the
