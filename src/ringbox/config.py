@@ -29,6 +29,7 @@ DEFAULT_GRAVITY = "direct"
 DEFAULT_INTEGRATOR = "hermite"
 DEFAULT_ALPHA = 0.02
 DEFAULT_DT_MAX = 0.02
+DEFAULT_DT_SEI = units.T_ORBIT / 1000  # SEI's fixed step, 1/Omega (provisional)
 DEFAULT_ETA_COLL = 0.05
 DEFAULT_COLLISION_SWEEPS = 1
 DEFAULT_SLAB_THICKNESS = 20.0
@@ -109,6 +110,7 @@ _RULES = {
     "integrator": (_choice(INTEGRATOR_CHOICES), None, None),
     "alpha": (_real, "> 0", lambda x: x > 0),
     "dt_max": (_real, "> 0", lambda x: x > 0),
+    "dt_sei": (_real, "in (0, pi) (half an orbit)", lambda x: 0 < x < math.pi),
     "eta_coll": (_real, "in (0, 1)", lambda x: 0 < x < 1),
     "collision_sweeps": (_integer, ">= 1", lambda x: x >= 1),
     "slab_thickness": (_real, "> 2 (particle radii)", lambda x: x > 2),
@@ -168,6 +170,7 @@ class RingConfig:
     integrator: str = DEFAULT_INTEGRATOR
     alpha: float = DEFAULT_ALPHA  # Eq. 10 step coefficient
     dt_max: float = DEFAULT_DT_MAX  # step cap, 1/Omega
+    dt_sei: float = DEFAULT_DT_SEI  # the fixed step of integrator="sei", 1/Omega
     eta_coll: float = DEFAULT_ETA_COLL  # largest approach per step, as a fraction of 2 r_p
     collision_sweeps: int = DEFAULT_COLLISION_SWEEPS
     slab_thickness: float = DEFAULT_SLAB_THICKNESS  # full thickness of the initial slab, in r_p

@@ -21,6 +21,11 @@ O(N k) for k changed particles, against O(N^2) for a fresh evaluation). What rem
 scheme's own O(h^4) difference between the predicted and the corrected state, as in any
 Hermite code. The Hill terms are recomputed from the state whenever they are needed, so they
 are never stale.
+
+integrator="sei" (integrators/sei.py) takes the fixed step ``dt_sei`` instead (shortened only to
+land on cadence times, by the same rule), evaluates the self-gravity once per step at the
+drifted mid-step positions, and carries no derivatives from one step to the next, so collisions
+leave nothing stale. ``g`` then holds the last kick's gravity (for inspection) and ``jg`` zeros.
 """
 
 from __future__ import annotations
@@ -38,8 +43,9 @@ from .box import ShearingBox, peculiar
 from .config import ConfigError, RingConfig
 from .initial import initial_conditions
 from .integrators.hermite import hermite_step
+from .integrators.sei import sei_step
 from .kernels.collisions import resolve_collisions
-from .kernels.gravity import gravity_delta, gravity_direct
+from .kernels.gravity import gravity_delta, gravity_direct, gravity_direct_acc
 from .kernels.hill import total_acc, total_jerk
 from .runfile import RunWriter, default_output_path, open_run
 
@@ -73,9 +79,6 @@ class Simulation:
                 config = config.replace(n=len(pos))
         if config.gravity == "tree":
             raise ConfigError("gravity='tree' is not implemented yet; use 'direct' or 'none'.")
-        if config.integrator != "hermite":
-            raise ConfigError(f"integrator={config.integrator!r} is not implemented yet; use "
-                              "'hermite'.")
         self.config = config
         self.box = ShearingBox(config.lx, config.ly)
         if pos is None:
@@ -109,14 +112,36 @@ class Simulation:
                            units.MASS, g, jg)
         return g, jg
 
+    def _kick_gravity(self, t):
+        """The SEI kick's gravity: x, v -> self-gravity acceleration at time t (None without
+        gravity). Direct summation uses the acceleration-only kernel (1.1-1.2x faster than
+        acc + jerk at N = 1600-5052, one thread; benchmarks/bench_sei.py); any other gravity
+        goes through ``_gravity``."""
+        cfg = self.config
+        if cfg.gravity == "none":
+            return None
+        if cfg.gravity == "direct":
+            lx, ly, offset = self.box.lx, self.box.ly, self.box.offset(t)
+
+            def acc(x, v):
+                g = np.empty_like(x)
+                gravity_direct_acc(x, lx, ly, offset, units.G * units.MASS, g)
+                return g
+
+            return acc
+        return lambda x, v: self._gravity(x, v, t)[0]
+
     def derivatives(self):
         """Full acceleration and jerk of Eq. (2) at the current state."""
         a = total_acc(self.pos, self.vel, self.g)
         return a, total_jerk(self.vel, a, self.jg)
 
     def timestep(self, acc=None, jerk=None) -> float:
-        """The step of Eq. (10), capped by dt_max and by the collision bound."""
+        """The step of Eq. (10), capped by dt_max and by the collision bound (Hermite); the
+        fixed dt_sei (SEI)."""
         cfg = self.config
+        if cfg.integrator == "sei":
+            return cfg.dt_sei
         if acc is None:
             acc, jerk = self.derivatives()
         amag = np.sqrt(np.einsum("ij,ij->i", acc, acc))
@@ -133,8 +158,11 @@ class Simulation:
         return h
 
     def step(self, h: float, acc=None, jerk=None) -> tuple[int, float]:
-        """Advance by h: Hermite step, boundaries, collisions. Returns (collisions, overlap)."""
+        """Advance by h: Hermite (or SEI) step, boundaries, collisions. Returns (collisions,
+        overlap). acc, jerk (Hermite only): the derivatives at the current state, if known."""
         cfg = self.config
+        if cfg.integrator == "sei":
+            return self._step_sei(h)
         if acc is None:
             acc, jerk = self.derivatives()
         t1 = self.t + h
@@ -156,6 +184,27 @@ class Simulation:
             if len(changed):
                 self.box.wrap(x1, v1, t1)
         self.pos, self.vel, self.g, self.jg = x1, v1, g1, jg1
+        self.t = t1
+        self.n_steps += 1
+        self._last_dt = h
+        return n_coll, overlap
+
+    def _step_sei(self, h: float) -> tuple[int, float]:
+        cfg = self.config
+        t1 = self.t + h
+        x1, v1, g1 = sei_step(self.pos, self.vel, h, self._kick_gravity(self.t + 0.5 * h))
+        offset = self.box.offset(t1)
+        self.box.wrap(x1, v1, t1)
+        n_coll, overlap = 0, 0.0
+        if cfg.collisions:
+            n_coll, overlap, changed, _, _ = resolve_collisions(
+                x1, v1, self.box.lx, self.box.ly, offset, 2.0 * cfg.r_p, cfg.epsilon,
+                cfg.collision_sweeps)
+            if len(changed):
+                self.box.wrap(x1, v1, t1)
+        self.pos, self.vel = x1, v1
+        self.g = g1 if g1 is not None else np.zeros_like(x1)
+        self.jg = np.zeros_like(x1)
         self.t = t1
         self.n_steps += 1
         self._last_dt = h
@@ -244,7 +293,9 @@ class Simulation:
                 t_next = min(_event_time(self._i_sample, cfg.sample_every),
                              _event_time(self._i_snapshot, cfg.snapshot_every),
                              _event_time(self._i_checkpoint, cfg.checkpoint_every), t_end)
-                acc, jerk = self.derivatives()
+                acc = jerk = None
+                if cfg.integrator == "hermite":
+                    acc, jerk = self.derivatives()
                 h = h_crit = self.timestep(acc, jerk)
                 remaining = t_next - self.t
                 landing = h >= remaining - _slack(self.t)

@@ -1,4 +1,5 @@
-"""Direct-summation self-gravity over nearest images, with the jerk (Hermite needs both).
+"""Direct-summation self-gravity over nearest images, with the jerk (Hermite needs both), and
+without it (``gravity_direct_acc``, for the SEI kick, which needs the acceleration only).
 
 Each particle feels every other particle once, through the image nearest to it: the exact form of
 the paper's nine-subregion method (Sec. 2.2). No softening: collisions keep particles apart.
@@ -126,3 +127,35 @@ def gravity_delta(pos, vel, old_pos, old_vel, changed, lx, ly, offset, gm, acc, 
         jerk[i, 0] += gm * (jx - kx)
         jerk[i, 1] += gm * (jy - ky)
         jerk[i, 2] += gm * (jz - kz)
+
+
+@nb.njit(inline="always", fastmath=True)
+def _pair_acc(xi, yi, zi, xj, yj, zj, lx, ly, inv_lx, inv_ly, offset):
+    """The acceleration part of ``_pair`` (same nearest image, same self-pair guard)."""
+    dx, dy, _dvy, _k = nearest_image(xj - xi, yj - yi, 0.0, lx, ly, inv_lx, inv_ly, offset)
+    dz = zj - zi
+    r2 = max(dx * dx + dy * dy + dz * dz, _TINY)
+    rinv = 1.0 / math.sqrt(r2)
+    if r2 == _TINY:
+        rinv = 0.0
+    rinv3 = rinv * rinv * rinv
+    return dx * rinv3, dy * rinv3, dz * rinv3
+
+
+@nb.njit(parallel=True, fastmath=True, cache=True)
+def gravity_direct_acc(pos, lx, ly, offset, gm, acc):
+    """acc[i] = sum over j != i of G m r_ij / r^3 (overwrites): ``gravity_direct`` without the
+    jerk, for integrators that need only the acceleration (SEI). Same race-free prange."""
+    x, y, z = _columns(pos)
+    inv_lx, inv_ly = 1.0 / lx, 1.0 / ly
+    for i in nb.prange(x.shape[0]):
+        xi, yi, zi = x[i], y[i], z[i]
+        ax = ay = az = 0.0
+        for j in range(x.shape[0]):
+            px, py, pz = _pair_acc(xi, yi, zi, x[j], y[j], z[j], lx, ly, inv_lx, inv_ly, offset)
+            ax += px
+            ay += py
+            az += pz
+        acc[i, 0] = gm * ax
+        acc[i, 1] = gm * ay
+        acc[i, 2] = gm * az
