@@ -19,6 +19,7 @@ from test_epicycle import LX, LY, analytic, box_error, to_box
 from test_hermite import PAIR_BOX, pair_state
 
 from ringbox import RingConfig, Simulation, open_run
+from ringbox.box import peculiar
 from ringbox.config import ConfigError
 from ringbox.integrators.sei import drift
 
@@ -221,19 +222,16 @@ def test_jacobi_integral_bounded(one_thread):
 
 def test_collisions_happen_and_overlaps_stay_shallow(tmp_path):
     """A dense run (tau ~ 0.5) with collisions: they happen (over 100 in 0.1 orbit) and the
-    deepest overlap is within one step's approach: a pair separated at the end of a step
-    closes by at most 2 u_max dt in the next (u_max: the largest peculiar speed)."""
+    deepest overlap is within one step's approach: a pair resolved (or apart) at the end of a
+    step closes by at most 2 u_max dt in the next, u_max the largest peculiar speed (taken
+    over the snapshots, every 0.01 orbit; the ring cools from its start, so the first counts)."""
     cfg = RingConfig(n=400, lx=30.0, ly=30.0, integrator="sei", orbits=0.1,
-                     sample_every=0.01, checkpoint_every=0.1, snapshot_every=0.1)
-    sim = Simulation(cfg)
-    u = sim.vel.copy()
-    u[:, 1] += 1.5 * sim.pos[:, 0]
-    run = sim.run(output=tmp_path / "dense.h5")
+                     sample_every=0.01, checkpoint_every=0.1, snapshot_every=0.01)
+    run = Simulation(cfg).run(output=tmp_path / "dense.h5")
     ts = run.timeseries
     assert ts.n_collisions.sum() > 100
-    umax = max(np.sqrt((u * u).sum(axis=1)).max(),
-               max(np.sqrt((s.vel[:, 0] ** 2 + (s.vel[:, 1] + 1.5 * s.pos[:, 0]) ** 2
-                            + s.vel[:, 2] ** 2)).max() for s in run.iter_snapshots()))
+    umax = max(np.linalg.norm(peculiar(s.pos, s.vel), axis=1).max()
+               for s in run.iter_snapshots())
     bound = 2 * umax * cfg.dt_sei / (2 * cfg.r_p)
     assert 0 < ts.max_overlap.max() <= bound, (ts.max_overlap.max(), bound)
 
