@@ -69,10 +69,11 @@ def box_error(p, q):
     return np.abs(d).max()
 
 
-def make_sim():
+def make_sim(integrator="hermite"):
     p0, v0, _ = analytic(0.0)
     p0, v0, _ = to_box(p0, v0, 0.0)
-    cfg = RingConfig(n=len(B), lx=LX, ly=LY, gravity="none", collisions=False)
+    cfg = RingConfig(n=len(B), lx=LX, ly=LY, gravity="none", collisions=False,
+                     integrator=integrator)
     return Simulation(cfg, pos=p0, vel=v0)
 
 
@@ -111,17 +112,19 @@ def test_analytic_solution_solves_hill_equations():
                                    atol=1e-12)
 
 
-def test_free_epicycles_over_ten_orbits():
+@pytest.mark.parametrize("integrator", ["hermite", "sei"])
+def test_free_epicycles_over_ten_orbits(integrator):
     """10 orbits (t = 20 pi) with h = 2 pi / 1000: positions within 1e-8 r_h of the analytic
     solution mapped into the box, velocities within 1e-8 r_h Omega; b + k lx, e, yc constant
     to 1e-10 (yc to 1e-9, see below) at every step, across dozens of radial crossings.
 
     The free step is the (2,2) Pade approximant of the propagator: its phase lags by h^5/720
     per step, so after 10 orbits the positions are off by about 2 e T h^4 / 720 ~ 8e-10.
+    SEI's drift is exact (tests/test_sei.py); only round-off remains.
     """
     per_orbit = 1000
     h = 2 * math.pi / per_orbit
-    sim = make_sim()
+    sim = make_sim(integrator)
     b0, e0, yc0 = invariants(sim.pos, sim.vel, 0.0)
     k0 = to_box(*analytic(0.0)[:2], 0.0)[2]  # image index of the start (particle 6: +1)
     assert k0[6] == 1
@@ -173,14 +176,15 @@ def test_free_epicycles_over_ten_orbits():
 
 
 
-def test_run_loop_snapshots_and_dispersions(tmp_path):
-    """The real loop (``Simulation.run``: Eq. 10 steps, landing on cadence times, the run
-    file): every snapshot matches the analytic orbit mapped into the box, and the sampled rms
-    peculiar velocities match theirs, u = (-e sin, -e cos / 2, -i sin) (vy + 1.5 x =
-    -1.5 b - 2 e cos + 1.5 (b + e cos)), to 1e-8."""
+@pytest.mark.parametrize("integrator", ["hermite", "sei"])
+def test_run_loop_snapshots_and_dispersions(tmp_path, integrator):
+    """The real loop (``Simulation.run``: Eq. 10 steps, or SEI's fixed one, landing on cadence
+    times, the run file): every snapshot matches the analytic orbit mapped into the box, and
+    the sampled rms peculiar velocities match theirs, u = (-e sin, -e cos / 2, -i sin)
+    (vy + 1.5 x = -1.5 b - 2 e cos + 1.5 (b + e cos)), to 1e-8."""
     from ringbox.runfile import open_run
 
-    sim = make_sim()
+    sim = make_sim(integrator)
     sim.run(orbits=2.0, output=tmp_path / "epicycle.h5", snapshot_every=0.5, sample_every=0.1,
             checkpoint_every=1.0)
     run = open_run(tmp_path / "epicycle.h5")

@@ -8,6 +8,8 @@
 3. Symplectic: the Jacobi integral of a bound pair oscillates at O(h^2) with no secular drift.
 4. Collisions and boundaries as for Hermite: collisions happen, overlaps stay within what one
    step's approach allows, and the timeseries' dt is the fixed step.
+Also parametrised over both integrators: test_epicycle.py (free orbits through the boundaries,
+the run loop) and test_resume.py (stop and resume bit for bit, the CLI's resume).
 """
 
 import math
@@ -18,7 +20,7 @@ import pytest
 from test_epicycle import LX, LY, analytic, box_error, to_box
 from test_hermite import PAIR_BOX, pair_state
 
-from ringbox import RingConfig, Simulation, open_run
+from ringbox import RingConfig, Simulation
 from ringbox.box import peculiar
 from ringbox.config import ConfigError
 from ringbox.integrators.sei import drift
@@ -241,18 +243,3 @@ def test_dt_sei_is_validated():
         RingConfig(integrator="sei", dt_sei=0.0)
     with pytest.raises(ConfigError, match="dt_sei"):
         RingConfig(integrator="sei", dt_sei=4.0)
-
-
-def test_resume_is_bit_for_bit(tmp_path):
-    """Stopped at a checkpoint time and resumed: the same run, every column and the final
-    state bit for bit (the step carries no derivatives, the cadence landing is the same)."""
-    from test_resume import SMALL, _assert_same_checkpoint, _assert_same_run
-
-    cfg = dict(SMALL, integrator="sei")
-    ref = Simulation(RingConfig(**cfg, orbits=0.1)).run(output=tmp_path / "ref.h5")
-    path = tmp_path / "part.h5"
-    Simulation(RingConfig(**cfg, orbits=0.05)).run(output=path)
-    Simulation.resume(path).run(orbits=0.1)
-    run = open_run(path)
-    _assert_same_run(run, ref)
-    _assert_same_checkpoint(run, ref)
