@@ -40,6 +40,17 @@ PARAMS = dict(n=1600, lx=68.3, ly=68.3, epsilon=0.5, rh_ratio=0.82, seed=1, snap
 EARLY = 0.5  # orbits: the nearly deterministic start compared against the finest step
 
 
+READING = """Same start, dt_sei = t_K / k. "max dvx early": largest |vx_rms(t) - vx_rms of the
+finest step| over the first 0.5 orbit. vx_rms, vz_rms: means after the MSER relaxation time of
+vx (ringbox.analysis.equilibrium), with the fluctuation and the statistical error of the mean.
+Overlaps: deepest, as a fraction of 2 r_p, over the run and after its first (hottest) orbit.
+Collisions per particle per orbit grow as the step shrinks, for Hermite as well (53.6 at 5350
+steps an orbit, 78.4 at 10600 on the 20-orbit Table 1 runs), so the count is not a
+step-independent observable (likely cause, not verified: pairs in lasting contact are resolved
+again at each step they close). Wall times are on
+a shared 2-core machine, one numba thread: the finest rows ran under more load."""
+
+
 def run_one(k: int, orbits: float, outdir: Path) -> Path:
     path = outdir / f"k{k}.h5"
     wall_path = path.with_suffix(".wall")
@@ -80,7 +91,7 @@ def report(outdir: Path, ks) -> list[dict]:
     head = ("| steps/orbit | dt [1/Omega] | max dvx early | vx_rms | fluct | err | vz_rms | "
             "max overlap | after 1 orbit | coll/particle/orbit | wall s/orbit |")
     lines = [f"# SEI step study (validation/sei_dt.py), Table 1 tau 0.4, {rows[0]['orbits']:.0f} "
-             "orbits each", "", head, "|" + "---|" * (head.count("|") - 1)]
+             "orbits each", "", READING, "", head, "|" + "---|" * (head.count("|") - 1)]
     for r in rows:
         lines.append(f"| {r['k']} | {r['dt']:.5f} | {r['early_dvx_max']:.3f} | "
                      f"{r['vx_rms']:.3f} | {r['vx_fluct']:.3f} | {r['vx_err']:.3f} | "

@@ -29,7 +29,13 @@ DEFAULT_GRAVITY = "direct"
 DEFAULT_INTEGRATOR = "hermite"
 DEFAULT_ALPHA = 0.02
 DEFAULT_DT_MAX = 0.02
-DEFAULT_DT_SEI = units.T_ORBIT / 1000  # SEI's fixed step, 1/Omega (provisional)
+# SEI's fixed step, 1/Omega: 1000 steps an orbit (REBOUND's shearing-sheet value). Measured on
+# Table 1's tau 0.4 case (validation/sei_dt.py, docs/validation/sei_dt.md): the deepest overlap
+# grows linearly with the step (0.37, 0.18, 0.10, 0.048, 0.027 of 2 r_p at 250 ... 4000 steps an
+# orbit), the equilibrium vx_rms does not move beyond its error; at 1000 overlaps stay below 10%
+# and vx_rms over 20 orbits agrees with Hermite (validation/sei_table1.py). 1000 also divides
+# the default sample cadence (0.016 orbit = 16 steps), so no step is shortened between samples.
+DEFAULT_DT_SEI = units.T_ORBIT / 1000
 DEFAULT_ETA_COLL = 0.05
 DEFAULT_COLLISION_SWEEPS = 1
 DEFAULT_SLAB_THICKNESS = 20.0

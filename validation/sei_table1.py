@@ -1,0 +1,106 @@
+"""Table 1, tau = 0.4, with integrator="sei" against the Hermite run and the paper.
+
+    NUMBA_NUM_THREADS=1 python validation/sei_table1.py [--k 1000,2000] [--hermite PATH ...]
+    python validation/sei_table1.py --report       # only rebuild docs/validation/sei_table1.md
+
+The physics of validation/table1.py's row (N = 1600, 68.3 r_h box, epsilon 0.5, rh_ratio 0.82,
+seed 1, 20 orbits), with SEI at dt_sei = t_K / k for each k, into runs/sei_table1/ (finished
+runs are read back). Every run, SEI or Hermite, is summarised the same way: vx_rms and vz_rms
+by ``ringbox.analysis.equilibrium`` (mean after the MSER relaxation time, fluctuation,
+statistical error from the autocorrelation time), steps per orbit, the deepest overlap and the
+wall time (the .wall file next to the run, when there is one).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+from ringbox.analysis import equilibrium
+from ringbox.config import RingConfig
+from ringbox.reference import table
+from ringbox.runfile import open_run
+from ringbox.simulation import Simulation
+from ringbox.units import T_ORBIT
+
+ROOT = Path(__file__).resolve().parent.parent
+PARAMS = dict(n=1600, lx=68.3, ly=68.3, epsilon=0.5, rh_ratio=0.82, seed=1, orbits=20.0,
+              snapshot_every=1.0, checkpoint_every=0.5, integrator="sei")
+HERMITE = [Path("/work/main/runs/validation/table1/tau0.4.h5"),
+           Path("/work/main/runs/validation/table1/tau0.4_halved.h5")]
+
+
+def run_sei(k: int, outdir: Path) -> Path:
+    path = outdir / f"tau0.4_sei_k{k}.h5"
+    if path.exists() and path.with_suffix(".wall").exists():
+        return path
+    cfg = RingConfig(**PARAMS, dt_sei=T_ORBIT / k)
+    t0 = time.perf_counter()
+    Simulation(cfg).run(output=path, force=True)
+    path.with_suffix(".wall").write_text(f"{time.perf_counter() - t0:.1f}\n")
+    return path
+
+
+def summarise(path: Path) -> dict:
+    run = open_run(path)
+    ts = run.timeseries
+    cfg = run.config
+    orbits = ts.t[-1] / T_ORBIT
+    ex = equilibrium(ts.t, ts.vx_rms)
+    ez = equilibrium(ts.t, ts.vz_rms, t_min=ex.t_min)
+    wall = path.with_suffix(".wall")
+    return {"run": str(path), "integrator": cfg["integrator"],
+            "step": (f"dt_sei = t_K/{round(T_ORBIT / cfg['dt_sei'])}"
+                     if cfg["integrator"] == "sei" else
+                     f"alpha {cfg['alpha']}, eta_coll {cfg['eta_coll']}, dt_max {cfg['dt_max']}"),
+            "orbits": float(orbits), "t_min_orbits": ex.t_min / T_ORBIT,
+            "vx_rms": ex.mean, "vx_fluct": ex.fluct, "vx_err": ex.err,
+            "vz_rms": ez.mean, "vz_fluct": ez.fluct,
+            "steps_per_orbit": float(ts.n_steps[-1] / (ts.t[-1] / T_ORBIT)),
+            "max_overlap": float(ts.max_overlap.max()),
+            "max_overlap_after_1": float(ts.max_overlap[ts.t > T_ORBIT].max()),
+            "wall_s": float(wall.read_text()) if wall.exists() else None}
+
+
+def report(paths) -> list[dict]:
+    paper = next(r for r in table("table1_vs_tau") if r["tau"] == 0.4)
+    rows = [summarise(p) for p in paths if p.exists()]
+    head = ("| integrator | step | vx_rms | fluct | err | from [orbits] | vz_rms | steps/orbit | "
+            "max overlap | after 1 orbit | wall s |")
+    lines = ["# Table 1, tau 0.4: SEI against Hermite (validation/sei_table1.py)", "",
+             f"Paper: vx_rms = {paper['vx_rms']} +- {paper['vx_err']}.", "", head,
+             "|" + "---|" * (head.count("|") - 1)]
+    for r in rows:
+        wall = f"{r['wall_s']:.0f}" if r["wall_s"] is not None else "-"
+        lines.append(f"| {r['integrator']} | {r['step']} | {r['vx_rms']:.3f} | "
+                     f"{r['vx_fluct']:.3f} | {r['vx_err']:.3f} | {r['t_min_orbits']:.2f} | "
+                     f"{r['vz_rms']:.3f} | {r['steps_per_orbit']:.0f} | "
+                     f"{r['max_overlap']:.3f} | {r['max_overlap_after_1']:.3f} | {wall} |")
+    docs = ROOT / "docs" / "validation"
+    docs.mkdir(parents=True, exist_ok=True)
+    (docs / "sei_table1.md").write_text("\n".join(lines) + "\n")
+    (docs / "sei_table1.json").write_text(json.dumps(rows, indent=2) + "\n")
+    print("\n".join(lines))
+    return rows
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--k", default="1000,2000", help="SEI steps per orbit")
+    ap.add_argument("--hermite", nargs="*", type=Path, default=HERMITE)
+    ap.add_argument("--out", default=str(ROOT / "runs" / "sei_table1"))
+    ap.add_argument("--report", action="store_true")
+    args = ap.parse_args()
+    outdir = Path(args.out)
+    outdir.mkdir(parents=True, exist_ok=True)
+    ks = [int(s) for s in args.k.split(",") if s]
+    if not args.report:
+        for k in ks:
+            run_sei(k, outdir)
+    report([*args.hermite, *(outdir / f"tau0.4_sei_k{k}.h5" for k in ks)])
+
+
+if __name__ == "__main__":
+    main()
