@@ -169,7 +169,6 @@ BAD = {
                         ["Over-determined", "n = 100", "tau = 0.3"]),
     "box too small": (["--n", "4", "--lx", "2", "--ly", "2"], ["at least 3 particle diameters"]),
     "gravity tree": (["--gravity", "tree"], ["tree", "not implemented"]),
-    "integrator sei": (["--integrator", "sei"], ["sei", "not implemented"]),
     "gravity unknown": (["--gravity", "fmm"], ["--gravity", "fmm"]),
     "n not a number": (["--n", "abc"], ["--n", "abc", "ringbox run --help"]),
     "unknown option": (["--bogus"], ["--bogus"]),
@@ -192,8 +191,9 @@ def test_bad_input_exits_2_with_one_sentence_and_writes_nothing(in_tmp, args, fr
     ("tau = 0.3\ntau = 0.4\n", ["not valid TOML"]),
     ('epsilon = "high"\n', ["epsilon must be a number"]),
     ("n = 60\nlx = 25.0\nly = 25.0\ntau = 0.1\n", ["Over-determined"]),
+    ('integrator = "sei"\ndt_sei = 4.0\n', ["dt_sei must be in (0, pi)", "4.0"]),
 ], ids=["unknown key", "unknown keys", "a table", "malformed", "duplicate key", "bad type",
-        "over-determined"])
+        "over-determined", "sei step too long"])
 def test_bad_config_file_exits_2_and_writes_nothing(in_tmp, text, fragments):
     (in_tmp / "cfg.toml").write_text(text)
     _assert_one_error_line(invoke("run", "cfg.toml"), *fragments)
