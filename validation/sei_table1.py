@@ -26,17 +26,25 @@ from ringbox.simulation import Simulation
 from ringbox.units import T_ORBIT
 
 ROOT = Path(__file__).resolve().parent.parent
-PARAMS = dict(n=1600, lx=68.3, ly=68.3, epsilon=0.5, rh_ratio=0.82, seed=1, orbits=20.0,
+PARAMS = dict(n=1600, lx=68.3, ly=68.3, epsilon=0.5, rh_ratio=0.82, orbits=20.0,
               snapshot_every=1.0, checkpoint_every=0.5, integrator="sei")
 HERMITE = [Path("/work/main/runs/validation/table1/tau0.4.h5"),
            Path("/work/main/runs/validation/table1/tau0.4_halved.h5")]
 
 
-def run_sei(k: int, outdir: Path) -> Path:
-    path = outdir / f"tau0.4_sei_k{k}.h5"
+def run_path(outdir: Path, k: int | None, seed: int) -> Path:
+    """k: SEI's steps per orbit; None: Hermite with its default step control."""
+    name = f"tau0.4_sei_k{k}" if k else "tau0.4_hermite"
+    return outdir / f"{name}{'' if seed == 1 else f'_seed{seed}'}.h5"
+
+
+def run_one(k: int | None, seed: int, outdir: Path) -> Path:
+    path = run_path(outdir, k, seed)
     if path.exists() and path.with_suffix(".wall").exists():
         return path
-    cfg = RingConfig(**PARAMS, dt_sei=T_ORBIT / k)
+    cfg = RingConfig(**PARAMS, seed=seed, dt_sei=T_ORBIT / (k or 1000))
+    if k is None:
+        cfg = cfg.replace(integrator="hermite")
     t0 = time.perf_counter()
     Simulation(cfg).run(output=path, force=True)
     path.with_suffix(".wall").write_text(f"{time.perf_counter() - t0:.1f}\n")
@@ -51,7 +59,7 @@ def summarise(path: Path) -> dict:
     ex = equilibrium(ts.t, ts.vx_rms)
     ez = equilibrium(ts.t, ts.vz_rms, t_min=ex.t_min)
     wall = path.with_suffix(".wall")
-    return {"run": str(path), "integrator": cfg["integrator"],
+    return {"run": str(path), "integrator": cfg["integrator"], "seed": cfg["seed"],
             "step": (f"dt_sei = t_K/{round(T_ORBIT / cfg['dt_sei'])}"
                      if cfg["integrator"] == "sei" else
                      f"alpha {cfg['alpha']}, eta_coll {cfg['eta_coll']}, dt_max {cfg['dt_max']}"),
@@ -67,14 +75,14 @@ def summarise(path: Path) -> dict:
 def report(paths) -> list[dict]:
     paper = next(r for r in table("table1_vs_tau") if r["tau"] == 0.4)
     rows = [summarise(p) for p in paths if p.exists()]
-    head = ("| integrator | step | vx_rms | fluct | err | from [orbits] | vz_rms | steps/orbit | "
-            "max overlap | after 1 orbit | wall s |")
+    head = ("| integrator | seed | step | vx_rms | fluct | err | from [orbits] | vz_rms | "
+            "steps/orbit | max overlap | after 1 orbit | wall s |")
     lines = ["# Table 1, tau 0.4: SEI against Hermite (validation/sei_table1.py)", "",
              f"Paper: vx_rms = {paper['vx_rms']} +- {paper['vx_err']}.", "", head,
              "|" + "---|" * (head.count("|") - 1)]
     for r in rows:
         wall = f"{r['wall_s']:.0f}" if r["wall_s"] is not None else "-"
-        lines.append(f"| {r['integrator']} | {r['step']} | {r['vx_rms']:.3f} | "
+        lines.append(f"| {r['integrator']} | {r['seed']} | {r['step']} | {r['vx_rms']:.3f} | "
                      f"{r['vx_fluct']:.3f} | {r['vx_err']:.3f} | {r['t_min_orbits']:.2f} | "
                      f"{r['vz_rms']:.3f} | {r['steps_per_orbit']:.0f} | "
                      f"{r['max_overlap']:.3f} | {r['max_overlap_after_1']:.3f} | {wall} |")
@@ -89,6 +97,9 @@ def report(paths) -> list[dict]:
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--k", default="1000,2000", help="SEI steps per orbit")
+    ap.add_argument("--seeds", default="1", help="seeds of the SEI runs at the first k")
+    ap.add_argument("--hermite-seeds", default="",
+                    help="seeds of Hermite runs to make here (seed 1: the --hermite runs)")
     ap.add_argument("--hermite", nargs="*", type=Path, default=HERMITE)
     ap.add_argument("--out", default=str(ROOT / "runs" / "sei_table1"))
     ap.add_argument("--report", action="store_true")
@@ -96,10 +107,17 @@ def main():
     outdir = Path(args.out)
     outdir.mkdir(parents=True, exist_ok=True)
     ks = [int(s) for s in args.k.split(",") if s]
+    seeds = [int(s) for s in args.seeds.split(",") if s]
+    hseeds = [int(s) for s in args.hermite_seeds.split(",") if s]
+    runs = [(k, 1) for k in ks] + [(ks[0], s) for s in seeds if s != 1]
+    runs += [(None, s) for s in hseeds]
     if not args.report:
-        for k in ks:
-            run_sei(k, outdir)
-    report([*args.hermite, *(outdir / f"tau0.4_sei_k{k}.h5" for k in ks)])
+        for k, seed in runs:
+            run_one(k, seed, outdir)
+    paths = [*args.hermite, *(run_path(outdir, k, s) for k, s in runs)]
+    # every run made earlier is reported too
+    paths += sorted(p for p in outdir.glob("tau0.4_*.h5") if p not in paths)
+    report(paths)
 
 
 if __name__ == "__main__":

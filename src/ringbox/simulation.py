@@ -168,40 +168,36 @@ class Simulation:
         t1 = self.t + h
         x1, v1, g1, jg1 = hermite_step(self.pos, self.vel, acc, jerk, h,
                                        lambda xp, vp: self._gravity(xp, vp, t1))
-        offset = self.box.offset(t1)
-        self.box.wrap(x1, v1, t1)
-        n_coll, overlap = 0, 0.0
-        if cfg.collisions:
-            n_coll, overlap, changed, old_pos, old_vel = resolve_collisions(
-                x1, v1, self.box.lx, self.box.ly, offset, 2.0 * cfg.r_p, cfg.epsilon,
-                cfg.collision_sweeps)
-            if len(changed) and cfg.gravity == "direct":
-                if len(changed) <= DELTA_MAX_FRACTION * len(x1):
-                    gravity_delta(x1, v1, old_pos, old_vel, changed, self.box.lx, self.box.ly,
-                                  offset, units.G * units.MASS, g1, jg1)
-                else:
-                    g1, jg1 = self._gravity(x1, v1, t1)
-            if len(changed):
-                self.box.wrap(x1, v1, t1)
+        n_coll, overlap, changed, old_pos, old_vel = self._boundaries_and_collisions(x1, v1, t1)
+        if len(changed) and cfg.gravity == "direct":
+            if len(changed) <= DELTA_MAX_FRACTION * len(x1):
+                gravity_delta(x1, v1, old_pos, old_vel, changed, self.box.lx, self.box.ly,
+                              self.box.offset(t1), units.G * units.MASS, g1, jg1)
+            else:
+                g1, jg1 = self._gravity(x1, v1, t1)
         self.pos, self.vel, self.g, self.jg = x1, v1, g1, jg1
         self.t = t1
         self.n_steps += 1
         self._last_dt = h
         return n_coll, overlap
 
-    def _step_sei(self, h: float) -> tuple[int, float]:
+    def _boundaries_and_collisions(self, x1, v1, t1):
+        """Wrap the stepped state at t1, then resolve collisions in place (every integrator
+        does the same); returns resolve_collisions' (n, overlap, changed, old_pos, old_vel)."""
         cfg = self.config
+        self.box.wrap(x1, v1, t1)
+        if not cfg.collisions:
+            return 0, 0.0, np.empty(0, dtype=np.int64), None, None
+        out = resolve_collisions(x1, v1, self.box.lx, self.box.ly, self.box.offset(t1),
+                                 2.0 * cfg.r_p, cfg.epsilon, cfg.collision_sweeps)
+        if len(out[2]):
+            self.box.wrap(x1, v1, t1)  # overlap removal can push a particle across a face
+        return out
+
+    def _step_sei(self, h: float) -> tuple[int, float]:
         t1 = self.t + h
         x1, v1, g1 = sei_step(self.pos, self.vel, h, self._kick_gravity(self.t + 0.5 * h))
-        offset = self.box.offset(t1)
-        self.box.wrap(x1, v1, t1)
-        n_coll, overlap = 0, 0.0
-        if cfg.collisions:
-            n_coll, overlap, changed, _, _ = resolve_collisions(
-                x1, v1, self.box.lx, self.box.ly, offset, 2.0 * cfg.r_p, cfg.epsilon,
-                cfg.collision_sweeps)
-            if len(changed):
-                self.box.wrap(x1, v1, t1)
+        n_coll, overlap, _, _, _ = self._boundaries_and_collisions(x1, v1, t1)
         self.pos, self.vel = x1, v1
         self.g = g1 if g1 is not None else np.zeros_like(x1)
         self.jg = np.zeros_like(x1)
