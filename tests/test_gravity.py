@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from ringbox.box import ShearingBox
-from ringbox.kernels.gravity import gravity_delta, gravity_direct
+from ringbox.kernels.gravity import gravity_delta, gravity_direct, gravity_direct_acc
 
 SHEAR = 1.5
 GM = 1.5  # G = 1, m = 1.5 (DESIGN.md section 1)
@@ -231,3 +231,24 @@ def test_thread_count_does_not_change_result():
         numba.set_num_threads(saved)
     for x, y in zip(out[0], out[1], strict=True):
         assert np.array_equal(x, y)
+
+
+@pytest.mark.parametrize(("t", "tol"), [(T, 1e-12), (1234.5678, 1e-10)])
+def test_acceleration_only_equals_brute_force(t, tol):
+    """gravity_direct_acc (the SEI kick's kernel): the brute-force acceleration, as for
+    gravity_direct (same tolerances and reasons), and the same result on 1 and 2 threads."""
+    pos, vel = particles(200, seed=1)
+    acc_bf, _ = brute_force(pos, vel, LX, LY, t)
+    offset = ShearingBox(LX, LY).offset(t)
+    saved = numba.get_num_threads()
+    out = []
+    try:
+        for threads in (1, min(2, numba.config.NUMBA_NUM_THREADS)):
+            numba.set_num_threads(threads)
+            acc = np.full_like(pos, np.nan)
+            gravity_direct_acc(pos, LX, LY, offset, GM, acc)
+            out.append(acc)
+    finally:
+        numba.set_num_threads(saved)
+    assert rel_err(out[0], acc_bf) < tol
+    assert np.array_equal(out[0], out[1])
