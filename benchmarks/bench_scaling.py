@@ -112,7 +112,7 @@ def format_table(rows, steps: int, dt_orbits: float) -> str:
              f"s/orbit = s/step x {round(1 / dt_orbits)}; {numba.get_num_threads()} numba "
              "threads (REBOUND's wheel: 1 thread)",
              f"{'N':>7} {'box':>7} {'code':<14} {'s/orbit':>9} {'particle-steps/s':>17} "
-             f"{'vs ringbox-direct':>18} {'cpu/wall':>9}"]
+             f"{'vs ringbox-direct':>18} {'cpu/wall':>9} {'cpu s/orbit':>12} {'cpu ratio':>10}"]
     for row in rows:
         base = next(r for r in row["results"] if r["code"] == "ringbox-direct")
         for r in row["results"]:
@@ -121,9 +121,12 @@ def format_table(rows, steps: int, dt_orbits: float) -> str:
                              f"{r['error']}")
                 continue
             ratio = r["s_per_orbit"] / base["s_per_orbit"]
+            cpu_orbit = r["cpu_s"] / r["wall_s"] * r["s_per_orbit"]
+            cpu_ratio = cpu_orbit / (base["cpu_s"] / base["wall_s"] * base["s_per_orbit"])
             lines.append(f"{row['n']:>7} {row['lx']:>7.1f} {r['code']:<14} "
                          f"{r['s_per_orbit']:>9.3g} {r['particle_steps_per_s']:>17.3g} "
-                         f"{ratio:>17.2f}x {r['cpu_s'] / r['wall_s']:>9.2f}")
+                         f"{ratio:>17.2f}x {r['cpu_s'] / r['wall_s']:>9.2f} "
+                         f"{cpu_orbit:>12.3g} {cpu_ratio:>9.2f}x")
     return "\n".join(lines)
 
 
