@@ -1,8 +1,8 @@
 """The symplectic epicyclic integrator (integrator="sei"), run through ``Simulation``.
 
 1. Without gravity the drift is the exact solution of Hill's equations: free epicycles and
-   vertical oscillations are exact to round-off for ANY step (here 20 steps an orbit, where a
-   4th-order scheme would be off by 1e-3), across the shearing-periodic boundaries.
+   vertical oscillations are exact to round-off for ANY step (down to 13 steps an orbit, where
+   Hermite's phase lag would leave 3e-2), across the shearing-periodic boundaries.
 2. With gravity the DKD step is time-symmetric: h then -h returns to the start to round-off,
    and second order: the error of a self-gravitating pair falls 4-fold per halving of h.
 3. Symplectic: the Jacobi integral of a bound pair oscillates at O(h^2) with no secular drift.
