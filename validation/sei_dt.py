@@ -46,8 +46,9 @@ vx (ringbox.analysis.equilibrium), with the fluctuation and the statistical erro
 Overlaps: deepest, as a fraction of 2 r_p, over the run and after its first (hottest) orbit.
 Collisions per particle per orbit grow as the step shrinks, for Hermite as well (53.6 at 5350
 steps an orbit, 78.4 at 10600 on the 20-orbit Table 1 runs), so the count is not a
-step-independent observable (likely cause, not verified: pairs in lasting contact are resolved
-again at each step they close). Wall times are on
+step-independent observable: the same pairs collide again and again (validation/
+collision_repeats.py, from orbit 10 of the 20-orbit SEI run: 4507 collisions in 0.1 orbit at
+k = 1000, 6779 at k = 4000, but 2152 and 2163 distinct pairs). Wall times are on
 a shared 2-core machine, one numba thread: the finest rows ran under more load."""
 
 
