@@ -33,7 +33,8 @@ DEFAULT_DT_MAX = 0.02
 # Table 1's tau 0.4 case (validation/sei_dt.py, docs/validation/sei_dt.md): the deepest overlap
 # grows linearly with the step (0.37, 0.18, 0.10, 0.048, 0.027 of 2 r_p at 250 ... 4000 steps an
 # orbit), the equilibrium vx_rms does not move beyond its error; at 1000 overlaps stay below 10%
-# and vx_rms over 20 orbits agrees with Hermite (validation/sei_table1.py). 1000 also divides
+# and vx_rms over 20 orbits, 3.03 (seeds 1-3; 2.96 at 2000 steps), agrees with Hermite's 3.08
+# (seeds 1-2) and REBOUND's 3.13, fluctuation 0.3 (validation/sei_table1.py). 1000 also divides
 # the default sample cadence (0.016 orbit = 16 steps), so no step is shortened between samples.
 DEFAULT_DT_SEI = units.T_ORBIT / 1000
 DEFAULT_ETA_COLL = 0.05
