@@ -29,6 +29,14 @@ DEFAULT_GRAVITY = "direct"
 DEFAULT_INTEGRATOR = "hermite"
 DEFAULT_ALPHA = 0.02
 DEFAULT_DT_MAX = 0.02
+# SEI's fixed step, 1/Omega: 1000 steps an orbit (REBOUND's shearing-sheet value). Measured on
+# Table 1's tau 0.4 case (validation/sei_dt.py, docs/validation/sei_dt.md): the deepest overlap
+# grows linearly with the step (0.37, 0.18, 0.10, 0.048, 0.027 of 2 r_p at 250 ... 4000 steps an
+# orbit), the equilibrium vx_rms does not move beyond its error; at 1000 overlaps stay below 10%
+# and vx_rms over 20 orbits, 3.03 (seeds 1-3; 2.96 at 2000 steps), agrees with Hermite's 3.08
+# (seeds 1-2) and REBOUND's 3.13, fluctuation 0.3 (validation/sei_table1.py). 1000 also divides
+# the default sample cadence (0.016 orbit = 16 steps), so no step is shortened between samples.
+DEFAULT_DT_SEI = units.T_ORBIT / 1000
 DEFAULT_ETA_COLL = 0.05
 DEFAULT_COLLISION_SWEEPS = 1
 DEFAULT_TREE_THETA = 0.5  # kernels.tree.TREE_THETA; docs/performance/tree_accuracy.md
@@ -110,6 +118,7 @@ _RULES = {
     "integrator": (_choice(INTEGRATOR_CHOICES), None, None),
     "alpha": (_real, "> 0", lambda x: x > 0),
     "dt_max": (_real, "> 0", lambda x: x > 0),
+    "dt_sei": (_real, "in (0, pi) (half an orbit)", lambda x: 0 < x < math.pi),
     "eta_coll": (_real, "in (0, 1)", lambda x: 0 < x < 1),
     "collision_sweeps": (_integer, ">= 1", lambda x: x >= 1),
     # above 1 a node could be taken whole by a particle inside it (kernels/tree.py)
@@ -171,6 +180,7 @@ class RingConfig:
     integrator: str = DEFAULT_INTEGRATOR
     alpha: float = DEFAULT_ALPHA  # Eq. 10 step coefficient
     dt_max: float = DEFAULT_DT_MAX  # step cap, 1/Omega
+    dt_sei: float = DEFAULT_DT_SEI  # the fixed step of integrator="sei", 1/Omega
     eta_coll: float = DEFAULT_ETA_COLL  # largest approach per step, as a fraction of 2 r_p
     collision_sweeps: int = DEFAULT_COLLISION_SWEEPS
     tree_theta: float = DEFAULT_TREE_THETA  # opening angle of gravity="tree" (0: exact)
