@@ -1,4 +1,4 @@
-"""The ``ringbox`` command (DESIGN.md section 3): run, resume, analyze, plot, bench.
+"""The ``ringbox`` command (DESIGN.md section 3): run, resume, analyze, plot, bench, reproduce.
 
 Every error a user can cause (a bad parameter, a missing or malformed file, an output that
 exists) ends the program with status 2 and one line on stderr, ``ringbox: error: ...``, before
@@ -734,3 +734,102 @@ def bench_cmd(quick):
             raise
         raise RingboxError("ringbox bench is not available in this version.") from None
     bench.main(quick=quick)
+
+
+# --- reproduce ------------------------------------------------------------------------------
+
+REPRODUCE_HELP = """Run one of the paper's experiments and compare it with the paper.
+
+\b
+  table1  vx_rms against tau (Table 1; --step-study adds the rows
+          tau 0.1 and 0.4 with alpha, eta_coll and dt_max halved)
+  table2  vx_rms against epsilon (Table 2)
+  table3  vx_rms against N at tau 1.2 (Table 3)
+  table4  the wavelengths lambda_ob, lambda_un (Table 4)
+  fig4    the unstructured / structured pair (Figs. 4, 6, 8c, 9, 11;
+          --n sets its size, 2460 by default, the paper's is 5052)
+  fig7    the oscillation period against N, tau, epsilon, r_h/2r_p
+
+Each run is its own file, DIR/<run>.h5 (DIR: --out, default
+runs/reproduction/NAME, or NAME-quick). Running again skips finished
+runs and resumes killed ones from their checkpoints; an existing file
+made with another configuration is an error. The runs go in parallel
+through dask.distributed: by default a LocalCluster with one worker
+process per core, each with one numba thread; --scheduler uses an
+existing cluster instead. Start one by hand with
+
+\b
+  dask scheduler                       # prints its address, tcp://HOST:8786
+  NUMBA_NUM_THREADS=1 dask worker tcp://HOST:8786 --nworkers 16 --nthreads 1
+
+or on a batch system with dask-jobqueue (pip install dask-jobqueue):
+
+\b
+  from dask_jobqueue import SLURMCluster
+  cluster = SLURMCluster(cores=16, processes=16, memory="32GB",
+      job_script_prologue=["export NUMBA_NUM_THREADS=1"])
+  cluster.scale(jobs=4); print(cluster.scheduler_address)
+
+and pass that address to --scheduler. Workers must import the same
+ringbox and see DIR (a shared file system).
+
+The report: DIR/report.md (the table: paper, Salo 1995, ringbox, ratio,
+within the combined uncertainty; the paper's stated trends as computed
+checks), DIR/results.json (one object per run and quantity), and PNG
+figures (--report-dir puts them elsewhere). --quick makes a CI-sized
+version (fewer orbits, fewer particles), marked as such.
+"""
+
+
+class RunFailed(click.ClickException):
+    """Runs of a sweep failed (not a user error): status 1."""
+
+    exit_code = 1
+
+
+@cli.command("reproduce", help=REPRODUCE_HELP)
+@click.argument("name", metavar="NAME")
+@click.option("--quick", is_flag=True, help="A CI-sized version: fewer orbits and particles.")
+@click.option("--scheduler", metavar="ADDRESS",
+              help="Address of a running dask scheduler (default: a LocalCluster here).")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path),
+              help="Directory of the run files and the report (default "
+                   "runs/reproduction/NAME[-quick]).")
+@click.option("--report-dir", "report_dir", type=click.Path(file_okay=False, path_type=Path),
+              help="Write report.md, results.json and the figures here instead of --out.")
+@click.option("--workers", type=int,
+              help="Worker processes of the LocalCluster (default: one per core).")
+@click.option("--step-study", "step_study", is_flag=True,
+              help="table1: also the rows tau 0.1 and 0.4 with halved step parameters.")
+@click.option("--n", "n", type=int, help="fig4: the number of particles (boxes keep tau).")
+def reproduce_cmd(name, quick, scheduler, out, report_dir, workers, step_study, n):
+    from . import experiments, reproduce
+    from .config import ConfigError
+    from .sweep import SweepError
+
+    if workers is not None and workers < 1:
+        raise RingboxError(f"--workers must be at least 1, got {workers}.")
+    if workers is not None and scheduler:
+        raise RingboxError("--workers applies to the local cluster; not with --scheduler.")
+    try:
+        exp = experiments.get(name, quick=quick, step_study=step_study, n=n)
+    except ConfigError as e:
+        raise RingboxError(str(e)) from None
+    out = Path(out) if out is not None else reproduce.default_out(exp)
+    if out.exists() and not out.is_dir():
+        raise RingboxError(f"--out '{out}' exists and is not a directory.")
+    click.echo(f"ringbox {__version__}: {exp.title}{' (quick)' if exp.quick else ''}: "
+               f"{len(exp.runs)} runs in {out}", err=True)
+    try:
+        done = reproduce.run_experiment(exp, out, scheduler=scheduler, n_workers=workers,
+                                        progress=True)
+    except ConfigError as e:
+        raise RingboxError(str(e)) from None
+    except SweepError as e:
+        raise RunFailed(f"{e}.") from None
+    ran = sorted(k for k, v in done.items() if v["status"] != "finished")
+    click.echo(f"runs: {len(done) - len(ran)} already finished, {len(ran)} run or resumed"
+               f"{': ' + ', '.join(ran) if ran else ''}", err=True)
+    report = reproduce.write_report(exp, out, report_dir)
+    click.echo(f"report:  {report}")
+    click.echo(f"results: {report.with_name('results.json')}")

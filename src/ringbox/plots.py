@@ -452,3 +452,56 @@ def plot_movie(frames, lx, ly, r_p, path, *, fps: float = 5.0, title=None) -> Pa
                          fontsize="small")
             writer.grab_frame()
     return path
+
+
+# --- reproduction reports (ringbox reproduce) --------------------------------------------------
+
+
+def plot_comparison(points, path, *, xlabel, ylabel, title=None, xticks=None, lines=()) -> Path:
+    """A quantity against a parameter, with error bars, like Fig. 3 (paper, Salo, ringbox).
+
+    ``points`` is a list of ``(label, x, y, yerr)`` with equal-length sequences (yerr may hold
+    None); ``xticks`` optional ``(positions, labels)`` for a categorical axis; ``lines`` a list
+    of ``(label, x, y)`` drawn as dashed curves (e.g. Q = 2).
+    """
+    fig = Figure(figsize=(6.0, 4.2), layout="constrained")
+    ax = fig.subplots()
+    for k, (label, x, y, yerr) in enumerate(points):
+        keep = [i for i, v in enumerate(y) if v is not None]
+        if not keep:
+            continue
+        err = [0.0 if yerr is None or yerr[i] is None else yerr[i] for i in keep]
+        offset = 0.0 if xticks is None else 0.08 * (k - (len(points) - 1) / 2)
+        ax.errorbar([x[i] + offset for i in keep], [y[i] for i in keep], yerr=err,
+                    fmt=_MARKERS[k % len(_MARKERS)], ms=6, capsize=3, lw=1.0,
+                    mfc="none" if k == 1 else None, label=label)
+    for label, x, y in lines:
+        ax.plot(x, y, "--", color="0.5", lw=1.0, label=label)
+    if xticks is not None:
+        ax.set_xticks(*xticks, rotation=45, ha="right", fontsize="small")
+    ax.set(xlabel=xlabel, ylabel=ylabel)
+    ax.legend(frameon=False, fontsize="small")
+    if title:
+        ax.set_title(title, fontsize="medium")
+    return _finish(fig, ax, path)
+
+
+def plot_series_overlay(series, path, *, ylabel=r"$\langle v_x^2\rangle^{1/2}\ [r_h\Omega]$",
+                        title=None) -> Path:
+    """Several runs' timeseries on one axis, like Fig. 4. ``series`` is a list of
+    ``(label, t, y, t_min)``: t and t_min (the start of the average, dotted; may be None) in
+    1/Omega."""
+    fig = Figure(figsize=(7.0, 4.4), layout="constrained")
+    ax = fig.subplots()
+    for k, (label, t, y, t_min) in enumerate(series):
+        color = f"C{k % 10}"
+        ax.plot(np.asarray(t) / T_ORBIT, y, color=color, lw=0.8,
+                ls=_LINE_STYLES[(k // 10) % 4], label=label)
+        if t_min is not None:
+            ax.axvline(t_min / T_ORBIT, color=color, ls=":", lw=0.8)
+    ax.set(xlabel=r"$t\ [T_K]$", ylabel=ylabel)
+    ax.set_ylim(bottom=0)
+    ax.legend(frameon=False, fontsize="small", ncols=2 if len(series) > 6 else 1)
+    if title:
+        ax.set_title(title, fontsize="medium")
+    return _finish(fig, ax, path)

@@ -1,0 +1,516 @@
+"""The paper's experiments as data (Daisaka & Ida 1999): runs, durations, what is measured, and
+the paper's values to compare with (``ringbox.reference``, a copy of paper_values.json).
+
+An ``Experiment`` is a list of ``RunSpec`` (a run file name and the RingConfig inputs that make
+it, pinned: a file with another config is never mixed in), the ``summary.summarize`` keys it
+compares (``Reference`` values per run), the start of the equilibrium averages, and the checks
+of what the paper states in words (trends), computed from the runs' summaries. ``get(name)``
+builds one; ``--quick`` variants keep every row but run fewer orbits with fewer particles (the
+box shrunk to keep tau), so a whole report fits a CI box; their numbers are not the paper's.
+
+Nothing here runs or reads a simulation: ``sweep`` runs the files, ``reproduce`` measures them.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+
+from . import units
+from .config import ConfigError, RingConfig
+from .reference import paper_values, table
+
+# --quick: every run this many orbits (tables 3 and 4: QUICK_ORBITS_LARGE) with its particle
+# number scaled by QUICK_AREA (the box by sqrt(QUICK_AREA), so tau is kept). Chosen so that a
+# quick report costs about a minute or two of one core per experiment (s/orbit ~ N^2, see
+# COST_*); quick numbers only exercise the machinery and the report.
+QUICK_ORBITS = 2.0
+QUICK_ORBITS_LARGE = 1.0
+QUICK_AREA = 0.25
+QUICK_AREA_LARGE = 1.0 / 16.0  # tables 3 and 4 (N up to 42780)
+QUICK_MIN_N = 50
+
+# Cost model for the docs' estimates: direct gravity makes a step O(N^2) and the steps per orbit
+# grow with the velocity dispersion, so s/orbit = COST_S_PER_ORBIT (N / COST_N)^2 is a floor.
+# Measured: Table 2's eps 0.6 run (N 1600, 20 orbits, one numba thread beside other work on the
+# 2-core development machine): 490 s, i.e. 24.5 s/orbit (/work/main/runs/bg_queue.py, .wall).
+COST_N = 1600
+COST_S_PER_ORBIT = 24.5
+
+# Trend checks (the paper's statements, Sec. 3.1); the bounds are read off the paper's own
+# Table 1, whose Q = vx_rms / (3.36 G Sigma) is 1.68-1.96 for tau 0.3-0.6.
+WAKE_TAU_MIN = 0.4  # wakes form from here on at epsilon 0.5, r_h/2r_p 0.82 (Fig. 2a)
+Q_BAND = (1.5, 2.5)  # "follows the line Q = 2"
+EPS_MIN_NEAR = 0.6  # Table 2: vx_rms is smallest near epsilon 0.6 ...
+EPS_MIN_TOL = 0.1  # ... give or take one row
+PEAK_PERIOD = 0.6  # t_K, Fig. 6: the structured case's vx_rms oscillation
+PEAK_BAND = (0.45, 0.8)  # t_K: "near 0.6"
+FIG7_SPREAD = 1.3  # Fig. 7 a-c: the period "depends little": largest / smallest below this
+
+PAPER = "Daisaka & Ida (1999)"
+
+
+@dataclass(frozen=True)
+class Reference:
+    """A paper value of one quantity of one run, with Salo (1995)'s where the paper gives it.
+    ``err`` None: the paper gives no error (e.g. "~25")."""
+
+    value: float | None
+    err: float | None = None
+    salo: float | None = None
+    salo_err: float | None = None
+    source: str = ""
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    name: str  # the run file is DIR/<name>.h5
+    inputs: dict  # RingConfig(**inputs): the pinned configuration
+    params: dict  # what tells this row from the others (results.json "params")
+    paper: dict = field(default_factory=dict)  # summary key -> Reference
+
+    @property
+    def config(self) -> RingConfig:
+        return RingConfig(**self.inputs)
+
+
+@dataclass(frozen=True)
+class Check:
+    statement: str  # what the paper says, as a test
+    holds: bool | None  # None: cannot be decided from these runs
+    value: str  # the numbers it was decided on
+
+
+@dataclass(frozen=True)
+class Experiment:
+    name: str
+    title: str
+    runs: tuple[RunSpec, ...]
+    quantities: tuple[str, ...]  # summary keys compared with the paper
+    x: str  # the parameter the rows vary (axis of the comparison figures)
+    t_min_orbits: float | None = None  # start of the averages; None: MSER relaxation time
+    quick: bool = False
+    checks: Callable[[Experiment, dict], list[Check]] | None = None
+    notes: tuple[str, ...] = ()
+    command: str = ""  # the options that made it, after 'ringbox reproduce NAME'
+
+    def run(self, name: str) -> RunSpec:
+        return next(r for r in self.runs if r.name == name)
+
+    def cost_s(self) -> float:
+        """Estimated seconds of one core for every run (the COST_* model)."""
+        return sum(cost_per_orbit(r.config.n) * r.config.orbits for r in self.runs)
+
+
+def cost_per_orbit(n: int) -> float:
+    return COST_S_PER_ORBIT * (n / COST_N) ** 2
+
+
+def _quick(inputs: dict, orbits: float, area: float) -> dict:
+    """The same run, shorter and smaller: n scaled by ``area``, the box by sqrt(area)."""
+    cfg = RingConfig(**inputs)
+    n = max(QUICK_MIN_N, round(cfg.n * area))
+    scale = math.sqrt(n / cfg.n)
+    out = dict(inputs, n=n, lx=cfg.lx * scale, ly=cfg.ly * scale, orbits=min(orbits, cfg.orbits))
+    out.pop("tau", None)
+    return out
+
+
+def _quickened(exp: Experiment, orbits: float, area: float, scaled: str = "") -> Experiment:
+    runs = tuple(replace(r, inputs=_quick(r.inputs, orbits, area)) for r in exp.runs)
+    t_min = None if exp.t_min_orbits is None else min(exp.t_min_orbits, orbits / 2)
+    scaled = scaled or f"N x {area:g} (box sides x {math.sqrt(area):.3g}, tau kept)"
+    return replace(exp, runs=runs, quick=True, t_min_orbits=t_min,
+                   notes=(f"QUICK: every run {orbits:g} orbits with {scaled}; the numbers test "
+                          "the machinery and the report, not the paper.",) + exp.notes)
+
+
+def _ref(row: dict, key: str, err: str | None, source: str, salo: str | None = None,
+         salo_err: str | None = None) -> Reference:
+    return Reference(value=row[key], err=row[err] if err else None,
+                     salo=row.get(salo) if salo else None,
+                     salo_err=row.get(salo_err) if salo_err else None, source=source)
+
+
+# --- Table 1: vx_rms against tau ----------------------------------------------------------------
+
+TABLE1_ORBITS = {0.1: 40.0, 0.2: 30.0, 0.3: 25.0, 0.4: 20.0, 0.5: 20.0, 0.6: 20.0}
+TABLE1_BOX = 68.3  # r_h: L = 112 m at r_h/2r_p = 0.82
+TABLE1_FIXED = dict(lx=TABLE1_BOX, ly=TABLE1_BOX, epsilon=0.5, rh_ratio=0.82, seed=1,
+                    snapshot_every=1.0, checkpoint_every=0.5)
+STEP_STUDY_TAUS = (0.1, 0.4)  # the rows also run with alpha, eta_coll and dt_max halved
+
+
+def table1(*, step_study: bool = False) -> Experiment:
+    runs = []
+    for row in table("table1_vs_tau"):
+        tau, n = row["tau"], int(row["N"])
+        ref = {"vx_rms": _ref(row, "vx_rms", "vx_err", "Table 1", "salo1995_vx_rms",
+                              "salo1995_err")}
+        inputs = dict(TABLE1_FIXED, n=n, orbits=TABLE1_ORBITS[tau])
+        runs.append(RunSpec(f"tau{tau:.1f}", inputs, {"tau": tau, "n": n}, ref))
+        if step_study and tau in STEP_STUDY_TAUS:
+            d = RingConfig(**inputs)
+            halved = dict(inputs, alpha=d.alpha / 2, eta_coll=d.eta_coll / 2, dt_max=d.dt_max / 2)
+            runs.append(RunSpec(f"tau{tau:.1f}_halved", halved,
+                                {"tau": tau, "n": n, "numerics": "halved"}, ref))
+    notes = ["N = 400 tau / 0.1 in a 68.3 r_h square (the paper's); tau is derived from N.",
+             "Equilibrium: mean of vx_rms(t) after the MSER-5 relaxation time "
+             "(ringbox.analysis.relaxation_time); the error is the fluctuation (std), as the "
+             "paper's error bars."]
+    if step_study:
+        notes.append("Step-size study: the rows tau 0.1 and 0.4 again with alpha, eta_coll and "
+                     "dt_max all halved (runs *_halved); the defaults pass when the change of "
+                     "the mean is below the fluctuation.")
+    return Experiment("table1", "Table 1: equilibrium vx_rms against tau (epsilon 0.5, "
+                      "r_h/2r_p 0.82, L 68.3 r_h)", tuple(runs), ("vx_rms",), "tau",
+                      checks=_table1_checks, notes=tuple(notes),
+                      command="--step-study" if step_study else "")
+
+
+def _q(summary: dict) -> float:
+    return units.toomre_q(summary["vx_rms"], units.surface_density(summary["n"], summary["lx"],
+                                                                   summary["ly"]))
+
+
+def _default_rows(exp: Experiment, summaries: dict) -> list[tuple[RunSpec, dict]]:
+    """(run, summary) of the rows with the default numerics, in table order."""
+    return [(r, summaries[r.name]) for r in exp.runs if "numerics" not in r.params
+            and summaries.get(r.name, {}).get("vx_rms") is not None]
+
+
+def _table1_checks(exp: Experiment, summaries: dict) -> list[Check]:
+    rows = _default_rows(exp, summaries)
+    vx = [s["vx_rms"] for _, s in rows]
+    taus = [r.params["tau"] for r, _ in rows]
+    grows = all(b > a for a, b in zip(vx, vx[1:], strict=False))
+    out = [Check("vx_rms grows with tau (Fig. 3a)", grows if len(vx) > 1 else None,
+                 ", ".join(f"{t:g}: {v:.3f}" for t, v in zip(taus, vx, strict=True)))]
+    wakes = [(r.params["tau"], _q(s)) for r, s in rows if r.params["tau"] >= WAKE_TAU_MIN]
+    lo, hi = Q_BAND
+    out.append(Check(f"once wakes form (tau >= {WAKE_TAU_MIN:g}) vx_rms follows Q ~ 2 "
+                     f"({lo:g} <= Q <= {hi:g}; Fig. 3a)",
+                     all(lo <= q <= hi for _, q in wakes) if wakes else None,
+                     ", ".join(f"tau {t:g}: Q {q:.2f}" for t, q in wakes)))
+    for tau in STEP_STUDY_TAUS:
+        d = summaries.get(f"tau{tau:.1f}")
+        h = summaries.get(f"tau{tau:.1f}_halved")
+        if d and h and d.get("vx_rms") is not None and h.get("vx_rms") is not None:
+            change = h["vx_rms"] - d["vx_rms"]
+            out.append(Check(f"step-size study, tau {tau:g}: halving alpha, eta_coll and dt_max "
+                             "changes vx_rms by less than its fluctuation",
+                             abs(change) < d["vx_rms_fluct"],
+                             f"{d['vx_rms']:.3f} -> {h['vx_rms']:.3f} (change {change:+.3f}, "
+                             f"fluctuation {d['vx_rms_fluct']:.3f})"))
+    return out
+
+
+# --- Table 2: vx_rms against epsilon ------------------------------------------------------------
+
+TABLE2_FIXED = dict(n=1600, lx=TABLE1_BOX, ly=TABLE1_BOX, rh_ratio=0.82, seed=1, orbits=20.0,
+                    snapshot_every=1.0, checkpoint_every=0.5)
+
+
+def table2() -> Experiment:
+    runs = []
+    for row in table("table2_vs_epsilon"):
+        eps = row["epsilon"]
+        ref = {"vx_rms": _ref(row, "vx_rms", "vx_err", "Table 2", "salo1995_vx_rms",
+                              "salo1995_err")}
+        runs.append(RunSpec(f"eps{eps:.1f}", dict(TABLE2_FIXED, epsilon=eps),
+                            {"epsilon": eps, "n": 1600}, ref))
+    notes = ("tau 0.4 as N = 1600 in a 68.3 r_h square; eps0.5 is the very run of Table 1's "
+             "tau 0.4 row (same config: link or copy tau0.4.h5 to eps0.5.h5 to reuse it).",
+             "Equilibrium as in Table 1 (MSER-5 relaxation time, fluctuation as the error).")
+    return Experiment("table2", "Table 2: equilibrium vx_rms against epsilon (tau 0.4, "
+                      "r_h/2r_p 0.82, L 68.3 r_h)", tuple(runs), ("vx_rms",), "epsilon",
+                      checks=_table2_checks, notes=notes)
+
+
+def _outward(values: list[float], flucts: list[float]) -> bool:
+    """Each step away from the first value grows, or falls by less than the combined
+    fluctuation of the two rows (no significant decrease)."""
+    return all(b >= a - math.hypot(fa, fb) for a, b, fa, fb in
+               zip(values, values[1:], flucts, flucts[1:], strict=False))
+
+
+def _table2_checks(exp: Experiment, summaries: dict) -> list[Check]:
+    rows = _default_rows(exp, summaries)
+    if len(rows) < 3:
+        return [Check("vx_rms is smallest near epsilon 0.6 (Fig. 3b)", None, "too few rows")]
+    eps = [r.params["epsilon"] for r, _ in rows]
+    vx = [s["vx_rms"] for _, s in rows]
+    fl = [s["vx_rms_fluct"] or 0.0 for _, s in rows]
+    i = min(range(len(vx)), key=vx.__getitem__)
+    text = ", ".join(f"{e:g}: {v:.3f} +- {f:.3f}" for e, v, f in zip(eps, vx, fl, strict=True))
+    low, high = list(range(i, -1, -1)), list(range(i, len(vx)))
+    return [
+        Check(f"for tau 0.4, vx_rms is smallest near epsilon {EPS_MIN_NEAR:g} "
+              f"(+- {EPS_MIN_TOL:g}; Fig. 3b)",
+              abs(eps[i] - EPS_MIN_NEAR) <= EPS_MIN_TOL + 1e-9, f"smallest at {eps[i]:g}; {text}"),
+        Check("below that epsilon, vx_rms grows as epsilon falls (no step down by more than "
+              "the rows' combined fluctuation)",
+              _outward([vx[j] for j in low], [fl[j] for j in low]) if len(low) > 1 else None,
+              ", ".join(f"{eps[j]:g}: {vx[j]:.3f}" for j in low)),
+        Check("above it, vx_rms grows as epsilon rises (same test)",
+              _outward([vx[j] for j in high], [fl[j] for j in high]) if len(high) > 1 else None,
+              ", ".join(f"{eps[j]:g}: {vx[j]:.3f}" for j in high)),
+        Check("every other row's vx_rms is above the smallest", all(
+            v > vx[i] for j, v in enumerate(vx) if j != i), f"smallest {vx[i]:.3f}"),
+    ]
+
+
+# --- Table 3: vx_rms against N (box size) at tau 1.2 -------------------------------------------
+
+STRUCTURED = dict(epsilon=0.4, rh_ratio=0.675, seed=1)
+TABLE3_ORBITS = 10.0  # the paper's Fig. 4 length of the structured case (its N-runs' are not given)
+
+
+def table3() -> Experiment:
+    runs = []
+    for row in table("table3_vs_N"):
+        n = int(row["N"])
+        inputs = dict(STRUCTURED, n=n, lx=float(row["Lx"]), ly=float(row["Ly"]),
+                      orbits=TABLE3_ORBITS, snapshot_every=1.0, checkpoint_every=0.25)
+        runs.append(RunSpec(f"n{n}", inputs, {"n": n, "lx": row["Lx"], "ly": row["Ly"]},
+                            {"vx_rms": _ref(row, "vx_rms", "vx_err", "Table 3")}))
+    exp = Experiment("table3", "Table 3: vx_rms against N (tau 1.2, epsilon 0.4, r_h/2r_p "
+                     "0.675)", tuple(runs), ("vx_rms",), "n", t_min_orbits=3.0,
+                     checks=_table3_checks)
+    return replace(exp, notes=_cost_notes(exp))
+
+
+def _table3_checks(exp: Experiment, summaries: dict) -> list[Check]:
+    rows = _default_rows(exp, summaries)
+    qs = [(r.params["n"], _q(s)) for r, s in rows]
+    lo, hi = Q_BAND
+    return [Check(f"the structured case keeps Q ~ 2 at every N ({lo:g} <= Q <= {hi:g})",
+                  all(lo <= q <= hi for _, q in qs) if qs else None,
+                  ", ".join(f"N {n}: Q {q:.2f}" for n, q in qs))]
+
+
+def _cost_notes(exp: Experiment) -> tuple[str, ...]:
+    lines = [f"Cost estimate of a full run on this machine (one core): s/orbit = "
+             f"{COST_S_PER_ORBIT:g} (N / {COST_N})^2, measured at N = {COST_N} (a floor: dense "
+             "rings take more steps per orbit):"]
+    for r in exp.runs:
+        cfg = r.config
+        lines.append(f"{r.name}: N = {cfg.n}, {cfg.orbits:g} orbits, about "
+                     f"{cost_per_orbit(cfg.n) * cfg.orbits / 3600:.2g} h")
+    lines.append(f"All runs: about {exp.cost_s() / 3600:.2g} core-hours.")
+    return (" ".join(lines[:1]), *(f"- {x}" for x in lines[1:]))
+
+
+# --- Table 4: wavelengths ------------------------------------------------------------------------
+
+TABLE4_ORBITS = 15.0  # the paper's Fig. 9 analyses t = 14.3 t_K of the tau 0.3 run
+TABLE4_QUANTITIES = ("lambda_ob", "lambda_un", "lambda_un_local", "vx_rms", "local_vx_rms")
+
+
+def table4() -> Experiment:
+    t4 = paper_values()["table4_wavelengths"]
+    rows = {r["tau"]: r for r in table("table4_wavelengths")}
+    runs = []
+    for key, size in t4["runs"].items():
+        row = rows[float(key)]
+        lx = float(size.get("Lx", size.get("L")))
+        ly = float(size.get("Ly", size.get("L")))
+        n = int(size["N"])
+        ref = {
+            "lambda_ob": Reference(row["lambda_ob"], None, source="Table 4 (approximate)"),
+            "lambda_un": Reference(row["lambda_un_total"], None, source="Table 4"),
+            "lambda_un_local": Reference(row["lambda_un_local"], None, source="Table 4"),
+            "vx_rms": _ref(row, "vx_rms", "vx_err", "Table 4"),
+            "local_vx_rms": _ref(row, "vx_local_rms", "vx_local_err", "Table 4"),
+        }
+        inputs = dict(STRUCTURED, n=n, lx=lx, ly=ly, orbits=TABLE4_ORBITS, snapshot_every=0.5,
+                      checkpoint_every=0.25)
+        runs.append(RunSpec(f"tau{float(key):.1f}", inputs, {"tau": float(key), "n": n}, ref))
+    exp = Experiment("table4", "Table 4: characteristic wavelengths (epsilon 0.4, r_h/2r_p "
+                     "0.675)", tuple(runs), TABLE4_QUANTITIES, "tau", t_min_orbits=3.0,
+                     checks=_table4_checks)
+    return replace(exp, notes=("The paper gives lambda_ob as ~25 and ~50 and no errors for the "
+                               "wavelengths: 'within' there uses ringbox's error alone.",
+                               *_cost_notes(exp)))
+
+
+def _table4_checks(exp: Experiment, summaries: dict) -> list[Check]:
+    out = []
+    for r in exp.runs:
+        s = summaries.get(r.name) or {}
+        ob, cr = s.get("lambda_ob"), s.get("lambda_cr")
+        if r.paper["lambda_ob"].value is None:
+            out.append(Check(f"{r.name}: no wake wavelength (Table 4)", ob is None, f"{ob}"))
+        else:
+            un = s.get("lambda_un")
+            ok = None if None in (ob, cr, un) else abs(ob / cr - 1) < abs(ob / un - 1)
+            out.append(Check(f"{r.name}: lambda_ob is nearer lambda_cr than lambda_un "
+                             "(Sec. 3.5)", ok,
+                             f"lambda_ob {ob}, lambda_cr {cr}, lambda_un {s.get('lambda_un')}"))
+    return out
+
+
+# --- Fig. 4: the unstructured / structured pair ------------------------------------------------
+
+FIG4_PAPER_N = 5052
+FIG4_BOXES = {0.3: 170.5, 1.2: 85.2}  # r_h, at the paper's N
+FIG4_N = 2460  # the size made here (about 1 h per run at the paper's N on this machine)
+FIG4_T_MIN = 3.0  # orbits: both series are relaxed by then (Fig. 4)
+
+
+def fig4(*, n: int = FIG4_N) -> Experiment:
+    if n < 1:
+        raise ConfigError(f"--n must be a positive number of particles, got {n}.")
+    t3 = {int(r["N"]): r for r in table("table3_vs_N")}[5054]  # 85 x 85, the same tau 1.2 run
+    t4 = {r["tau"]: r for r in table("table4_wavelengths")}[0.3]  # the same tau 0.3 run
+    refs = {
+        0.3: {"vx_rms": _ref(t4, "vx_rms", "vx_err", "Table 4 (N 5052, L 170.5)"),
+              "local_vx_rms": _ref(t4, "vx_local_rms", "vx_local_err", "Table 4")},
+        1.2: {"vx_rms": _ref(t3, "vx_rms", "vx_err", "Table 3 (N 5054, L 85)"),
+              "spectrum_peak_period": Reference(PEAK_PERIOD, None, source="Fig. 6 (~0.6 t_K)")},
+    }
+    runs = []
+    scale = math.sqrt(n / FIG4_PAPER_N)
+    for tau, box in FIG4_BOXES.items():
+        inputs = dict(STRUCTURED, n=n, lx=box * scale, ly=box * scale, orbits=10.0,
+                      snapshot_every=0.1, checkpoint_every=0.25)
+        runs.append(RunSpec(f"tau{tau:.1f}_n{n}", inputs, {"tau": tau, "n": n}, refs[tau]))
+    notes = [f"The paper's boxes (N {FIG4_PAPER_N}: L 170.5 r_h at tau 0.3, 85.2 r_h at tau 1.2) "
+             f"scaled to N = {n} keeping tau (L x sqrt(N / {FIG4_PAPER_N}) = "
+             f"{FIG4_BOXES[0.3] * scale:.4g} and {FIG4_BOXES[1.2] * scale:.4g} r_h); the size is "
+             f"the experiment's parameter (--n; the paper's is --n {FIG4_PAPER_N}, about "
+             f"{cost_per_orbit(FIG4_PAPER_N) * 10 / 3600:.2g} h per run here by the cost model).",
+             f"Averages and the spectrum from t = {FIG4_T_MIN:g} orbits; the KS test is of the "
+             "last snapshot (ringbox.summary.summarize)."]
+    return Experiment("fig4", f"Fig. 4: unstructured (tau 0.3) and structured (tau 1.2) rings, "
+                      f"N = {n} (epsilon 0.4, r_h/2r_p 0.675)", tuple(runs),
+                      ("vx_rms", "local_vx_rms", "spectrum_peak_period"), "tau",
+                      t_min_orbits=FIG4_T_MIN, checks=_fig4_checks, notes=tuple(notes),
+                      command="" if n == FIG4_N else f"--n {n}")
+
+
+def _fig4_checks(exp: Experiment, summaries: dict) -> list[Check]:
+    s03, s12 = (summaries.get(r.name) or {} for r in exp.runs)
+    p12 = s12.get("spectrum_peak_period")
+    lo, hi = PEAK_BAND
+
+    def cmp(value, bound, above):
+        return None if value is None else (value > bound if above else value < bound)
+
+    def bulk_dominates(s):
+        b, l_ = s.get("bulk_vx_rms"), s.get("local_vx_rms")
+        return None if b is None or l_ is None else b > l_
+
+    def fmt(s):
+        return f"bulk {s.get('bulk_vx_rms')}, local {s.get('local_vx_rms')}"
+
+    b03 = bulk_dominates(s03)
+    return [
+        Check(f"tau 1.2: spectral peak near {PEAK_PERIOD:g} t_K ({lo:g}-{hi:g}; Fig. 6)",
+              None if not s12 else p12 is not None and lo < p12 < hi, f"{p12}"),
+        Check("tau 0.3: no significant spectral peak (Fig. 6)",
+              None if not s03 else s03.get("spectrum_peak_period") is None,
+              f"{s03.get('spectrum_peak_period')}"),
+        Check("tau 1.2: KS probability of a Gaussian vx below 1e-6 (Figs. 8c, 9)",
+              cmp(s12.get("ks_probability"), 1e-6, False), f"{s12.get('ks_probability')}"),
+        Check("tau 0.3: KS probability above 0.01 (Fig. 9)",
+              cmp(s03.get("ks_probability"), 0.01, True), f"{s03.get('ks_probability')}"),
+        Check("tau 1.2: the bulk vx dispersion dominates the local one (Fig. 11)",
+              bulk_dominates(s12), fmt(s12)),
+        Check("tau 0.3: the bulk vx dispersion does not dominate (Fig. 11)",
+              None if b03 is None else not b03, fmt(s03)),
+    ]
+
+
+# --- Fig. 7: the oscillation period against N, tau, epsilon and r_h/2r_p ------------------------
+
+FIG7_ORBITS = 10.0
+FIG7_BOX = 59.3  # r_h: L = 80 m at r_h/2r_p 0.675 (panels b, c)
+FIG7_EPSILONS = (0.1, 0.25, 0.4)  # panel c: the paper does not list its values; these span them
+
+
+def fig7() -> Experiment:
+    cad = dict(orbits=FIG7_ORBITS, snapshot_every=1.0, checkpoint_every=0.25, seed=1)
+    peak = Reference(PEAK_PERIOD, None, source="Figs. 6, 7 (~0.6 t_K)")
+    runs = []
+    for row in table("table3_vs_N")[:2]:  # panel a: Table 3's first two boxes
+        n = int(row["N"])
+        runs.append(RunSpec(f"a_n{n}", dict(cad, n=n, lx=float(row["Lx"]), ly=float(row["Ly"]),
+                                             epsilon=0.4, rh_ratio=0.675),
+                            {"panel": "a", "n": n}, {"spectrum_peak_period": peak}))
+    for tau, n in ((0.8, 1630), (1.0, 2038), (1.2, 2444)):  # panel b
+        runs.append(RunSpec(f"b_tau{tau:.1f}", dict(cad, n=n, lx=FIG7_BOX, ly=FIG7_BOX,
+                                                    epsilon=0.4, rh_ratio=0.675),
+                            {"panel": "b", "tau": tau, "n": n}, {"spectrum_peak_period": peak}))
+    for eps in FIG7_EPSILONS:  # panel c: tau 1.1, N 2240
+        runs.append(RunSpec(f"c_eps{eps:g}", dict(cad, n=2240, lx=FIG7_BOX, ly=FIG7_BOX,
+                                                  epsilon=eps, rh_ratio=0.675),
+                            {"panel": "c", "epsilon": eps, "n": 2240},
+                            {"spectrum_peak_period": peak}))
+    rh_runs = ((0.675, dict(tau=0.6, lx=FIG7_BOX, ly=FIG7_BOX)),  # the panel-b box at tau 0.6
+               (0.82, dict(n=2400, lx=68.2, ly=68.2)), (1.0, dict(n=3744, lx=70.0, ly=70.0)))
+    for rh, size in rh_runs:  # panel d: tau 0.6, epsilon 0.5
+        runs.append(RunSpec(f"d_rh{rh:g}", dict(cad, **size, epsilon=0.5, rh_ratio=rh),
+                            {"panel": "d", "rh_ratio": rh}, {}))
+    exp = Experiment("fig7", "Fig. 7: period of the vx_rms oscillation against N, tau, epsilon "
+                     "and r_h/2r_p", tuple(runs), ("spectrum_peak_period",), "panel",
+                     t_min_orbits=3.0, checks=_fig7_checks)
+    notes = ("Panel c's epsilons are not listed in the paper; 0.1, 0.25, 0.4 are taken. Panel d "
+             "at r_h/2r_p 0.675 uses panel b's box at tau 0.6. Only the structured panels a-c "
+             "have a paper value (~0.6 t_K, Fig. 6); panel d is checked for its trend.",
+             *_cost_notes(exp))
+    return replace(exp, notes=notes)
+
+
+def _fig7_checks(exp: Experiment, summaries: dict) -> list[Check]:
+    periods = {r.name: (summaries.get(r.name) or {}).get("spectrum_peak_period")
+               for r in exp.runs}
+    ac = [p for name, p in periods.items() if name[0] in "abc"]
+    found = [p for p in ac if p is not None]
+    d = [periods[r.name] for r in exp.runs if r.params["panel"] == "d"]
+    return [
+        Check(f"panels a-c: the period depends little on N, tau and epsilon (largest / smallest "
+              f"< {FIG7_SPREAD:g}, every run with a peak)",
+              None if not found else len(found) == len(ac) and max(found) / min(found) <
+              FIG7_SPREAD, ", ".join(f"{k}: {v}" for k, v in periods.items() if k[0] in "abc")),
+        Check("panel d: the period grows with r_h/2r_p",
+              None if any(p is None for p in d) or not d else all(
+                  b > a for a, b in zip(d, d[1:], strict=False)),
+              ", ".join(f"{r.name}: {periods[r.name]}" for r in exp.runs
+                        if r.params["panel"] == "d")),
+    ]
+
+
+# --- registry -----------------------------------------------------------------------------------
+
+EXPERIMENTS: dict[str, Callable[..., Experiment]] = {
+    "table1": table1, "table2": table2, "table3": table3, "table4": table4, "fig4": fig4,
+    "fig7": fig7,
+}
+OPTIONS = {"table1": ("step_study",), "fig4": ("n",)}  # the keyword options each one takes
+
+
+def get(name: str, *, quick: bool = False, **options) -> Experiment:
+    """The experiment ``name`` (see ``EXPERIMENTS``); options None are left at their default."""
+    if name not in EXPERIMENTS:
+        raise ConfigError(f"Unknown experiment {name!r}; the experiments are "
+                          f"{', '.join(EXPERIMENTS)}.")
+    options = {k: v for k, v in options.items() if v not in (None, False)}
+    bad = [k for k in options if k not in OPTIONS.get(name, ())]
+    if bad:
+        flag = "--" + bad[0].replace("_", "-")
+        raise ConfigError(f"{flag} does not apply to {name}; it applies to "
+                          f"{', '.join(e for e, o in OPTIONS.items() if bad[0] in o)}.")
+    if not quick:
+        return EXPERIMENTS[name](**options)
+    typed = EXPERIMENTS[name](**options).command  # the options as the user gives them
+    scaled = ""
+    large = name in ("table3", "table4")
+    area = QUICK_AREA_LARGE if large else QUICK_AREA
+    if name == "fig4":  # its run names carry N: the smaller N is the experiment's parameter
+        options["n"] = max(QUICK_MIN_N, round(options.get("n", FIG4_N) * area))
+        scaled, area = f"N = {options['n']} (N x {QUICK_AREA:g})", 1.0
+    exp = _quickened(EXPERIMENTS[name](**options),
+                     QUICK_ORBITS_LARGE if large else QUICK_ORBITS, area, scaled)
+    return replace(exp, command=" ".join(x for x in ("--quick", typed) if x))

@@ -1,0 +1,271 @@
+"""``ringbox reproduce``: run an experiment's runs (``sweep``), measure them
+(``summary.summarize``), compare with the paper and write the report.
+
+The report directory gets ``report.md`` (the comparison table, the paper's statements as
+computed checks, the rows that disagree, the runs and their cost), ``results.json`` (a flat
+list, one object per (run, quantity): experiment, quantity, params, paper, paper_err, salo,
+value, value_err, ratio, within, quick, plus run, salo_err, source), ``summaries.json`` (every
+run's full summary) and the figures: ``<quantity>.png`` (ringbox against the paper and Salo,
+with error bars) and ``timeseries.png`` (vx_rms(t) of every run).
+
+``value_err`` is the fluctuation (standard deviation) of the series after the averaging start,
+as the paper's error bars are; ``within`` is |value - paper| <= sqrt(paper_err^2 +
+value_err^2), a missing error counting as 0 (the paper gives none for some values), and None
+when either value is missing.
+"""
+
+from __future__ import annotations
+
+import datetime
+import json
+import math
+from pathlib import Path
+
+from . import __version__, units
+from .experiments import PAPER, Check, Experiment
+from .sweep import Task, sweep
+
+# summary key of each compared quantity's fluctuation (or a function of the summary)
+FLUCT = {
+    "vx_rms": lambda s: s.get("vx_rms_fluct"),
+    "local_vx_rms": lambda s: s.get("local_vx_rms_fluct"),
+    "spectrum_peak_period": lambda s: s.get("spectrum_peak_err"),
+    # lambda_un = 2 v^2 / (G Sigma): its relative fluctuation is twice the velocity's
+    "lambda_un": lambda s: _scaled(s, "lambda_un", "vx_rms", "vx_rms_fluct"),
+    "lambda_un_local": lambda s: _scaled(s, "lambda_un_local", "local_vx_rms",
+                                         "local_vx_rms_fluct"),
+}
+UNITS = {"vx_rms": "r_h Omega", "local_vx_rms": "r_h Omega", "spectrum_peak_period": "t_K",
+         "lambda_ob": "r_h", "lambda_un": "r_h", "lambda_un_local": "r_h"}
+
+
+def _scaled(s, key, v, dv):
+    if None in (s.get(key), s.get(v), s.get(dv)) or not s[v]:
+        return None
+    return 2.0 * s[key] * s[dv] / s[v]
+
+
+def default_out(exp: Experiment) -> Path:
+    return Path("runs") / "reproduction" / (exp.name + ("-quick" if exp.quick else ""))
+
+
+def tasks(exp: Experiment, out: Path) -> list[Task]:
+    return [Task(r.name, Path(out) / f"{r.name}.h5", r.inputs) for r in exp.runs]
+
+
+def compare(value, value_err, paper, paper_err) -> tuple[float | None, bool | None]:
+    """(ratio value / paper, within the combined uncertainty), None where undefined."""
+    if value is None or paper is None:
+        return None, None
+    ratio = value / paper if paper else None
+    bound = math.hypot(paper_err or 0.0, value_err or 0.0)
+    return ratio, abs(value - paper) <= bound
+
+
+def results(exp: Experiment, summaries: dict) -> list[dict]:
+    """The flat results.json list: one object per (run, quantity)."""
+    rows = []
+    for r in exp.runs:
+        s = summaries[r.name]
+        for q in exp.quantities:
+            ref = r.paper.get(q)
+            value = s.get(q)
+            value_err = FLUCT[q](s) if q in FLUCT else None
+            paper = ref.value if ref else None
+            paper_err = ref.err if ref else None
+            ratio, within = compare(value, value_err, paper, paper_err)
+            rows.append({"experiment": exp.name, "run": r.name, "quantity": q,
+                         "params": r.params, "paper": paper, "paper_err": paper_err,
+                         "salo": ref.salo if ref else None,
+                         "salo_err": ref.salo_err if ref else None,
+                         "source": ref.source if ref else None, "value": value,
+                         "value_err": value_err, "ratio": ratio, "within": within,
+                         "quick": exp.quick})
+    return rows
+
+
+def run_experiment(exp: Experiment, out: Path, *, scheduler=None, n_workers=None,
+                   progress=True) -> dict:
+    """Bring every run file of ``exp`` in ``out`` to its end; returns the sweep's results."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    return sweep(tasks(exp, out), scheduler=scheduler, n_workers=n_workers, progress=progress)
+
+
+def measure(exp: Experiment, out: Path) -> dict:
+    from .summary import summarize
+
+    return {r.name: summarize(Path(out) / f"{r.name}.h5", exp.t_min_orbits) for r in exp.runs}
+
+
+def write_report(exp: Experiment, out: Path, report_dir: Path | None = None) -> Path:
+    """Measure the finished run files of ``exp`` in ``out``; write the report into
+    ``report_dir`` (default ``out``); returns the path of report.md."""
+    out = Path(out)
+    report_dir = Path(report_dir or out)
+    report_dir.mkdir(parents=True, exist_ok=True)
+    summaries = measure(exp, out)
+    rows = results(exp, summaries)
+    checks = exp.checks(exp, summaries) if exp.checks else []
+    (report_dir / "results.json").write_text(json.dumps(rows, indent=1, allow_nan=False) + "\n")
+    (report_dir / "summaries.json").write_text(json.dumps(summaries, indent=1,
+                                                          allow_nan=False) + "\n")
+    figures = _figures(exp, out, report_dir, summaries, rows)
+    text = _markdown(exp, out, summaries, rows, checks, figures)
+    path = report_dir / "report.md"
+    path.write_text(text)
+    return path
+
+
+# --- report.md ----------------------------------------------------------------------------------
+
+
+def _fmt(v, digits=4) -> str:
+    if v is None:
+        return "—"
+    if isinstance(v, bool):
+        return "yes" if v else "NO"
+    if isinstance(v, float):
+        return f"{v:.3g}" if v != 0 and (abs(v) < 1e-3 or abs(v) >= 1e5) else f"{v:.{digits}g}"
+    return str(v)
+
+
+def _pm(v, e) -> str:
+    return _fmt(v) if e is None or v is None else f"{_fmt(v)} ± {_fmt(e, 3)}"
+
+
+def _params(p: dict) -> str:
+    return ", ".join(f"{k} {v:g}" if isinstance(v, float) else f"{k} {v}" for k, v in p.items())
+
+
+def _run_table(exp: Experiment, out: Path, summaries: dict) -> list[str]:
+    from .runfile import open_run
+
+    lines = ["| run | N | tau | epsilon | r_h/2r_p | box (r_h) | orbits | averaged from (t_K) | "
+             "deepest overlap | steps/orbit | wall (s) | s/orbit |", "|" + "---|" * 12]
+    for r in exp.runs:
+        cfg, s = r.config, summaries[r.name]
+        ts = open_run(out / f"{r.name}.h5").timeseries
+        overlap = float(ts.max_overlap.max()) if ts.n_rows and "max_overlap" in ts else None
+        steps = (float(ts.n_steps[-1]) / (ts.t[-1] / units.T_ORBIT)
+                 if ts.n_rows and "n_steps" in ts and ts.t[-1] > 0 else None)
+        wall_file = (out / f"{r.name}.h5").with_suffix(".wall")
+        wall = float(wall_file.read_text()) if wall_file.exists() else None
+        lines.append(
+            f"| {r.name} | {cfg.n} | {cfg.tau:.4g} | {cfg.epsilon:g} | {cfg.rh_ratio:g} | "
+            f"{cfg.lx:.4g} x {cfg.ly:.4g} | {cfg.orbits:g} | {_fmt(s.get('t_min'), 3)} | "
+            f"{'—' if overlap is None else f'{overlap:.2%}'} | "
+            f"{'—' if steps is None else f'{steps:.0f}'} | {_fmt(wall)} | "
+            f"{'—' if wall is None else f'{wall / cfg.orbits:.3g}'} |")
+    return lines
+
+
+def _markdown(exp, out, summaries, rows, checks: list[Check], figures) -> str:
+    cmd = " ".join(x for x in ("ringbox reproduce", exp.name, exp.command) if x)
+    lines = [f"# {exp.title}", ""]
+    if exp.quick:
+        lines += ["**QUICK REPORT** (`--quick`): shorter runs with fewer particles; its numbers "
+                  "test the machinery, they do not reproduce the paper.", ""]
+    lines += [f"Made by `{cmd} --out {out}` with ringbox {__version__} on "
+              f"{datetime.date.today().isoformat()}. Paper: {PAPER}; Salo (1995) as the paper "
+              "quotes it. Values are time averages after the start given per run; the ± "
+              "is the fluctuation (standard deviation) of the series, as the paper's error "
+              "bars; `within` is |ringbox - paper| <= sqrt(paper_err² + ringbox_err²) (a "
+              "missing error counts as 0).", "",
+              "## Comparison with the paper", "",
+              "| run | params | quantity | paper | Salo (1995) | ringbox | ratio | within |",
+              "|---|---|---|---|---|---|---|---|"]
+    for row in rows:
+        lines.append(f"| {row['run']} | {_params(row['params'])} | {row['quantity']} | "
+                     f"{_pm(row['paper'], row['paper_err'])} | "
+                     f"{_pm(row['salo'], row['salo_err'])} | "
+                     f"{_pm(row['value'], row['value_err'])} | {_fmt(row['ratio'], 3)} | "
+                     f"{_fmt(row['within'])} |")
+    compared = [r for r in rows if r["within"] is not None]
+    off = [r for r in compared if not r["within"]]
+    lines += ["", f"{len(compared) - len(off)} of {len(compared)} compared values lie within "
+              "the combined uncertainty."]
+    if off:
+        lines += ["", "**Rows that disagree** (outside the combined uncertainty):", ""]
+        for r in off:
+            bound = math.hypot(r["paper_err"] or 0.0, r["value_err"] or 0.0)
+            lines.append(f"- {r['run']} {r['quantity']}: ringbox {_fmt(r['value'])}, paper "
+                         f"{_fmt(r['paper'])}, difference {r['value'] - r['paper']:+.3g} against "
+                         f"a combined uncertainty of {bound:.3g} (ratio {r['ratio']:.3f}).")
+    if checks:
+        lines += ["", "## The paper's statements, computed", "",
+                  "| statement | holds | from |", "|---|---|---|"]
+        for c in checks:
+            holds = "undecided" if c.holds is None else "yes" if c.holds else "NO"
+            lines.append(f"| {c.statement} | {holds} | {c.value} |")
+    lines += ["", "## Runs", "", *_run_table(exp, Path(out), summaries), "",
+              "Wall times are those spent on each run file as recorded in `<run>.wall` "
+              "(all calls added, as made: one numba thread per run beside other work), — "
+              "where none was recorded."]
+    if exp.notes:
+        lines += ["", "## Notes", ""] + [n if n.startswith("- ") else f"{n}\n" for n in
+                                         exp.notes]
+    notes = {name: {k: v for k, v in (s.get("notes") or {}).items() if k in exp.quantities}
+             for name, s in summaries.items()}
+    notes = {name: d for name, d in notes.items() if d}
+    if notes:
+        lines += ["", "Why some summary values are missing (`ringbox.summary.summarize`):", ""]
+        for name, d in notes.items():
+            for key, why in d.items():
+                lines.append(f"- {name} {key}: {why}")
+    if figures:
+        lines += ["", "## Figures", ""] + [f"![{p.stem}]({p.name})" for p in figures]
+    return "\n".join(lines).replace("\n\n\n", "\n\n") + "\n"
+
+
+# --- figures ------------------------------------------------------------------------------------
+
+
+def _figures(exp: Experiment, out: Path, report_dir: Path, summaries: dict, rows) -> list[Path]:
+    from . import plots
+    from .runfile import open_run
+
+    figures = []
+    xs = [r.params.get(exp.x) for r in exp.runs]
+    numeric = all(isinstance(x, int | float) for x in xs)
+    positions = xs if numeric else list(range(len(exp.runs)))
+    xticks = None if numeric else (positions, [r.name for r in exp.runs])
+    by_run = {(row["run"], row["quantity"]): row for row in rows}
+    for q in exp.quantities:
+        sel = [(p, by_run[(r.name, q)], r) for p, r in zip(positions, exp.runs, strict=True)]
+        if all(row["value"] is None and row["paper"] is None for _, row, _ in sel):
+            continue
+        step = [i for i, (_, _, r) in enumerate(sel) if "numerics" in r.params]
+        main = [t for i, t in enumerate(sel) if i not in step]
+        x = [p for p, _, _ in main]
+        points = [(PAPER, x, [row["paper"] for _, row, _ in main],
+                   [row["paper_err"] for _, row, _ in main])]
+        if any(row["salo"] is not None for _, row, _ in main):
+            points.append(("Salo (1995)", x, [row["salo"] for _, row, _ in main],
+                           [row["salo_err"] for _, row, _ in main]))
+        points.append(("ringbox" + (" (quick)" if exp.quick else ""), x,
+                       [row["value"] for _, row, _ in main],
+                       [row["value_err"] for _, row, _ in main]))
+        if step:
+            points.append(("ringbox, steps halved", [sel[i][0] for i in step],
+                           [sel[i][1]["value"] for i in step],
+                           [sel[i][1]["value_err"] for i in step]))
+        lines = []
+        if q == "vx_rms" and numeric and exp.x in ("tau", "n"):
+            # Q = 2 (Fig. 3a's dashed line): vx = 2 x 3.36 G Sigma of each row's box
+            sig = [units.surface_density(r.config.n, r.config.lx, r.config.ly)
+                   for _, _, r in main]
+            lines.append(("Q = 2", x, [units.vx_for_q(2.0, s) for s in sig]))
+        figures.append(plots.plot_comparison(
+            points, report_dir / f"{q}.png", xlabel=exp.x if numeric else "run",
+            ylabel=f"{q} [{UNITS.get(q, '')}]", title=exp.title, xticks=xticks, lines=lines))
+    series = []
+    for r in exp.runs:
+        ts = open_run(out / f"{r.name}.h5").timeseries
+        t_min = summaries[r.name].get("t_min")
+        series.append((f"{r.name}", ts.t, ts.vx_rms,
+                       None if t_min is None else t_min * units.T_ORBIT))
+    figures.append(plots.plot_series_overlay(
+        series, report_dir / "timeseries.png",
+        title=f"{exp.title}\nvx_rms(t); dotted: start of the averages"))
+    return figures

@@ -1,0 +1,253 @@
+"""Many runs at once through dask.distributed: a LocalCluster on this machine by default, or an
+existing cluster given by its scheduler's address.
+
+Each run is one task, ``run_task(path, inputs)``: it creates the run file, or resumes it from
+its checkpoint (``Simulation.resume(path).run(orbits=...)``), or does nothing when the file is
+finished. So a sweep that was killed, or lost a worker, is completed by running it again (and
+within a sweep, dask gives a lost worker's task to another worker, which resumes the file).
+
+- A run file is *finished* when its checkpoint has reached the config's end (the timeseries'
+  last sample may lie one sample interval before it); the checkpoint is committed with the
+  final snapshot, so this is the one unambiguous mark.
+- A file whose stored config differs from the asked one on the inputs (``PINNED``) is never
+  mixed in: ``MismatchError`` before anything runs.
+- Two processes never write one file: a task holds an exclusive ``fcntl`` lock on
+  ``PATH.lock`` while it runs (released by the OS when the process dies, so a killed worker
+  leaves no stale lock); a second task on a locked file fails at once with ``RunBusyError``.
+  (The lock binds ringbox sweeps only: a file written by some other script is not protected.)
+- Wall seconds spent on a run are added up in ``PATH.wall`` (one number), for the cost
+  estimates of the reports.
+
+Workers run one task at a time with one numba thread each (NUMBA_NUM_THREADS=1), so a machine
+with c cores runs c runs at once: the runs are independent and single-thread numba is the
+most efficient per core. Start a cluster by hand with::
+
+    dask scheduler                                   # prints tcp://HOST:8786
+    NUMBA_NUM_THREADS=1 dask worker tcp://HOST:8786 --nworkers 16 --nthreads 1
+
+and on a batch system with dask-jobqueue (e.g. ``SLURMCluster(cores=16, processes=16,
+job_script_prologue=["export NUMBA_NUM_THREADS=1"])``, ``cluster.scale(jobs=4)``, then pass
+``cluster.scheduler_address``). Workers must import the same ringbox and see the run files'
+directory (a shared file system).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import time
+import uuid
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+from .config import ConfigError, RingConfig
+from .units import T_ORBIT
+
+# The stored config must equal the asked one on these (floats to REL_TOL) to reuse a file.
+PINNED = ("n", "lx", "ly", "epsilon", "rh_ratio", "seed", "gravity", "collisions",
+          "integrator", "alpha", "dt_max", "eta_coll", "collision_sweeps", "slab_thickness",
+          "max_filling", "v_init", "q_init_min", "orbits", "sample_every", "snapshot_every",
+          "checkpoint_every")
+REL_TOL = 1e-9
+END_SLACK = 1e-9  # relative: the slack Simulation.run allows its own end
+POLL_S = 0.5  # seconds between two looks at the futures for the progress display
+KEY_PREFIX = "ringbox-run"  # task keys are KEY_PREFIX-<run name>-<random>
+
+
+class MismatchError(ConfigError):
+    """An existing run file was made with another configuration than the one asked for."""
+
+
+class RunBusyError(RuntimeError):
+    """Another process holds the run file's lock."""
+
+
+class SweepError(RuntimeError):
+    """Some runs failed; the others are done. Running the sweep again resumes the failed ones."""
+
+    def __init__(self, failed: dict[str, str]):
+        self.failed = failed
+        lines = "; ".join(f"{name}: {why}" for name, why in failed.items())
+        super().__init__(f"{len(failed)} run(s) failed ({lines}); run the same command again "
+                         "to resume them from their checkpoints")
+
+
+@dataclass(frozen=True)
+class Task:
+    name: str
+    path: Path
+    inputs: dict
+
+
+def _target_end(config: dict) -> float:
+    return float(config["orbits"]) * T_ORBIT
+
+
+def mismatches(stored: dict, cfg: RingConfig) -> list[str]:
+    """The PINNED keys on which a stored config differs from cfg, as 'key stored != asked'."""
+    want = cfg.to_dict()
+    out = []
+    for key in PINNED:
+        a, b = stored.get(key), want[key]
+        same = (isinstance(a, int | float) and not isinstance(a, bool) and isinstance(b, float)
+                and math.isclose(a, b, rel_tol=REL_TOL)) or a == b
+        if not same:
+            out.append(f"{key} {a!r} != {b!r}")
+    return out
+
+
+def status(path: Path, cfg: RingConfig) -> str:
+    """'missing', 'partial' (resumable, or stopped before its first checkpoint) or 'finished';
+    MismatchError when the file holds another configuration."""
+    from .runfile import open_run
+
+    path = Path(path)
+    if not path.exists():
+        return "missing"
+    try:
+        run = open_run(path)
+    except (OSError, KeyError, ValueError) as e:
+        raise ConfigError(f"Cannot read the existing run file '{path}' ({e}); move it away "
+                          "to run it afresh.") from None
+    diff = mismatches(run.config, cfg)
+    if diff:
+        raise MismatchError(f"The existing run file '{path}' was made with another "
+                            f"configuration ({', '.join(diff)}); move it away or choose "
+                            "another --out.")
+    ck = run.checkpoint
+    if ck and float(ck["t"]) >= _target_end(run.config) * (1 - END_SLACK):
+        return "finished"
+    return "partial"
+
+
+@contextlib.contextmanager
+def _locked(path: Path):
+    import fcntl
+
+    with open(path.with_name(path.name + ".lock"), "w") as fh:
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise RunBusyError(f"'{path}' is being written by another process") from None
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def run_task(path: str, inputs: dict) -> dict:
+    """The task a worker runs: bring the run file at ``path`` to its end (create, resume, or
+    nothing). Returns {status before, wall seconds of this call}."""
+    import numba
+
+    from .runfile import open_run
+    from .simulation import Simulation
+
+    numba.set_num_threads(1)  # one run per core; NUMBA_NUM_THREADS=1 saves the pool's start
+    path = Path(path)
+    cfg = RingConfig(**inputs)
+    wall0 = time.perf_counter()
+    with _locked(path):
+        before = status(path, cfg)
+        if before == "partial" and not open_run(path).checkpoint:
+            before = "missing"  # killed before its first checkpoint: nothing to resume
+        if before == "missing":
+            Simulation(cfg).run(output=path, force=True)
+        elif before == "partial":
+            Simulation.resume(path).run(orbits=cfg.orbits)
+        wall = time.perf_counter() - wall0
+        if before != "finished":
+            wall_file = path.with_suffix(".wall")
+            spent = float(wall_file.read_text()) if wall_file.exists() else 0.0
+            wall_file.write_text(f"{spent + wall:.1f}\n")
+    return {"status": before, "wall_s": wall}
+
+
+def _client(scheduler: str | None, n_workers: int | None):
+    """A Client on the given scheduler, or on a new LocalCluster (and that cluster)."""
+    from distributed import Client, LocalCluster
+
+    if scheduler:
+        try:
+            return Client(scheduler, timeout="20s"), None
+        except (OSError, TimeoutError) as e:
+            raise ConfigError(f"Cannot reach the dask scheduler at {scheduler!r} ({e}).") from None
+    n = n_workers or os.cpu_count() or 1
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                           dashboard_address=":0", env={"NUMBA_NUM_THREADS": "1"})
+    return Client(cluster), cluster
+
+
+def sweep(tasks: Iterable[Task], *, scheduler: str | None = None, n_workers: int | None = None,
+          progress: bool = True) -> dict[str, dict]:
+    """Bring every task's run file to its end, in parallel; returns {name: task result}.
+
+    Finished files are skipped without starting a cluster. Every file is checked against its
+    config first (MismatchError). A task that fails leaves the others running; SweepError at
+    the end names the failed ones.
+    """
+    tasks = list(tasks)
+    todo = []
+    results: dict[str, dict] = {}
+    for task in tasks:
+        s = status(task.path, RingConfig(**task.inputs))
+        if s == "finished":
+            results[task.name] = {"status": "finished", "wall_s": 0.0}
+        else:
+            todo.append(task)
+    if not todo:
+        return results
+    for task in todo:
+        task.path.parent.mkdir(parents=True, exist_ok=True)
+    client, cluster = _client(scheduler, n_workers)
+    try:
+        futures = {client.submit(run_task, str(t.path.resolve()), t.inputs, pure=False,
+                                 key=f"{KEY_PREFIX}-{t.name}-{uuid.uuid4().hex[:8]}"): t.name
+                   for t in todo}
+        failed = _wait(client, futures, results, len(tasks) - len(todo), progress)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    if failed:
+        raise SweepError(failed)
+    return results
+
+
+def _wait(client, futures: dict, results: dict, n_skipped: int, progress: bool) -> dict:
+    """Collect the futures as they finish, with a rich display of done / running / waiting
+    runs on stderr; returns {name: error} of the failed ones."""
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
+
+    failed: dict[str, str] = {}
+    total = len(futures) + n_skipped
+    bar = Progress(TextColumn("[bold]ringbox reproduce[/]"), BarColumn(), MofNCompleteColumn(),
+                   TextColumn("{task.fields[text]}"), console=Console(stderr=True),
+                   disable=not progress)
+    with bar:
+        job = bar.add_task("runs", total=total, completed=n_skipped, text="")
+        pending = dict(futures)
+        while pending:
+            for fut in [f for f in pending if f.done()]:
+                name = pending.pop(fut)
+                try:
+                    results[name] = fut.result()
+                except Exception as e:  # noqa: BLE001 - reported per run; the others go on
+                    failed[name] = f"{type(e).__name__}: {e}"
+            try:
+                busy = {key for keys in client.processing().values() for key in keys}
+            except Exception:  # noqa: BLE001 - the display is a courtesy
+                busy = set()
+            running = sorted(name for f, name in pending.items() if f.key in busy)
+            done = total - len(pending)
+            text = (f"{done - len(failed)} done ({n_skipped} already finished), "
+                    f"{len(running)} running{': ' + ', '.join(running) if running else ''}, "
+                    f"{len(pending) - len(running)} waiting"
+                    + (f", {len(failed)} failed" if failed else ""))
+            bar.update(job, completed=done, text=text)
+            if pending:
+                time.sleep(POLL_S)
+    return failed
