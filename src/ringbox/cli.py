@@ -818,8 +818,13 @@ def reproduce_cmd(name, quick, scheduler, out, report_dir, workers, step_study, 
     out = Path(out) if out is not None else reproduce.default_out(exp)
     if out.exists() and not out.is_dir():
         raise RingboxError(f"--out '{out}' exists and is not a directory.")
+    try:
+        before = reproduce.check(exp, out)
+    except ConfigError as e:
+        raise RingboxError(str(e)) from None
+    n_done = sum(s == "finished" for s in before.values())
     click.echo(f"ringbox {__version__}: {exp.title}{' (quick)' if exp.quick else ''}: "
-               f"{len(exp.runs)} runs in {out}", err=True)
+               f"{len(exp.runs)} runs in {out}, {n_done} finished", err=True)
     try:
         done = reproduce.run_experiment(exp, out, scheduler=scheduler, n_workers=workers,
                                         progress=True)
@@ -827,9 +832,10 @@ def reproduce_cmd(name, quick, scheduler, out, report_dir, workers, step_study, 
         raise RingboxError(str(e)) from None
     except SweepError as e:
         raise RunFailed(f"{e}.") from None
-    ran = sorted(k for k, v in done.items() if v["status"] != "finished")
-    click.echo(f"runs: {len(done) - len(ran)} already finished, {len(ran)} run or resumed"
-               f"{': ' + ', '.join(ran) if ran else ''}", err=True)
+    made = sorted(k for k, v in done.items() if v["status"] == "missing")
+    resumed = sorted(k for k, v in done.items() if v["status"] == "partial")
+    click.echo(f"runs: {len(done) - len(made) - len(resumed)} already finished; made: "
+               f"{', '.join(made) or 'none'}; resumed: {', '.join(resumed) or 'none'}", err=True)
     report = reproduce.write_report(exp, out, report_dir)
     click.echo(f"report:  {report}")
     click.echo(f"results: {report.with_name('results.json')}")

@@ -22,6 +22,7 @@ import math
 from pathlib import Path
 
 from . import __version__, units
+from .config import RingConfig
 from .experiments import PAPER, Check, Experiment
 from .sweep import Task, sweep
 
@@ -82,6 +83,14 @@ def results(exp: Experiment, summaries: dict) -> list[dict]:
                          "value_err": value_err, "ratio": ratio, "within": within,
                          "quick": exp.quick})
     return rows
+
+
+def check(exp: Experiment, out: Path) -> dict[str, str]:
+    """{run: 'missing' | 'partial' | 'finished'} of the files in ``out``; MismatchError (a
+    ConfigError) when one of them holds another configuration."""
+    from .sweep import status
+
+    return {t.name: status(t.path, RingConfig(**t.inputs)) for t in tasks(exp, out)}
 
 
 def run_experiment(exp: Experiment, out: Path, *, scheduler=None, n_workers=None,

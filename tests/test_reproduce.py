@@ -1,0 +1,297 @@
+"""ringbox reproduce: the experiments as data, the sweep on a real dask scheduler with two
+workers (and with one of them SIGKILLed mid-run), the comparison's arithmetic, and the trend
+checks decided on the paper's own numbers."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+import ringbox
+from ringbox import experiments as E
+from ringbox import reproduce as R
+from ringbox import units
+from ringbox.cli import cli
+from ringbox.config import RingConfig
+from ringbox.experiments import Experiment, Reference, RunSpec
+from ringbox.reference import table
+from ringbox.runfile import open_run
+from ringbox.simulation import Simulation
+from ringbox.summary import summarize
+from ringbox.sweep import KEY_PREFIX, status
+
+SRC = Path(ringbox.__file__).resolve().parents[1]
+PNG = b"\x89PNG\r\n\x1a\n"
+PAPER_VX = Reference(1.0, 0.1)  # a made-up reference: these tests check the plumbing
+# r_p = 0.61 r_h; 200 particles in a 30 x 30 box (tau 0.26): about 2.5 s per orbit on one core
+TINY = dict(n=200, lx=30.0, ly=30.0, orbits=0.3, snapshot_every=0.1, checkpoint_every=0.02)
+RESULT_KEYS = {"experiment", "quantity", "params", "paper", "paper_err", "salo", "value",
+               "value_err", "ratio", "within", "quick"}
+
+
+def tiny(orbits: float) -> Experiment:
+    """Two runs of one config: a and b must end bit for bit alike, whatever happens to a."""
+    inputs = dict(TINY, orbits=orbits)
+    return Experiment("tiny", "two tiny runs", tuple(
+        RunSpec(name, inputs, {"k": k}, {"vx_rms": PAPER_VX}) for k, name in enumerate("ab")),
+        ("vx_rms",), "k")
+
+
+def invoke(*args):
+    return CliRunner().invoke(cli, [str(a) for a in args], catch_exceptions=False)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory):
+    """A real `dask scheduler` and two `dask worker`s (one thread each) on 127.0.0.1."""
+    from distributed import Client
+
+    logs = tmp_path_factory.mktemp("dask-logs")
+    env = dict(os.environ, NUMBA_NUM_THREADS="1",
+               PYTHONPATH=os.pathsep.join(p for p in (str(SRC), os.environ.get("PYTHONPATH"))
+                                          if p))
+    address = f"tcp://127.0.0.1:{_free_port()}"
+    procs = []
+
+    def start(name, *args):
+        log = open(logs / f"{name}.log", "w")  # noqa: SIM115 - closed with the process
+        procs.append((subprocess.Popen([sys.executable, "-m", *args], env=env, stdout=log,
+                                       stderr=subprocess.STDOUT), log))
+
+    try:
+        start("scheduler", "distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port",
+              address.rsplit(":", 1)[1], "--no-dashboard")
+        for i in range(2):
+            start(f"worker{i}", "distributed.cli.dask_worker", address, "--nthreads", "1",
+                  "--no-nanny", "--host", "127.0.0.1", "--no-dashboard")
+        with Client(address, timeout="60s") as client:
+            client.wait_for_workers(2, timeout=60)
+        yield address
+    finally:
+        for p, _ in reversed(procs):  # the workers, then the scheduler
+            if p.poll() is None:
+                p.terminate()
+        for p, log in procs:
+            try:
+                p.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+            log.close()
+
+
+def _finished_alike(out: Path, exp: Experiment) -> None:
+    cfg = exp.runs[0].config
+    for r in exp.runs:
+        assert status(out / f"{r.name}.h5", cfg) == "finished"
+    a, b = open_run(out / "a.h5"), open_run(out / "b.h5")
+    assert np.all(np.diff(a.timeseries.t) > 0)
+    for col in ("t", "vx_rms", "vy_rms", "vz_rms", "n_collisions"):
+        np.testing.assert_array_equal(a.timeseries[col], b.timeseries[col])
+    np.testing.assert_array_equal(a.snapshot(-1).pos, b.snapshot(-1).pos)
+    assert a.snapshot_times[-1] == pytest.approx(cfg.orbits * units.T_ORBIT, rel=1e-9)
+
+
+def test_reproduce_through_a_scheduler_makes_both_runs_and_the_report(cluster, tmp_path,
+                                                                      monkeypatch):
+    exp = tiny(TINY["orbits"])
+    monkeypatch.setitem(E.EXPERIMENTS, "tiny", lambda: exp)
+    result = invoke("reproduce", "tiny", "--scheduler", cluster, "--out", tmp_path)
+    assert result.exit_code == 0, result.output
+    assert "made: a, b; resumed: none" in result.stderr
+    _finished_alike(tmp_path, exp)
+
+    rows = json.loads((tmp_path / "results.json").read_text())
+    assert [(r["run"], r["quantity"]) for r in rows] == [("a", "vx_rms"), ("b", "vx_rms")]
+    for row in rows:
+        assert RESULT_KEYS <= set(row)
+        s = summarize(tmp_path / f"{row['run']}.h5")
+        assert row["value"] == s["vx_rms"] and row["value_err"] == s["vx_rms_fluct"]
+        assert row["ratio"] == pytest.approx(row["value"] / PAPER_VX.value)
+        bound = math.hypot(PAPER_VX.err, row["value_err"])
+        assert row["within"] == (abs(row["value"] - PAPER_VX.value) <= bound)
+        assert row["quick"] is False and row["salo"] is None
+    report = (tmp_path / "report.md").read_text()
+    assert "| a | k 0 | vx_rms |" in report and "| b | k 1 | vx_rms |" in report
+    assert "QUICK" not in report
+    for png in ("vx_rms.png", "timeseries.png"):
+        assert (tmp_path / png).read_bytes()[:8] == PNG
+        assert f"({png})" in report
+
+    before = (tmp_path / "a.h5").stat().st_mtime_ns
+    again = invoke("reproduce", "tiny", "--scheduler", cluster, "--out", tmp_path)
+    assert again.exit_code == 0, again.output
+    assert "2 already finished; made: none; resumed: none" in again.stderr
+    assert (tmp_path / "a.h5").stat().st_mtime_ns == before
+
+
+def test_a_worker_killed_mid_run_loses_no_run(cluster, tmp_path, monkeypatch):
+    """SIGKILL the worker that runs a, mid-run: rerunning completes both, a resumed from its
+    checkpoint and bit for bit the same as b. (Kills one of the module's two workers: last.)"""
+    from distributed import Client
+
+    exp = tiny(1.0)
+    monkeypatch.setitem(E.EXPERIMENTS, "tiny", lambda: exp)
+    first = []
+    thread = threading.Thread(target=lambda: first.append(CliRunner().invoke(
+        cli, ["reproduce", "tiny", "--scheduler", cluster, "--out", str(tmp_path)])))
+    thread.start()
+    end = exp.runs[0].config.orbits * units.T_ORBIT
+    killed = None
+    with Client(cluster, timeout="30s") as client:
+        deadline = time.monotonic() + 90
+        while killed is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+            busy = [w for w, keys in client.processing().items()
+                    if any(str(k).startswith(f"{KEY_PREFIX}-a-") for k in keys)]
+            path = tmp_path / "a.h5"
+            if not busy or not path.exists():
+                continue
+            ck = open_run(path).checkpoint
+            if ck and 0.2 * end < ck["t"] < 0.8 * end:
+                killed = float(ck["t"])
+                pid = client.run(os.getpid, workers=busy[:1])[busy[0]]
+                os.kill(pid, signal.SIGKILL)
+    thread.join(timeout=120)
+    assert killed is not None, "run a was never caught mid-run"
+    assert not thread.is_alive()
+    if first[0].exit_code == 0:  # dask gave a's task to the other worker, which resumed it
+        assert "resumed: a" in first[0].stderr, first[0].output
+
+    again = invoke("reproduce", "tiny", "--scheduler", cluster, "--out", tmp_path)
+    assert again.exit_code == 0, again.output
+    _finished_alike(tmp_path, exp)
+    assert (tmp_path / "report.md").exists()
+
+
+def test_an_existing_file_of_another_config_is_an_error(tmp_path, monkeypatch):
+    exp = tiny(0.02)
+    monkeypatch.setitem(E.EXPERIMENTS, "tiny", lambda: exp)
+    Simulation(RingConfig(**dict(TINY, orbits=0.02, seed=7))).run(output=tmp_path / "a.h5")
+    result = invoke("reproduce", "tiny", "--out", tmp_path)
+    assert result.exit_code == 2
+    assert result.stderr.startswith("ringbox: error: ") and "seed 7 != 1" in result.stderr
+    assert not (tmp_path / "b.h5").exists()
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (["nosuch"], "Unknown experiment 'nosuch'; the experiments are table1, table2"),
+    (["table2", "--n", "100"], "--n does not apply to table2"),
+    (["table1", "--workers", "0"], "--workers must be at least 1"),
+])
+def test_bad_input_is_one_error_line(args, fragment, tmp_path):
+    result = invoke("reproduce", *args, "--out", tmp_path / "x")
+    assert result.exit_code == 2
+    assert result.stderr.startswith("ringbox: error: ") and fragment in result.stderr
+    assert result.stderr.count("\n") == 1
+    assert not (tmp_path / "x").exists()
+
+
+def test_help_says_how_to_start_a_cluster():
+    text = invoke("reproduce", "--help").output
+    for fragment in ("dask scheduler", "dask worker", "--nthreads 1", "dask-jobqueue",
+                     "NUMBA_NUM_THREADS=1", "--scheduler"):
+        assert fragment in text
+
+
+# --- the experiments as data ------------------------------------------------------------------
+
+
+def test_table1_runs_are_the_papers_and_their_box_matches_its_l_over_lambda_cr():
+    exp = E.get("table1")
+    rows = table("table1_vs_tau")
+    assert [r.name for r in exp.runs] == [f"tau{row['tau']:.1f}" for row in rows]
+    for r, row in zip(exp.runs, rows, strict=True):
+        cfg = r.config
+        assert (cfg.n, cfg.lx, cfg.ly, cfg.epsilon, cfg.rh_ratio) == (row["N"], 68.3, 68.3,
+                                                                      0.5, 0.82)
+        assert cfg.orbits == E.TABLE1_ORBITS[row["tau"]]
+        assert cfg.tau == pytest.approx(row["tau"], abs=2e-3)
+        # the paper's own L / lambda_cr column (Eq. 21) from this box and N
+        assert cfg.lx / units.lambda_cr(cfg.sigma) == pytest.approx(row["L_over_lambda_cr"],
+                                                                   abs=0.06)
+        assert r.paper["vx_rms"].value == row["vx_rms"]
+        assert r.paper["vx_rms"].salo == row["salo1995_vx_rms"]
+
+
+def test_table2_eps05_is_table1_tau04_so_the_file_is_reused():
+    t1 = {r.name: r for r in E.get("table1").runs}["tau0.4"].config.to_dict()
+    t2 = {r.name: r for r in E.get("table2").runs}["eps0.5"].config.to_dict()
+    assert t1 == t2
+
+
+def test_fig4_size_is_a_parameter_that_keeps_tau():
+    for n in (2460, 5052):
+        exp = E.get("fig4", n=n)
+        assert [r.name for r in exp.runs] == [f"tau0.3_n{n}", f"tau1.2_n{n}"]
+        for r, tau in zip(exp.runs, (0.3, 1.2), strict=True):
+            assert r.config.n == n and r.config.tau == pytest.approx(tau, rel=2e-3)
+    paper = E.get("fig4", n=5052).runs[0].config
+    assert paper.lx == pytest.approx(170.5)
+
+
+@pytest.mark.parametrize("name", list(E.EXPERIMENTS))
+def test_quick_keeps_every_row_with_fewer_orbits_and_particles(name):
+    full, quick = E.get(name), E.get(name, quick=True)
+    assert quick.quick and not full.quick and quick.command.startswith("--quick")
+    assert len(quick.runs) == len(full.runs)
+    for f, q in zip(full.runs, quick.runs, strict=True):
+        fc, qc = f.config, q.config
+        assert qc.orbits < fc.orbits and qc.n < fc.n
+        assert qc.tau == pytest.approx(fc.tau, rel=3.0 / qc.n)
+        assert q.paper == f.paper and q.params.keys() == f.params.keys()
+
+
+# --- comparison and checks ----------------------------------------------------------------------
+
+
+def test_compare_is_the_combined_uncertainty_rule():
+    assert R.compare(3.0, 0.3, 2.6, 0.4) == (pytest.approx(3.0 / 2.6), True)  # 0.4 <= 0.5
+    assert R.compare(3.0, 0.3, 2.0, 0.4)[1] is False  # 1.0 > 0.5
+    assert R.compare(2.5, None, 2.0, 0.5)[1] is True  # a missing error counts as 0
+    assert R.compare(None, 0.1, 2.0, 0.5) == (None, None)
+    assert R.compare(1.0, 0.1, None, None) == (None, None)
+
+
+def _paper_summaries(exp: Experiment, key: str, err: str, rows: list[dict]) -> dict:
+    out = {}
+    for r, row in zip(exp.runs, rows, strict=True):
+        c = r.config
+        out[r.name] = {"vx_rms": row[key], "vx_rms_fluct": row[err], "n": c.n, "lx": c.lx,
+                       "ly": c.ly}
+    return out
+
+
+def test_the_papers_own_table1_satisfies_its_stated_trends():
+    exp = E.get("table1")
+    s = _paper_summaries(exp, "vx_rms", "vx_err", table("table1_vs_tau"))
+    assert all(c.holds for c in exp.checks(exp, s))
+    s["tau0.5"] = dict(s["tau0.5"], vx_rms=2.5)  # below tau 0.4's, and Q ~ 1.2
+    assert [c.holds for c in exp.checks(exp, s)] == [False, False]
+
+
+def test_the_papers_own_table2_satisfies_its_stated_trends():
+    exp = E.get("table2")
+    s = _paper_summaries(exp, "vx_rms", "vx_err", table("table2_vs_epsilon"))
+    assert all(c.holds for c in exp.checks(exp, s))
+    s["eps0.3"] = dict(s["eps0.3"], vx_rms=2.0, vx_rms_fluct=0.1)  # the minimum moves to 0.3
+    holds = [c.holds for c in exp.checks(exp, s)]
+    assert holds[0] is False
