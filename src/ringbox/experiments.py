@@ -31,12 +31,13 @@ QUICK_AREA = 0.25
 QUICK_AREA_LARGE = 1.0 / 16.0  # tables 3 and 4 (N up to 42780)
 QUICK_MIN_N = 50
 
-# Cost model for the docs' estimates: direct gravity makes a step O(N^2) and the steps per orbit
-# grow with the velocity dispersion, so s/orbit = COST_S_PER_ORBIT (N / COST_N)^2 is a floor.
-# Measured: Table 2's eps 0.6 run (N 1600, 20 orbits, one numba thread beside other work on the
-# 2-core development machine): 490 s, i.e. 24.5 s/orbit (/work/main/runs/bg_queue.py, .wall).
+# Cost model for the docs' estimates: direct gravity makes a step O(N^2) (the steps per orbit,
+# 2800-5400 in Tables 1 and 2, vary less), so s/orbit = COST_S_PER_ORBIT (N / COST_N)^2.
+# Measured: Table 1's tau 0.4 run (N 1600, 20 orbits, 5350 steps/orbit, one numba thread, two
+# runs at once beside other work on the 2-core development machine) took 1286.6 s
+# (runs/validation/table1/tau0.4.wall, written by validation/table1.py): 64.3 s/orbit.
 COST_N = 1600
-COST_S_PER_ORBIT = 24.5
+COST_S_PER_ORBIT = 64.3
 
 # Trend checks (the paper's statements, Sec. 3.1); the bounds are read off the paper's own
 # Table 1, whose Q = vx_rms / (3.36 G Sigma) is 1.68-1.96 for tau 0.3-0.6.
@@ -49,6 +50,11 @@ PEAK_BAND = (0.45, 0.8)  # t_K: "near 0.6"
 FIG7_SPREAD = 1.3  # Fig. 7 a-c: the period "depends little": largest / smallest below this
 
 PAPER = "Daisaka & Ida (1999)"
+
+
+def _g(v) -> str:
+    """A number for a check's 'from' column (4 significant digits), '—' for None."""
+    return "—" if v is None else f"{v:.4g}"
 
 
 @dataclass(frozen=True)
@@ -135,7 +141,10 @@ def _ref(row: dict, key: str, err: str | None, source: str, salo: str | None = N
 
 # --- Table 1: vx_rms against tau ----------------------------------------------------------------
 
-TABLE1_ORBITS = {0.1: 40.0, 0.2: 30.0, 0.3: 25.0, 0.4: 20.0, 0.5: 20.0, 0.6: 20.0}
+# Run lengths as the runs were made (/work/main/runs: validation/table1.py for tau 0.1-0.4, the
+# background queue runs/bg_queue.py for 0.5 and 0.6, which it shortened to 10 orbits): a run is
+# reused only with its exact config, so these are part of the experiment's definition.
+TABLE1_ORBITS = {0.1: 40.0, 0.2: 30.0, 0.3: 25.0, 0.4: 20.0, 0.5: 10.0, 0.6: 10.0}
 TABLE1_BOX = 68.3  # r_h: L = 112 m at r_h/2r_p = 0.82
 TABLE1_FIXED = dict(lx=TABLE1_BOX, ly=TABLE1_BOX, epsilon=0.5, rh_ratio=0.82, seed=1,
                     snapshot_every=1.0, checkpoint_every=0.5)
@@ -208,8 +217,11 @@ def _table1_checks(exp: Experiment, summaries: dict) -> list[Check]:
 
 # --- Table 2: vx_rms against epsilon ------------------------------------------------------------
 
-TABLE2_FIXED = dict(n=1600, lx=TABLE1_BOX, ly=TABLE1_BOX, rh_ratio=0.82, seed=1, orbits=20.0,
+TABLE2_FIXED = dict(n=1600, lx=TABLE1_BOX, ly=TABLE1_BOX, rh_ratio=0.82, seed=1,
                     snapshot_every=1.0, checkpoint_every=0.5)
+# eps 0.5 is Table 1's tau 0.4 run (20 orbits); the background queue made eps 0.6 with 20 orbits
+# and the others with 10 (as made; see TABLE1_ORBITS)
+TABLE2_ORBITS = {0.1: 10.0, 0.2: 10.0, 0.3: 10.0, 0.4: 10.0, 0.5: 20.0, 0.6: 20.0, 0.7: 10.0}
 
 
 def table2() -> Experiment:
@@ -218,7 +230,8 @@ def table2() -> Experiment:
         eps = row["epsilon"]
         ref = {"vx_rms": _ref(row, "vx_rms", "vx_err", "Table 2", "salo1995_vx_rms",
                               "salo1995_err")}
-        runs.append(RunSpec(f"eps{eps:.1f}", dict(TABLE2_FIXED, epsilon=eps),
+        runs.append(RunSpec(f"eps{eps:.1f}", dict(TABLE2_FIXED, epsilon=eps,
+                                                  orbits=TABLE2_ORBITS[eps]),
                             {"epsilon": eps, "n": 1600}, ref))
     notes = ("tau 0.4 as N = 1600 in a 68.3 r_h square; eps0.5 is the very run of Table 1's "
              "tau 0.4 row (same config: link or copy tau0.4.h5 to eps0.5.h5 to reuse it).",
@@ -341,13 +354,13 @@ def _table4_checks(exp: Experiment, summaries: dict) -> list[Check]:
         s = summaries.get(r.name) or {}
         ob, cr = s.get("lambda_ob"), s.get("lambda_cr")
         if r.paper["lambda_ob"].value is None:
-            out.append(Check(f"{r.name}: no wake wavelength (Table 4)", ob is None, f"{ob}"))
+            out.append(Check(f"{r.name}: no wake wavelength (Table 4)", ob is None, _g(ob)))
         else:
             un = s.get("lambda_un")
             ok = None if None in (ob, cr, un) else abs(ob / cr - 1) < abs(ob / un - 1)
             out.append(Check(f"{r.name}: lambda_ob is nearer lambda_cr than lambda_un "
                              "(Sec. 3.5)", ok,
-                             f"lambda_ob {ob}, lambda_cr {cr}, lambda_un {s.get('lambda_un')}"))
+                             f"lambda_ob {_g(ob)}, lambda_cr {_g(cr)}, lambda_un {_g(un)}"))
     return out
 
 
@@ -380,7 +393,8 @@ def fig4(*, n: int = FIG4_N) -> Experiment:
              f"scaled to N = {n} keeping tau (L x sqrt(N / {FIG4_PAPER_N}) = "
              f"{FIG4_BOXES[0.3] * scale:.4g} and {FIG4_BOXES[1.2] * scale:.4g} r_h); the size is "
              f"the experiment's parameter (--n; the paper's is --n {FIG4_PAPER_N}, about "
-             f"{cost_per_orbit(FIG4_PAPER_N) * 10 / 3600:.2g} h per run here by the cost model).",
+             f"{cost_per_orbit(FIG4_PAPER_N) * 10 / 3600:.2g} h per run on one core here by "
+             "the cost model of ringbox.experiments).",
              f"Averages and the spectrum from t = {FIG4_T_MIN:g} orbits; the KS test is of the "
              "last snapshot (ringbox.summary.summarize)."]
     return Experiment("fig4", f"Fig. 4: unstructured (tau 0.3) and structured (tau 1.2) rings, "
@@ -403,19 +417,19 @@ def _fig4_checks(exp: Experiment, summaries: dict) -> list[Check]:
         return None if b is None or l_ is None else b > l_
 
     def fmt(s):
-        return f"bulk {s.get('bulk_vx_rms')}, local {s.get('local_vx_rms')}"
+        return f"bulk {_g(s.get('bulk_vx_rms'))}, local {_g(s.get('local_vx_rms'))}"
 
     b03 = bulk_dominates(s03)
     return [
         Check(f"tau 1.2: spectral peak near {PEAK_PERIOD:g} t_K ({lo:g}-{hi:g}; Fig. 6)",
-              None if not s12 else p12 is not None and lo < p12 < hi, f"{p12}"),
+              None if not s12 else p12 is not None and lo < p12 < hi, _g(p12)),
         Check("tau 0.3: no significant spectral peak (Fig. 6)",
               None if not s03 else s03.get("spectrum_peak_period") is None,
-              f"{s03.get('spectrum_peak_period')}"),
+              _g(s03.get("spectrum_peak_period"))),
         Check("tau 1.2: KS probability of a Gaussian vx below 1e-6 (Figs. 8c, 9)",
-              cmp(s12.get("ks_probability"), 1e-6, False), f"{s12.get('ks_probability')}"),
+              cmp(s12.get("ks_probability"), 1e-6, False), _g(s12.get("ks_probability"))),
         Check("tau 0.3: KS probability above 0.01 (Fig. 9)",
-              cmp(s03.get("ks_probability"), 0.01, True), f"{s03.get('ks_probability')}"),
+              cmp(s03.get("ks_probability"), 0.01, True), _g(s03.get("ks_probability"))),
         Check("tau 1.2: the bulk vx dispersion dominates the local one (Fig. 11)",
               bulk_dominates(s12), fmt(s12)),
         Check("tau 0.3: the bulk vx dispersion does not dominate (Fig. 11)",
@@ -473,11 +487,11 @@ def _fig7_checks(exp: Experiment, summaries: dict) -> list[Check]:
         Check(f"panels a-c: the period depends little on N, tau and epsilon (largest / smallest "
               f"< {FIG7_SPREAD:g}, every run with a peak)",
               None if not found else len(found) == len(ac) and max(found) / min(found) <
-              FIG7_SPREAD, ", ".join(f"{k}: {v}" for k, v in periods.items() if k[0] in "abc")),
+              FIG7_SPREAD, ", ".join(f"{k}: {_g(v)}" for k, v in periods.items() if k[0] in "abc")),
         Check("panel d: the period grows with r_h/2r_p",
               None if any(p is None for p in d) or not d else all(
                   b > a for a, b in zip(d, d[1:], strict=False)),
-              ", ".join(f"{r.name}: {periods[r.name]}" for r in exp.runs
+              ", ".join(f"{r.name}: {_g(periods[r.name])}" for r in exp.runs
                         if r.params["panel"] == "d")),
     ]
 

@@ -120,7 +120,8 @@ def write_report(exp: Experiment, out: Path, report_dir: Path | None = None) -> 
     (report_dir / "summaries.json").write_text(json.dumps(summaries, indent=1,
                                                           allow_nan=False) + "\n")
     figures = _figures(exp, out, report_dir, summaries, rows)
-    text = _markdown(exp, out, summaries, rows, checks, figures)
+    where = f"--out {out}" + ("" if report_dir == out else f" --report-dir {report_dir}")
+    text = _markdown(exp, out, where, summaries, rows, checks, figures)
     path = report_dir / "report.md"
     path.write_text(text)
     return path
@@ -169,24 +170,24 @@ def _run_table(exp: Experiment, out: Path, summaries: dict) -> list[str]:
     return lines
 
 
-def _markdown(exp, out, summaries, rows, checks: list[Check], figures) -> str:
+def _markdown(exp, out, where, summaries, rows, checks: list[Check], figures) -> str:
     cmd = " ".join(x for x in ("ringbox reproduce", exp.name, exp.command) if x)
     lines = [f"# {exp.title}", ""]
     if exp.quick:
         lines += ["**QUICK REPORT** (`--quick`): shorter runs with fewer particles; its numbers "
                   "test the machinery, they do not reproduce the paper.", ""]
-    lines += [f"Made by `{cmd} --out {out}` with ringbox {__version__} on "
+    lines += [f"Made by `{cmd} {where}` with ringbox {__version__} on "
               f"{datetime.date.today().isoformat()}. Paper: {PAPER}; Salo (1995) as the paper "
               "quotes it. Values are time averages after the start given per run; the ± "
               "is the fluctuation (standard deviation) of the series, as the paper's error "
               "bars; `within` is |ringbox - paper| <= sqrt(paper_err² + ringbox_err²) (a "
               "missing error counts as 0).", "",
               "## Comparison with the paper", "",
-              "| run | params | quantity | paper | Salo (1995) | ringbox | ratio | within |",
-              "|---|---|---|---|---|---|---|---|"]
+              "| run | params | quantity | paper | (from) | Salo (1995) | ringbox | ratio | "
+              "within |", "|---|---|---|---|---|---|---|---|---|"]
     for row in rows:
         lines.append(f"| {row['run']} | {_params(row['params'])} | {row['quantity']} | "
-                     f"{_pm(row['paper'], row['paper_err'])} | "
+                     f"{_pm(row['paper'], row['paper_err'])} | {row['source'] or ''} | "
                      f"{_pm(row['salo'], row['salo_err'])} | "
                      f"{_pm(row['value'], row['value_err'])} | {_fmt(row['ratio'], 3)} | "
                      f"{_fmt(row['within'])} |")
