@@ -295,3 +295,31 @@ def test_the_papers_own_table2_satisfies_its_stated_trends():
     s["eps0.3"] = dict(s["eps0.3"], vx_rms=2.0, vx_rms_fluct=0.1)  # the minimum moves to 0.3
     holds = [c.holds for c in exp.checks(exp, s)]
     assert holds[0] is False
+
+
+def test_a_run_file_being_written_is_never_written_by_a_second_task(tmp_path):
+    from ringbox.sweep import RunBusyError, _locked, run_task
+
+    path = tmp_path / "a.h5"
+    with _locked(path), pytest.raises(RunBusyError, match="another process"):
+        run_task(str(path), dict(TINY, orbits=0.02))
+    assert not path.exists()
+    assert run_task(str(path), dict(TINY, orbits=0.02))["status"] == "missing"  # lock released
+    assert run_task(str(path), dict(TINY, orbits=0.02))["status"] == "finished"
+
+
+def test_no_run_reports_the_finished_runs_and_says_which_are_missing(tmp_path, monkeypatch):
+    exp = tiny(0.02)
+    monkeypatch.setitem(E.EXPERIMENTS, "tiny", lambda: exp)
+    empty = invoke("reproduce", "tiny", "--no-run", "--out", tmp_path)
+    assert empty.exit_code == 2 and "none of the 2 runs is finished" in empty.stderr
+    Simulation(exp.runs[0].config).run(output=tmp_path / "a.h5")
+    result = invoke("reproduce", "tiny", "--no-run", "--out", tmp_path)
+    assert result.exit_code == 0, result.output
+    assert not (tmp_path / "b.h5").exists()
+    rows = {r["run"]: r for r in json.loads((tmp_path / "results.json").read_text())}
+    assert rows["a"]["status"] == "finished" and rows["a"]["value"] is not None
+    assert rows["b"]["status"] == "missing" and rows["b"]["value"] is None
+    assert rows["b"]["within"] is None and rows["b"]["paper"] == PAPER_VX.value
+    report = (tmp_path / "report.md").read_text()
+    assert "INCOMPLETE REPORT**: 1 of 2 runs are not finished (b: missing)" in report

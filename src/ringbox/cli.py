@@ -777,7 +777,8 @@ The report: DIR/report.md (the table: paper, Salo 1995, ringbox, ratio,
 within the combined uncertainty; the paper's stated trends as computed
 checks), DIR/results.json (one object per run and quantity), and PNG
 figures (--report-dir puts them elsewhere). --quick makes a CI-sized
-version (fewer orbits, fewer particles), marked as such.
+version (fewer orbits, fewer particles), marked as such; --no-run
+reports on the finished runs only, marked as incomplete.
 """
 
 
@@ -802,7 +803,10 @@ class RunFailed(click.ClickException):
 @click.option("--step-study", "step_study", is_flag=True,
               help="table1: also the rows tau 0.1 and 0.4 with halved step parameters.")
 @click.option("--n", "n", type=int, help="fig4: the number of particles (boxes keep tau).")
-def reproduce_cmd(name, quick, scheduler, out, report_dir, workers, step_study, n):
+@click.option("--no-run", "no_run", is_flag=True,
+              help="Run nothing: report on the finished run files only (the others are listed "
+                   "as not finished).")
+def reproduce_cmd(name, quick, scheduler, out, report_dir, workers, step_study, n, no_run):
     from . import experiments, reproduce
     from .config import ConfigError
     from .sweep import SweepError
@@ -825,17 +829,23 @@ def reproduce_cmd(name, quick, scheduler, out, report_dir, workers, step_study, 
     n_done = sum(s == "finished" for s in before.values())
     click.echo(f"ringbox {__version__}: {exp.title}{' (quick)' if exp.quick else ''}: "
                f"{len(exp.runs)} runs in {out}, {n_done} finished", err=True)
-    try:
-        done = reproduce.run_experiment(exp, out, scheduler=scheduler, n_workers=workers,
-                                        progress=True)
-    except ConfigError as e:
-        raise RingboxError(str(e)) from None
-    except SweepError as e:
-        raise RunFailed(f"{e}.") from None
-    made = sorted(k for k, v in done.items() if v["status"] == "missing")
-    resumed = sorted(k for k, v in done.items() if v["status"] == "partial")
-    click.echo(f"runs: {len(done) - len(made) - len(resumed)} already finished; made: "
-               f"{', '.join(made) or 'none'}; resumed: {', '.join(resumed) or 'none'}", err=True)
+    if no_run:
+        if n_done == 0:
+            raise RingboxError(f"--no-run: none of the {len(exp.runs)} runs is finished in "
+                               f"'{out}'; nothing to report.")
+    else:
+        try:
+            done = reproduce.run_experiment(exp, out, scheduler=scheduler, n_workers=workers,
+                                            progress=True)
+        except ConfigError as e:
+            raise RingboxError(str(e)) from None
+        except SweepError as e:
+            raise RunFailed(f"{e}.") from None
+        made = sorted(k for k, v in done.items() if v["status"] == "missing")
+        resumed = sorted(k for k, v in done.items() if v["status"] == "partial")
+        click.echo(f"runs: {len(done) - len(made) - len(resumed)} already finished; made: "
+                   f"{', '.join(made) or 'none'}; resumed: {', '.join(resumed) or 'none'}",
+                   err=True)
     report = reproduce.write_report(exp, out, report_dir)
     click.echo(f"report:  {report}")
     click.echo(f"results: {report.with_name('results.json')}")

@@ -141,10 +141,7 @@ def _ref(row: dict, key: str, err: str | None, source: str, salo: str | None = N
 
 # --- Table 1: vx_rms against tau ----------------------------------------------------------------
 
-# Run lengths as the runs were made (/work/main/runs: validation/table1.py for tau 0.1-0.4, the
-# background queue runs/bg_queue.py for 0.5 and 0.6, which it shortened to 10 orbits): a run is
-# reused only with its exact config, so these are part of the experiment's definition.
-TABLE1_ORBITS = {0.1: 40.0, 0.2: 30.0, 0.3: 25.0, 0.4: 20.0, 0.5: 10.0, 0.6: 10.0}
+TABLE1_ORBITS = {0.1: 40.0, 0.2: 30.0, 0.3: 25.0, 0.4: 20.0, 0.5: 20.0, 0.6: 20.0}
 TABLE1_BOX = 68.3  # r_h: L = 112 m at r_h/2r_p = 0.82
 TABLE1_FIXED = dict(lx=TABLE1_BOX, ly=TABLE1_BOX, epsilon=0.5, rh_ratio=0.82, seed=1,
                     snapshot_every=1.0, checkpoint_every=0.5)
@@ -217,11 +214,8 @@ def _table1_checks(exp: Experiment, summaries: dict) -> list[Check]:
 
 # --- Table 2: vx_rms against epsilon ------------------------------------------------------------
 
-TABLE2_FIXED = dict(n=1600, lx=TABLE1_BOX, ly=TABLE1_BOX, rh_ratio=0.82, seed=1,
+TABLE2_FIXED = dict(n=1600, lx=TABLE1_BOX, ly=TABLE1_BOX, rh_ratio=0.82, seed=1, orbits=20.0,
                     snapshot_every=1.0, checkpoint_every=0.5)
-# eps 0.5 is Table 1's tau 0.4 run (20 orbits); the background queue made eps 0.6 with 20 orbits
-# and the others with 10 (as made; see TABLE1_ORBITS)
-TABLE2_ORBITS = {0.1: 10.0, 0.2: 10.0, 0.3: 10.0, 0.4: 10.0, 0.5: 20.0, 0.6: 20.0, 0.7: 10.0}
 
 
 def table2() -> Experiment:
@@ -230,8 +224,7 @@ def table2() -> Experiment:
         eps = row["epsilon"]
         ref = {"vx_rms": _ref(row, "vx_rms", "vx_err", "Table 2", "salo1995_vx_rms",
                               "salo1995_err")}
-        runs.append(RunSpec(f"eps{eps:.1f}", dict(TABLE2_FIXED, epsilon=eps,
-                                                  orbits=TABLE2_ORBITS[eps]),
+        runs.append(RunSpec(f"eps{eps:.1f}", dict(TABLE2_FIXED, epsilon=eps),
                             {"epsilon": eps, "n": 1600}, ref))
     notes = ("tau 0.4 as N = 1600 in a 68.3 r_h square; eps0.5 is the very run of Table 1's "
              "tau 0.4 row (same config: link or copy tau0.4.h5 to eps0.5.h5 to reuse it).",

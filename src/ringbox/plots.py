@@ -466,12 +466,15 @@ def plot_comparison(points, path, *, xlabel, ylabel, title=None, xticks=None, li
     """
     fig = Figure(figsize=(6.0, 4.2), layout="constrained")
     ax = fig.subplots()
+    xs = [v for _, x, _, _ in points for v in x]
+    # the series side by side, so that error bars at one x do not hide each other
+    spread = 0.08 if xticks is not None else 0.012 * ((max(xs) - min(xs)) if xs else 0.0)
     for k, (label, x, y, yerr) in enumerate(points):
         keep = [i for i, v in enumerate(y) if v is not None]
         if not keep:
             continue
         err = [0.0 if yerr is None or yerr[i] is None else yerr[i] for i in keep]
-        offset = 0.0 if xticks is None else 0.08 * (k - (len(points) - 1) / 2)
+        offset = spread * (k - (len(points) - 1) / 2)
         ax.errorbar([x[i] + offset for i in keep], [y[i] for i in keep], yerr=err,
                     fmt=_MARKERS[k % len(_MARKERS)], ms=6, capsize=3, lw=1.0,
                     mfc="none" if k == 1 else None, label=label)

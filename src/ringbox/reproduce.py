@@ -19,6 +19,7 @@ from __future__ import annotations
 import datetime
 import json
 import math
+import textwrap
 from pathlib import Path
 
 from . import __version__, units
@@ -36,6 +37,7 @@ FLUCT = {
     "lambda_un_local": lambda s: _scaled(s, "lambda_un_local", "local_vx_rms",
                                          "local_vx_rms_fluct"),
 }
+TITLE_WIDTH = 80  # characters per line of a figure's title
 UNITS = {"vx_rms": "r_h Omega", "local_vx_rms": "r_h Omega", "spectrum_peak_period": "t_K",
          "lambda_ob": "r_h", "lambda_un": "r_h", "lambda_un_local": "r_h"}
 
@@ -101,27 +103,34 @@ def run_experiment(exp: Experiment, out: Path, *, scheduler=None, n_workers=None
     return sweep(tasks(exp, out), scheduler=scheduler, n_workers=n_workers, progress=progress)
 
 
-def measure(exp: Experiment, out: Path) -> dict:
+def measure(exp: Experiment, out: Path, names=None) -> dict:
+    """{run: summary} of the runs ``names`` (default all); the others get an empty dict."""
     from .summary import summarize
 
-    return {r.name: summarize(Path(out) / f"{r.name}.h5", exp.t_min_orbits) for r in exp.runs}
+    names = [r.name for r in exp.runs] if names is None else names
+    return {r.name: summarize(Path(out) / f"{r.name}.h5", exp.t_min_orbits)
+            if r.name in names else {} for r in exp.runs}
 
 
 def write_report(exp: Experiment, out: Path, report_dir: Path | None = None) -> Path:
     """Measure the finished run files of ``exp`` in ``out``; write the report into
-    ``report_dir`` (default ``out``); returns the path of report.md."""
+    ``report_dir`` (default ``out``); returns the path of report.md. Runs not finished (only
+    with ``ringbox reproduce --no-run``) have empty rows, and the report says so."""
     out = Path(out)
     report_dir = Path(report_dir or out)
     report_dir.mkdir(parents=True, exist_ok=True)
-    summaries = measure(exp, out)
+    state = check(exp, out)
+    summaries = measure(exp, out, [k for k, v in state.items() if v == "finished"])
     rows = results(exp, summaries)
+    for row in rows:
+        row["status"] = state[row["run"]]
     checks = exp.checks(exp, summaries) if exp.checks else []
     (report_dir / "results.json").write_text(json.dumps(rows, indent=1, allow_nan=False) + "\n")
     (report_dir / "summaries.json").write_text(json.dumps(summaries, indent=1,
                                                           allow_nan=False) + "\n")
     figures = _figures(exp, out, report_dir, summaries, rows)
     where = f"--out {out}" + ("" if report_dir == out else f" --report-dir {report_dir}")
-    text = _markdown(exp, out, where, summaries, rows, checks, figures)
+    text = _markdown(exp, out, where, summaries, rows, checks, figures, state)
     path = report_dir / "report.md"
     path.write_text(text)
     return path
@@ -155,6 +164,11 @@ def _run_table(exp: Experiment, out: Path, summaries: dict) -> list[str]:
              "deepest overlap | steps/orbit | wall (s) | s/orbit |", "|" + "---|" * 12]
     for r in exp.runs:
         cfg, s = r.config, summaries[r.name]
+        if not s:
+            lines.append(f"| {r.name} | {cfg.n} | {cfg.tau:.4g} | {cfg.epsilon:g} | "
+                         f"{cfg.rh_ratio:g} | {cfg.lx:.4g} x {cfg.ly:.4g} | {cfg.orbits:g} | "
+                         "not finished |" + " — |" * 5)
+            continue
         ts = open_run(out / f"{r.name}.h5").timeseries
         overlap = float(ts.max_overlap.max()) if ts.n_rows and "max_overlap" in ts else None
         steps = (float(ts.n_steps[-1]) / (ts.t[-1] / units.T_ORBIT)
@@ -170,12 +184,18 @@ def _run_table(exp: Experiment, out: Path, summaries: dict) -> list[str]:
     return lines
 
 
-def _markdown(exp, out, where, summaries, rows, checks: list[Check], figures) -> str:
+def _markdown(exp, out, where, summaries, rows, checks: list[Check], figures, state) -> str:
     cmd = " ".join(x for x in ("ringbox reproduce", exp.name, exp.command) if x)
     lines = [f"# {exp.title}", ""]
     if exp.quick:
         lines += ["**QUICK REPORT** (`--quick`): shorter runs with fewer particles; its numbers "
                   "test the machinery, they do not reproduce the paper.", ""]
+    unfinished = {k: v for k, v in state.items() if v != "finished"}
+    if unfinished:
+        cmd += " --no-run"
+        lines += [f"**INCOMPLETE REPORT**: {len(unfinished)} of {len(state)} runs are not "
+                  f"finished ({', '.join(f'{k}: {v}' for k, v in unfinished.items())}); their "
+                  "rows are empty and the checks use the other runs only.", ""]
     lines += [f"Made by `{cmd} {where}` with ringbox {__version__} on "
               f"{datetime.date.today().isoformat()}. Paper: {PAPER}; Salo (1995) as the paper "
               "quotes it. Values are time averages after the start given per run; the ± "
@@ -268,14 +288,18 @@ def _figures(exp: Experiment, out: Path, report_dir: Path, summaries: dict, rows
             lines.append(("Q = 2", x, [units.vx_for_q(2.0, s) for s in sig]))
         figures.append(plots.plot_comparison(
             points, report_dir / f"{q}.png", xlabel=exp.x if numeric else "run",
-            ylabel=f"{q} [{UNITS.get(q, '')}]", title=exp.title, xticks=xticks, lines=lines))
+            ylabel=f"{q} [{UNITS.get(q, '')}]", title=textwrap.fill(exp.title, TITLE_WIDTH),
+            xticks=xticks, lines=lines))
     series = []
     for r in exp.runs:
+        if not summaries[r.name]:
+            continue
         ts = open_run(out / f"{r.name}.h5").timeseries
         t_min = summaries[r.name].get("t_min")
         series.append((f"{r.name}", ts.t, ts.vx_rms,
                        None if t_min is None else t_min * units.T_ORBIT))
     figures.append(plots.plot_series_overlay(
         series, report_dir / "timeseries.png",
-        title=f"{exp.title}\nvx_rms(t); dotted: start of the averages"))
+        title=textwrap.fill(f"{exp.title}; vx_rms(t), dotted: start of the averages",
+                            TITLE_WIDTH)))
     return figures
