@@ -128,7 +128,8 @@ def _quickened(exp: Experiment, orbits: float, area: float, scaled: str = "") ->
     t_min = None if exp.t_min_orbits is None else min(exp.t_min_orbits, orbits / 2)
     scaled = scaled or f"N x {area:g} (box sides x {math.sqrt(area):.3g}, tau kept)"
     return replace(exp, runs=runs, quick=True, t_min_orbits=t_min,
-                   notes=(f"QUICK: every run {orbits:g} orbits with {scaled}; the numbers test "
+                   notes=(f"QUICK: every run {orbits:g} orbit{'s' * (orbits != 1)} with "
+                          f"{scaled}; the numbers test "
                           "the machinery and the report, not the paper.",) + exp.notes)
 
 
@@ -298,8 +299,9 @@ def _table3_checks(exp: Experiment, summaries: dict) -> list[Check]:
 
 def _cost_notes(exp: Experiment) -> tuple[str, ...]:
     lines = [f"Cost estimate of a full run on this machine (one core): s/orbit = "
-             f"{COST_S_PER_ORBIT:g} (N / {COST_N})^2, measured at N = {COST_N} (a floor: dense "
-             "rings take more steps per orbit):"]
+             f"{COST_S_PER_ORBIT:g} (N / {COST_N})^2, from a measured run at N = {COST_N} "
+             "(rough: the steps per orbit vary by a factor 2 between runs; the quick report's "
+             "run table has measured s/orbit at smaller N):"]
     for r in exp.runs:
         cfg = r.config
         lines.append(f"{r.name}: N = {cfg.n}, {cfg.orbits:g} orbits, about "

@@ -167,7 +167,7 @@ def _run_table(exp: Experiment, out: Path, summaries: dict) -> list[str]:
         if not s:
             lines.append(f"| {r.name} | {cfg.n} | {cfg.tau:.4g} | {cfg.epsilon:g} | "
                          f"{cfg.rh_ratio:g} | {cfg.lx:.4g} x {cfg.ly:.4g} | {cfg.orbits:g} | "
-                         "not finished |" + " — |" * 5)
+                         "not finished |" + " — |" * 4)
             continue
         ts = open_run(out / f"{r.name}.h5").timeseries
         overlap = float(ts.max_overlap.max()) if ts.n_rows and "max_overlap" in ts else None
