@@ -391,7 +391,9 @@ def fig4(*, n: int = FIG4_N) -> Experiment:
              f"{cost_per_orbit(FIG4_PAPER_N) * 10 / 3600:.2g} h per run on one core here by "
              "the cost model of ringbox.experiments).",
              f"Averages and the spectrum from t = {FIG4_T_MIN:g} orbits; the KS test is of the "
-             "last snapshot (ringbox.summary.summarize)."]
+             "last snapshot (ringbox.summary.summarize). The spectral-peak test "
+             "(analysis.peak_period) is being revised for red-noise spectra: the peak checks "
+             "report what summarize gives today."]
     return Experiment("fig4", f"Fig. 4: unstructured (tau 0.3) and structured (tau 1.2) rings, "
                       f"N = {n} (epsilon 0.4, r_h/2r_p 0.675)", tuple(runs),
                       ("vx_rms", "local_vx_rms", "spectrum_peak_period"), "tau",
