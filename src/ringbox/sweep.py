@@ -17,6 +17,10 @@ within a sweep, dask gives a lost worker's task to another worker, which resumes
   (The lock binds ringbox sweeps only: a file written by some other script is not protected.)
 - Wall seconds spent on a run are added up in ``PATH.wall`` (one number), for the cost
   estimates of the reports.
+- A finished run file may be a symbolic link to a file made elsewhere (reuse without a copy):
+  it is only read. Paths are made absolute, never resolved, so the lock and ``.wall`` of an
+  unfinished link lie beside the link, and the run file's atomic replacement on resume
+  replaces the link by a file, leaving the original untouched.
 
 Workers run one task at a time with one numba thread each (NUMBA_NUM_THREADS=1), so a machine
 with c cores runs c runs at once: the runs are independent and single-thread numba is the
@@ -203,7 +207,7 @@ def sweep(tasks: Iterable[Task], *, scheduler: str | None = None, n_workers: int
         task.path.parent.mkdir(parents=True, exist_ok=True)
     client, cluster = _client(scheduler, n_workers)
     try:
-        futures = {client.submit(run_task, str(t.path.resolve()), t.inputs, pure=False,
+        futures = {client.submit(run_task, str(t.path.absolute()), t.inputs, pure=False,
                                  key=f"{KEY_PREFIX}-{t.name}-{uuid.uuid4().hex[:8]}"): t.name
                    for t in todo}
         failed = _wait(client, futures, results, len(tasks) - len(todo), progress)
