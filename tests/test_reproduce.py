@@ -312,7 +312,7 @@ def test_no_run_reports_the_finished_runs_and_says_which_are_missing(tmp_path, m
     exp = tiny(0.02)
     monkeypatch.setitem(E.EXPERIMENTS, "tiny", lambda: exp)
     empty = invoke("reproduce", "tiny", "--no-run", "--out", tmp_path)
-    assert empty.exit_code == 2 and "none of the 2 runs is finished" in empty.stderr
+    assert empty.exit_code == 2 and "none of the 2 run files is in" in empty.stderr
     Simulation(exp.runs[0].config).run(output=tmp_path / "a.h5")
     result = invoke("reproduce", "tiny", "--no-run", "--out", tmp_path)
     assert result.exit_code == 0, result.output
@@ -322,4 +322,24 @@ def test_no_run_reports_the_finished_runs_and_says_which_are_missing(tmp_path, m
     assert rows["b"]["status"] == "missing" and rows["b"]["value"] is None
     assert rows["b"]["within"] is None and rows["b"]["paper"] == PAPER_VX.value
     report = (tmp_path / "report.md").read_text()
-    assert "INCOMPLETE REPORT**: 1 of 2 runs are not finished (b: missing)" in report
+    assert "INCOMPLETE REPORT**: 1 of 2 runs are not finished (b: missing, not measured)" in report
+
+
+def test_a_shorter_run_of_the_same_inputs_is_partial_and_resumes_to_the_asked_run(tmp_path,
+                                                                                   monkeypatch):
+    from ringbox.sweep import run_task
+
+    exp = tiny(0.04)
+    monkeypatch.setitem(E.EXPERIMENTS, "tiny", lambda: exp)
+    cfg = exp.runs[0].config
+    Simulation(cfg.replace(orbits=0.02)).run(output=tmp_path / "a.h5")
+    assert status(tmp_path / "a.h5", cfg) == "partial"
+    result = invoke("reproduce", "tiny", "--no-run", "--out", tmp_path)
+    assert result.exit_code == 0, result.output
+    report = (tmp_path / "report.md").read_text()
+    assert "a: partial, measured up to 0.02 of 0.04 orbits; b: missing, not measured" in report
+    assert run_task(str(tmp_path / "a.h5"), exp.runs[0].inputs)["status"] == "partial"
+    Simulation(cfg).run(output=tmp_path / "b.h5")  # the same run, never stopped
+    _finished_alike(tmp_path, exp)
+    with pytest.raises(E.ConfigError, match="orbits 0.04 != 0.02"):  # a longer file: no
+        status(tmp_path / "a.h5", cfg.replace(orbits=0.02))

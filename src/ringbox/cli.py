@@ -778,7 +778,8 @@ within the combined uncertainty; the paper's stated trends as computed
 checks), DIR/results.json (one object per run and quantity), and PNG
 figures (--report-dir puts them elsewhere). --quick makes a CI-sized
 version (fewer orbits, fewer particles), marked as such; --no-run
-reports on the finished runs only, marked as incomplete.
+reports on the files as they are (partial runs so far), marked
+as incomplete.
 """
 
 
@@ -804,8 +805,8 @@ class RunFailed(click.ClickException):
               help="table1: also the rows tau 0.1 and 0.4 with halved step parameters.")
 @click.option("--n", "n", type=int, help="fig4: the number of particles (boxes keep tau).")
 @click.option("--no-run", "no_run", is_flag=True,
-              help="Run nothing: report on the finished run files only (the others are listed "
-                   "as not finished).")
+              help="Run nothing: report on the run files as they are (unfinished ones measured "
+                   "up to where they are, and listed as such).")
 def reproduce_cmd(name, quick, scheduler, out, report_dir, workers, step_study, n, no_run):
     from . import experiments, reproduce
     from .config import ConfigError
@@ -830,8 +831,8 @@ def reproduce_cmd(name, quick, scheduler, out, report_dir, workers, step_study, 
     click.echo(f"ringbox {__version__}: {exp.title}{' (quick)' if exp.quick else ''}: "
                f"{len(exp.runs)} runs in {out}, {n_done} finished", err=True)
     if no_run:
-        if n_done == 0:
-            raise RingboxError(f"--no-run: none of the {len(exp.runs)} runs is finished in "
+        if all(s == "missing" for s in before.values()):
+            raise RingboxError(f"--no-run: none of the {len(exp.runs)} run files is in "
                                f"'{out}'; nothing to report.")
     else:
         try:
@@ -846,6 +847,6 @@ def reproduce_cmd(name, quick, scheduler, out, report_dir, workers, step_study, 
         click.echo(f"runs: {len(done) - len(made) - len(resumed)} already finished; made: "
                    f"{', '.join(made) or 'none'}; resumed: {', '.join(resumed) or 'none'}",
                    err=True)
-    report = reproduce.write_report(exp, out, report_dir)
+    report = reproduce.write_report(exp, out, report_dir, partial=no_run)
     click.echo(f"report:  {report}")
     click.echo(f"results: {report.with_name('results.json')}")

@@ -25,7 +25,7 @@ from pathlib import Path
 from . import __version__, units
 from .config import RingConfig
 from .experiments import PAPER, Check, Experiment
-from .sweep import Task, sweep
+from .sweep import Task, sweep, wall_seconds
 
 # summary key of each compared quantity's fluctuation (or a function of the summary)
 FLUCT = {
@@ -112,25 +112,38 @@ def measure(exp: Experiment, out: Path, names=None) -> dict:
             if r.name in names else {} for r in exp.runs}
 
 
-def write_report(exp: Experiment, out: Path, report_dir: Path | None = None) -> Path:
+def write_report(exp: Experiment, out: Path, report_dir: Path | None = None, *,
+                 partial: bool = False) -> Path:
     """Measure the finished run files of ``exp`` in ``out``; write the report into
-    ``report_dir`` (default ``out``); returns the path of report.md. Runs not finished (only
-    with ``ringbox reproduce --no-run``) have empty rows, and the report says so."""
+    ``report_dir`` (default ``out``); returns the path of report.md.
+
+    Runs not finished (only with ``ringbox reproduce --no-run``) have empty rows, or with
+    ``partial`` the rows of what they hold so far (resumed or still being made), and the
+    report says which and how far they are.
+    """
+    from .runfile import open_run
+    from .sweep import reached
+
     out = Path(out)
     report_dir = Path(report_dir or out)
     report_dir.mkdir(parents=True, exist_ok=True)
     state = check(exp, out)
-    summaries = measure(exp, out, [k for k, v in state.items() if v == "finished"])
+    ends = {k: reached(open_run(out / f"{k}.h5")) / units.T_ORBIT for k, v in state.items()
+            if v == "partial"}
+    use = [k for k, v in state.items() if v == "finished" or (partial and ends.get(k, 0) > 0)]
+    summaries = measure(exp, out, use)
     rows = results(exp, summaries)
     for row in rows:
         row["status"] = state[row["run"]]
+        if row["run"] in ends:
+            row["reached_orbits"] = ends[row["run"]]
     checks = exp.checks(exp, summaries) if exp.checks else []
     (report_dir / "results.json").write_text(json.dumps(rows, indent=1, allow_nan=False) + "\n")
     (report_dir / "summaries.json").write_text(json.dumps(summaries, indent=1,
                                                           allow_nan=False) + "\n")
     figures = _figures(exp, out, report_dir, summaries, rows)
     where = f"--out {out}" + ("" if report_dir == out else f" --report-dir {report_dir}")
-    text = _markdown(exp, out, where, summaries, rows, checks, figures, state)
+    text = _markdown(exp, out, where, summaries, rows, checks, figures, state, ends)
     path = report_dir / "report.md"
     path.write_text(text)
     return path
@@ -157,7 +170,7 @@ def _params(p: dict) -> str:
     return ", ".join(f"{k} {v:g}" if isinstance(v, float) else f"{k} {v}" for k, v in p.items())
 
 
-def _run_table(exp: Experiment, out: Path, summaries: dict) -> list[str]:
+def _run_table(exp: Experiment, out: Path, summaries: dict, ends: dict) -> list[str]:
     from .runfile import open_run
 
     lines = ["| run | N | tau | epsilon | r_h/2r_p | box (r_h) | orbits | averaged from (t_K) | "
@@ -173,18 +186,20 @@ def _run_table(exp: Experiment, out: Path, summaries: dict) -> list[str]:
         overlap = float(ts.max_overlap.max()) if ts.n_rows and "max_overlap" in ts else None
         steps = (float(ts.n_steps[-1]) / (ts.t[-1] / units.T_ORBIT)
                  if ts.n_rows and "n_steps" in ts and ts.t[-1] > 0 else None)
-        wall_file = (out / f"{r.name}.h5").with_suffix(".wall")
-        wall = float(wall_file.read_text()) if wall_file.exists() else None
+        wall = wall_seconds(out / f"{r.name}.h5")
+        done = ends.get(r.name, cfg.orbits)
+        orbits = f"{cfg.orbits:g}" if r.name not in ends else f"{done:.4g} of {cfg.orbits:g}"
         lines.append(
             f"| {r.name} | {cfg.n} | {cfg.tau:.4g} | {cfg.epsilon:g} | {cfg.rh_ratio:g} | "
-            f"{cfg.lx:.4g} x {cfg.ly:.4g} | {cfg.orbits:g} | {_fmt(s.get('t_min'), 3)} | "
+            f"{cfg.lx:.4g} x {cfg.ly:.4g} | {orbits} | {_fmt(s.get('t_min'), 3)} | "
             f"{'—' if overlap is None else f'{overlap:.2%}'} | "
             f"{'—' if steps is None else f'{steps:.0f}'} | {_fmt(wall)} | "
-            f"{'—' if wall is None else f'{wall / cfg.orbits:.3g}'} |")
+            f"{'—' if wall is None or not done else f'{wall / done:.3g}'} |")
     return lines
 
 
-def _markdown(exp, out, where, summaries, rows, checks: list[Check], figures, state) -> str:
+def _markdown(exp, out, where, summaries, rows, checks: list[Check], figures, state,
+              ends) -> str:
     cmd = " ".join(x for x in ("ringbox reproduce", exp.name, exp.command) if x)
     lines = [f"# {exp.title}", ""]
     if exp.quick:
@@ -193,9 +208,14 @@ def _markdown(exp, out, where, summaries, rows, checks: list[Check], figures, st
     unfinished = {k: v for k, v in state.items() if v != "finished"}
     if unfinished:
         cmd += " --no-run"
+        said = []
+        for k, v in unfinished.items():
+            end = exp.run(k).config.orbits
+            said.append(f"{k}: {v}" + (f", measured up to {ends[k]:.4g} of {end:g} orbits"
+                                       if summaries[k] else ", not measured"))
         lines += [f"**INCOMPLETE REPORT**: {len(unfinished)} of {len(state)} runs are not "
-                  f"finished ({', '.join(f'{k}: {v}' for k, v in unfinished.items())}); their "
-                  "rows are empty and the checks use the other runs only.", ""]
+                  f"finished ({'; '.join(said)}). Rows of a run not measured are empty; the "
+                  "rows and checks of a partial run are of the part made so far.", ""]
     lines += [f"Made by `{cmd} {where}` with ringbox {__version__} on "
               f"{datetime.date.today().isoformat()}. Paper: {PAPER}; Salo (1995) as the paper "
               "quotes it. Values are time averages after the start given per run; the ± "
@@ -228,7 +248,7 @@ def _markdown(exp, out, where, summaries, rows, checks: list[Check], figures, st
         for c in checks:
             holds = "undecided" if c.holds is None else "yes" if c.holds else "NO"
             lines.append(f"| {c.statement} | {holds} | {c.value} |")
-    lines += ["", "## Runs", "", *_run_table(exp, Path(out), summaries), "",
+    lines += ["", "## Runs", "", *_run_table(exp, Path(out), summaries, ends), "",
               "Wall times are those spent on each run file as recorded in `<run>.wall` "
               "(all calls added, as made: one numba thread per run beside other work), — "
               "where none was recorded."]

@@ -6,17 +6,18 @@ its checkpoint (``Simulation.resume(path).run(orbits=...)``), or does nothing wh
 finished. So a sweep that was killed, or lost a worker, is completed by running it again (and
 within a sweep, dask gives a lost worker's task to another worker, which resumes the file).
 
-- A run file is *finished* when its checkpoint has reached the config's end (the timeseries'
+- A run file is *finished* when its checkpoint has reached the asked end (the timeseries'
   last sample may lie one sample interval before it); the checkpoint is committed with the
-  final snapshot, so this is the one unambiguous mark.
+  final snapshot, so this is the one unambiguous mark. A file made with the same inputs to an
+  earlier end is *partial*: resuming it to the asked end gives the asked run bit for bit.
 - A file whose stored config differs from the asked one on the inputs (``PINNED``) is never
   mixed in: ``MismatchError`` before anything runs.
 - Two processes never write one file: a task holds an exclusive ``fcntl`` lock on
   ``PATH.lock`` while it runs (released by the OS when the process dies, so a killed worker
   leaves no stale lock); a second task on a locked file fails at once with ``RunBusyError``.
   (The lock binds ringbox sweeps only: a file written by some other script is not protected.)
-- Wall seconds spent on a run are added up in ``PATH.wall`` (one number), for the cost
-  estimates of the reports.
+- Wall seconds spent on a run are recorded in ``PATH.wall``, one line 'ORBITS SECONDS' per
+  call (the end it ran to, the seconds it took), for the cost figures of the reports.
 - A finished run file may be a symbolic link to a file made elsewhere (reuse without a copy):
   it is only read. Paths are made absolute, never resolved, so the lock and ``.wall`` of an
   unfinished link lie beside the link, and the run file's atomic replacement on resume
@@ -103,8 +104,9 @@ def mismatches(stored: dict, cfg: RingConfig) -> list[str]:
 
 
 def status(path: Path, cfg: RingConfig) -> str:
-    """'missing', 'partial' (resumable, or stopped before its first checkpoint) or 'finished';
-    MismatchError when the file holds another configuration."""
+    """'missing', 'partial' (resumable: killed, or made with the same inputs to an earlier end,
+    a prefix of the asked run) or 'finished'; MismatchError when the file holds another
+    configuration (an end later than the asked one included)."""
     from .runfile import open_run
 
     path = Path(path)
@@ -116,14 +118,35 @@ def status(path: Path, cfg: RingConfig) -> str:
         raise ConfigError(f"Cannot read the existing run file '{path}' ({e}); move it away "
                           "to run it afresh.") from None
     diff = mismatches(run.config, cfg)
+    shorter = float(run.config.get("orbits", math.inf)) < cfg.orbits
+    if shorter:  # resuming a shorter run to the asked end is the asked run (resume is exact)
+        diff = [d for d in diff if not d.startswith("orbits ")]
     if diff:
         raise MismatchError(f"The existing run file '{path}' was made with another "
                             f"configuration ({', '.join(diff)}); move it away or choose "
                             "another --out.")
-    ck = run.checkpoint
-    if ck and float(ck["t"]) >= _target_end(run.config) * (1 - END_SLACK):
+    if reached(run) >= cfg.orbits * T_ORBIT * (1 - END_SLACK):
         return "finished"
     return "partial"
+
+
+def reached(run) -> float:
+    """Time (1/Omega) up to which a run file holds the run: its checkpoint's."""
+    ck = run.checkpoint
+    return float(ck["t"]) if ck else 0.0
+
+
+def wall_seconds(path: Path) -> float | None:
+    """Wall seconds recorded beside a run file (``PATH.wall``): the sum of its lines' last
+    numbers (a line is 'SECONDS' or 'ORBITS SECONDS'), None when there is no such file."""
+    wall_file = Path(path).with_suffix(".wall")
+    if not wall_file.exists():
+        return None
+    try:
+        return sum(float(line.split()[-1]) for line in wall_file.read_text().splitlines()
+                   if line.strip())
+    except ValueError:
+        return None
 
 
 @contextlib.contextmanager
@@ -163,9 +186,8 @@ def run_task(path: str, inputs: dict) -> dict:
             Simulation.resume(path).run(orbits=cfg.orbits)
         wall = time.perf_counter() - wall0
         if before != "finished":
-            wall_file = path.with_suffix(".wall")
-            spent = float(wall_file.read_text()) if wall_file.exists() else 0.0
-            wall_file.write_text(f"{spent + wall:.1f}\n")
+            with open(path.with_suffix(".wall"), "a") as fh:
+                fh.write(f"{cfg.orbits:g} {wall:.1f}\n")
     return {"status": before, "wall_s": wall}
 
 
