@@ -37,6 +37,9 @@ FLUCT = {
     "lambda_un_local": lambda s: _scaled(s, "lambda_un_local", "local_vx_rms",
                                          "local_vx_rms_fluct"),
 }
+# --no-run measures a partial run only from this fraction of its end on: a shorter series is
+# mostly relaxation (Table 1's MSER starts reach 17 of 40 orbits) and would mislead the checks
+PARTIAL_MIN_FRACTION = 0.5
 TITLE_WIDTH = 80  # characters per line of a figure's title
 UNITS = {"vx_rms": "r_h Omega", "local_vx_rms": "r_h Omega", "spectrum_peak_period": "t_K",
          "lambda_ob": "r_h", "lambda_un": "r_h", "lambda_un_local": "r_h"}
@@ -130,7 +133,9 @@ def write_report(exp: Experiment, out: Path, report_dir: Path | None = None, *,
     state = check(exp, out)
     ends = {k: reached(open_run(out / f"{k}.h5")) / units.T_ORBIT for k, v in state.items()
             if v == "partial"}
-    use = [k for k, v in state.items() if v == "finished" or (partial and ends.get(k, 0) > 0)]
+    use = [k for k, v in state.items() if v == "finished" or (
+        partial and ends.get(k, 0) >= PARTIAL_MIN_FRACTION * exp.run(k).config.orbits * (1 - 1e-9)
+    )]
     summaries = measure(exp, out, use)
     rows = results(exp, summaries)
     for row in rows:
@@ -212,7 +217,9 @@ def _markdown(exp, out, where, summaries, rows, checks: list[Check], figures, st
         for k, v in unfinished.items():
             end = exp.run(k).config.orbits
             said.append(f"{k}: {v}" + (f", measured up to {ends[k]:.4g} of {end:g} orbits"
-                                       if summaries[k] else ", not measured"))
+                                       if summaries[k] else ", not measured" + (
+                                           f" (at {ends[k]:.4g} of {end:g} orbits)"
+                                           if k in ends else "")))
         lines += [f"**INCOMPLETE REPORT**: {len(unfinished)} of {len(state)} runs are not "
                   f"finished ({'; '.join(said)}). Rows of a run not measured are empty; the "
                   "rows and checks of a partial run are of the part made so far.", ""]
