@@ -101,9 +101,7 @@ def check(exp: Experiment, out: Path) -> dict[str, str]:
 def run_experiment(exp: Experiment, out: Path, *, scheduler=None, n_workers=None,
                    progress=True) -> dict:
     """Bring every run file of ``exp`` in ``out`` to its end; returns the sweep's results."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    return sweep(tasks(exp, out), scheduler=scheduler, n_workers=n_workers, progress=progress)
+    return sweep(tasks(exp, Path(out)), scheduler=scheduler, n_workers=n_workers, progress=progress)
 
 
 def measure(exp: Experiment, out: Path, names=None) -> dict:

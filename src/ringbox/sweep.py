@@ -225,10 +225,10 @@ def sweep(tasks: Iterable[Task], *, scheduler: str | None = None, n_workers: int
             todo.append(task)
     if not todo:
         return results
-    for task in todo:
-        task.path.parent.mkdir(parents=True, exist_ok=True)
-    client, cluster = _client(scheduler, n_workers)
+    client, cluster = _client(scheduler, n_workers)  # first: an unreachable one writes nothing
     try:
+        for task in todo:
+            task.path.parent.mkdir(parents=True, exist_ok=True)
         futures = {client.submit(run_task, str(t.path.absolute()), t.inputs, pure=False,
                                  key=f"{KEY_PREFIX}-{t.name}-{uuid.uuid4().hex[:8]}"): t.name
                    for t in todo}
