@@ -58,6 +58,7 @@ PINNED = ("n", "lx", "ly", "epsilon", "rh_ratio", "seed", "gravity", "collisions
 REL_TOL = 1e-9
 END_SLACK = 1e-9  # relative: the slack Simulation.run allows its own end
 POLL_S = 0.5  # seconds between two looks at the futures for the progress display
+READ_S = 5.0  # seconds between two reads of the running runs' checkpoints (how far they are)
 KEY_PREFIX = "ringbox-run"  # task keys are KEY_PREFIX-<run name>-<random>
 
 
@@ -232,7 +233,8 @@ def sweep(tasks: Iterable[Task], *, scheduler: str | None = None, n_workers: int
         futures = {client.submit(run_task, str(t.path.absolute()), t.inputs, pure=False,
                                  key=f"{KEY_PREFIX}-{t.name}-{uuid.uuid4().hex[:8]}"): t.name
                    for t in todo}
-        failed = _wait(client, futures, results, len(tasks) - len(todo), progress)
+        failed = _wait(client, futures, results, len(tasks) - len(todo), progress,
+                       {t.name: t.path for t in todo})
     finally:
         client.close()
         if cluster is not None:
@@ -242,7 +244,18 @@ def sweep(tasks: Iterable[Task], *, scheduler: str | None = None, n_workers: int
     return results
 
 
-def _wait(client, futures: dict, results: dict, n_skipped: int, progress: bool) -> dict:
+def _how_far(path: Path) -> str:
+    from .runfile import open_run
+
+    try:
+        run = open_run(path)
+        return f" {reached(run) / T_ORBIT:.3g}/{float(run.config['orbits']):g}"
+    except Exception:  # noqa: BLE001 - not written yet, or mid-replace: the display is a courtesy
+        return ""
+
+
+def _wait(client, futures: dict, results: dict, n_skipped: int, progress: bool,
+          paths: dict | None = None) -> dict:
     """Collect the futures as they finish, with a rich display of done / running / waiting
     runs on stderr; returns {name: error} of the failed ones."""
     from rich.console import Console
@@ -256,6 +269,8 @@ def _wait(client, futures: dict, results: dict, n_skipped: int, progress: bool) 
     with bar:
         job = bar.add_task("runs", total=total, completed=n_skipped, text="")
         pending = dict(futures)
+        far: dict[str, str] = {}
+        last_read = -math.inf
         while pending:
             for fut in [f for f in pending if f.done()]:
                 name = pending.pop(fut)
@@ -268,9 +283,13 @@ def _wait(client, futures: dict, results: dict, n_skipped: int, progress: bool) 
             except Exception:  # noqa: BLE001 - the display is a courtesy
                 busy = set()
             running = sorted(name for f, name in pending.items() if f.key in busy)
+            if progress and paths and time.monotonic() - last_read > READ_S:
+                far = {name: _how_far(paths[name]) for name in running}  # orbits done/asked
+                last_read = time.monotonic()
+            shown = ", ".join(name + far.get(name, "") for name in running)
             done = total - len(pending)
             text = (f"{done - len(failed)} done ({n_skipped} already finished), "
-                    f"{len(running)} running{': ' + ', '.join(running) if running else ''}, "
+                    f"{len(running)} running{': ' + shown if running else ''}, "
                     f"{len(pending) - len(running)} waiting"
                     + (f", {len(failed)} failed" if failed else ""))
             bar.update(job, completed=done, text=text)
