@@ -51,7 +51,8 @@ TREE_LEAF_SIZE = 32  # most particles in a leaf (docs/performance/tree_accuracy.
 EDGE_MARGIN = 1e-9  # whole-node window tests keep this fraction of lx + ly from the edges
 
 _BITS = 21  # Morton key bits per axis: 42-bit keys, cells down to box / 2^21
-_BLOCK = 32  # particles per walk task: each task allocates one stack
+_LIST0 = 1024  # initial interaction list and edge list lengths per group (they grow)
+_EDGE0 = 64
 _STACK = 4 * (_BITS + 2)  # depth-first stack: at most 3 siblings wait per level
 
 # node_f columns
@@ -381,132 +382,280 @@ def _split_part(perm, coord, pre, node_f, nd, a, b, axis, ks, ms, inv_theta, s, 
     return float(hi - lo), cx, cy, cz, cvx, cvy, cvz, size * inv_theta + delta
 
 
-@nb.njit(fastmath=True, cache=True)
-def _walk_block(p0, p1, stack, s, order, node_i, node_f, perm, coord, pre, inv_theta, lx, ly,
-                offset, gm, acc, jerk, stats):
-    """Rows p0..p1-1 (tree order) of the field; a function of its own so that the parfor
-    pass of _walk sees no reductions in it."""
+@nb.njit(inline="always", fastmath=True)
+def _node_walk(nd0, ks, ms, stack, xi, yi, zi, vxi, vyi, vzi, s, node_i, node_f, perm, coord,
+               pre, inv_theta, lx, ly, offset):
+    """One particle's exact treatment of the subtree under nd0 at image shift (ks, ms): the
+    nodes that straddle a window edge of some member of a group (see _walk_group). Returns
+    the six sums, the count of particles taken and the work (whole, split, leaf terms, opened).
+    """
     n_split = perm.shape[1]
     inv_lx, inv_ly = 1.0 / lx, 1.0 / ly
     hx, hy = 0.5 * lx, 0.5 * ly
     marg = EDGE_MARGIN * (lx + ly)
+    n_mono = n_split_taken = n_leaf = n_open = 0
+    seen = 0.0
+    ax = ay = az = jx = jy = jz = 0.0
+    sx = ks * lx - xi  # shifted x minus xi
+    svy = -ks * SHEAR * lx
+    sy = -ks * offset + ms * ly - yi
+    stack[0] = nd0
+    top = 1
+    while top > 0:
+        top -= 1
+        nd = stack[top]
+        x0 = node_f[nd, _X0] + sx
+        x1 = node_f[nd, _X1] + sx
+        y0 = node_f[nd, _Y0] + sy
+        y1 = node_f[nd, _Y1] + sy
+        if x1 < -hx - marg or x0 > hx + marg or y1 < -hy - marg or y0 > hy + marg:
+            continue
+        x_in = x0 > -hx + marg and x1 < hx - marg
+        y_in = y0 > -hy + marg and y1 < hy - marg
+        w = 0.0
+        if x_in and y_in:
+            cx = node_f[nd, _CX]
+            cy = node_f[nd, _CY]
+            cz = node_f[nd, _CZ]
+            dx, dy, dz = cx + sx, cy + sy, cz - zi
+            if dx * dx + dy * dy + dz * dz > node_f[nd, _RC2]:
+                w = node_f[nd, _CNT]
+                cvx = node_f[nd, _VX]
+                cvy = node_f[nd, _VY]
+                cvz = node_f[nd, _VZ]
+        else:
+            lev = node_i[nd, _LEVEL]
+            if (x_in or y_in) and 1 <= lev <= n_split:
+                axis = 1 if x_in else 0
+                cnt, cx, cy, cz, cvx, cvy, cvz, rc = _split_part(
+                    perm[axis, lev - 1], coord[axis, lev - 1], pre[axis, lev - 1], node_f, nd,
+                    node_i[nd, _START], node_i[nd, _END], axis, ks, ms, inv_theta, s, xi, yi,
+                    lx, ly, inv_lx, inv_ly, offset)
+                if cnt == 0.0:
+                    continue  # none of this node's particles is seen here
+                dx, dy, dz = cx + sx, cy + sy, cz - zi
+                if dx * dx + dy * dy + dz * dz > rc * rc:
+                    w = cnt
+        if w > 0.0:
+            if x_in and y_in:
+                n_mono += 1
+            else:
+                n_split_taken += 1
+            seen += w
+            px, py, pz, qx, qy, qz = _pair_term(dx, dy, dz, cvx - vxi, cvy + svy - vyi,
+                                                cvz - vzi)
+            ax += w * px
+            ay += w * py
+            az += w * pz
+            jx += w * qx
+            jy += w * qy
+            jz += w * qz
+        elif node_i[nd, _CHILD] < 0:
+            n_leaf += node_i[nd, _END] - node_i[nd, _START]
+            bx, by, bz, kx, ky, kz, cw = _leaf_sum(
+                xi, yi, zi, vxi, vyi, vzi, s, node_i[nd, _START], node_i[nd, _END], ks, ms,
+                lx, ly, inv_lx, inv_ly, offset)
+            seen += cw
+            ax += bx
+            ay += by
+            az += bz
+            jx += kx
+            jy += ky
+            jz += kz
+        else:
+            n_open += 1
+            c0 = node_i[nd, _CHILD]
+            for c in range(c0, c0 + node_i[nd, _NCHILD]):
+                stack[top] = c
+                top += 1
+    return ax, ay, az, jx, jy, jz, seen, n_mono, n_split_taken, n_leaf, n_open
+
+
+@nb.njit(inline="always")
+def _grown(a, used):
+    """a (2-D), or a copy twice as long when its columns are all used."""
+    if used < a.shape[1]:
+        return a
+    b = np.empty((a.shape[0], 2 * a.shape[1]), dtype=a.dtype)
+    b[:, :used] = a[:, :used]
+    return b
+
+
+@nb.njit(inline="always", fastmath=True)
+def _sum_list(xi, yi, zi, vxi, vyi, vzi, lst, n):
+    """Weighted pair terms of the first n entries of an interaction list (rows x, y, z, vx,
+    vy, vz, weight, already at their image): one branch-free, vectorised loop."""
+    ax = ay = az = jx = jy = jz = 0.0
+    for j in range(n):
+        w = lst[6, j]
+        px, py, pz, qx, qy, qz = _pair_term(lst[0, j] - xi, lst[1, j] - yi, lst[2, j] - zi,
+                                            lst[3, j] - vxi, lst[4, j] - vyi, lst[5, j] - vzi)
+        ax += w * px
+        ay += w * py
+        az += w * pz
+        jx += w * qx
+        jy += w * qy
+        jz += w * qz
+    return ax, ay, az, jx, jy, jz
+
+
+@nb.njit(fastmath=True, cache=True)
+def _walk_group(g, stack, lst, edge, s, order, node_i, node_f, perm, coord, pre, inv_theta,
+                lx, ly, offset, gm, acc, jerk, stats):
+    """Rows of the particles of leaf g (the group). The tree is walked once per image shift
+    for the whole group, against the group's tight box:
+    - a node outside the union of the members' windows is skipped (outside every window);
+    - a node inside their intersection is inside every member's window: it goes whole on the
+      interaction list if it passes the opening test at the group box's point nearest to its
+      centre of mass (so it passes for every member), else its particles do if it is a leaf,
+      else it is opened;
+    - a node straddling some member's window edge goes on the edge list, for each member's
+      own exact treatment (_node_walk), if it is a leaf or a node with split data whose every
+      part passes the opening test from the whole group (conservative: box-to-box gap against
+      s / theta + half the node's diagonal), else it is opened.
+    Each member then sums the list (vectorised) and walks the edge nodes. Every particle is
+    still counted once at its nearest image: at each shift the skipped, listed and edge nodes
+    partition the tree, listed ones are inside the member's window and edge ones follow the
+    nearest-image rule per member. Returns the lengths of the grown buffers."""
+    n_split = perm.shape[1]
+    hx, hy = 0.5 * lx, 0.5 * ly
+    marg = EDGE_MARGIN * (lx + ly)
+    gx0, gx1 = node_f[g, _X0], node_f[g, _X1]
+    gy0, gy1 = node_f[g, _Y0], node_f[g, _Y1]
+    gz0, gz1 = node_f[g, _Z0], node_f[g, _Z1]
+    ix0, ix1, iy0, iy1 = gx1 - hx + marg, gx0 + hx - marg, gy1 - hy + marg, gy0 + hy - marg
+    ux0, ux1, uy0, uy1 = gx0 - hx - marg, gx1 + hx + marg, gy0 - hy - marg, gy1 + hy + marg
+    n_list = n_edge = g_mono = g_leaf = g_open = 0
+    for ks in range(-1, 2):
+        sx = ks * lx
+        svy = -ks * SHEAR * lx
+        for ms in range(-2, 3):
+            sy = -ks * offset + ms * ly
+            stack[0] = 0
+            top = 1
+            while top > 0:
+                top -= 1
+                nd = stack[top]
+                x0 = node_f[nd, _X0] + sx
+                x1 = node_f[nd, _X1] + sx
+                y0 = node_f[nd, _Y0] + sy
+                y1 = node_f[nd, _Y1] + sy
+                if x1 < ux0 or x0 > ux1 or y1 < uy0 or y0 > uy1:
+                    continue
+                leaf = node_i[nd, _CHILD] < 0
+                if x0 > ix0 and x1 < ix1 and y0 > iy0 and y1 < iy1:
+                    cx = node_f[nd, _CX] + sx
+                    cy = node_f[nd, _CY] + sy
+                    cz = node_f[nd, _CZ]
+                    ex = max(gx0 - cx, 0.0, cx - gx1)
+                    ey = max(gy0 - cy, 0.0, cy - gy1)
+                    ez = max(gz0 - cz, 0.0, cz - gz1)
+                    if ex * ex + ey * ey + ez * ez > node_f[nd, _RC2]:
+                        lst = _grown(lst, n_list)
+                        lst[0, n_list] = cx
+                        lst[1, n_list] = cy
+                        lst[2, n_list] = cz
+                        lst[3, n_list] = node_f[nd, _VX]
+                        lst[4, n_list] = node_f[nd, _VY] + svy
+                        lst[5, n_list] = node_f[nd, _VZ]
+                        lst[6, n_list] = node_f[nd, _CNT]
+                        n_list += 1
+                        g_mono += 1
+                        continue
+                    if leaf:
+                        for p in range(node_i[nd, _START], node_i[nd, _END]):
+                            lst = _grown(lst, n_list)
+                            lst[0, n_list] = s[0, p] + sx
+                            lst[1, n_list] = s[1, p] + sy
+                            lst[2, n_list] = s[2, p]
+                            lst[3, n_list] = s[3, p]
+                            lst[4, n_list] = s[4, p] + svy
+                            lst[5, n_list] = s[5, p]
+                            lst[6, n_list] = 1.0
+                            n_list += 1
+                            g_leaf += 1
+                        continue
+                else:
+                    lev = node_i[nd, _LEVEL]
+                    take = leaf
+                    if not leaf and 1 <= lev <= n_split:
+                        size = max(x1 - x0, y1 - y0, node_f[nd, _Z1] - node_f[nd, _Z0])
+                        ex = max(x0 - gx1, 0.0, gx0 - x1)
+                        ey = max(y0 - gy1, 0.0, gy0 - y1)
+                        ez = max(node_f[nd, _Z0] - gz1, 0.0, gz0 - node_f[nd, _Z1])
+                        rc = size * (inv_theta + 0.8661)  # + half the cube diagonal
+                        take = ex * ex + ey * ey + ez * ez > rc * rc
+                    if take:
+                        edge = _grown(edge, n_edge)
+                        edge[0, n_edge] = nd
+                        edge[1, n_edge] = ks
+                        edge[2, n_edge] = ms
+                        n_edge += 1
+                        continue
+                g_open += 1
+                c0 = node_i[nd, _CHILD]
+                for c in range(c0, c0 + node_i[nd, _NCHILD]):
+                    stack[top] = c
+                    top += 1
     count = stats.shape[0] > 1
-    for p in range(p0, p1):
-        n_mono = n_split_taken = n_leaf = n_open = 0
-        seen = 0.0
+    for p in range(node_i[g, _START], node_i[g, _END]):
         xi, yi, zi = s[0, p], s[1, p], s[2, p]
         vxi, vyi, vzi = s[3, p], s[4, p], s[5, p]
-        ax = ay = az = jx = jy = jz = 0.0
-        for ks in range(-1, 2):
-            sx = ks * lx - xi  # shifted x minus xi
-            svy = -ks * SHEAR * lx
-            for ms in range(-2, 3):
-                sy = -ks * offset + ms * ly - yi
-                stack[0] = 0
-                top = 1
-                while top > 0:
-                    top -= 1
-                    nd = stack[top]
-                    x0 = node_f[nd, _X0] + sx
-                    x1 = node_f[nd, _X1] + sx
-                    y0 = node_f[nd, _Y0] + sy
-                    y1 = node_f[nd, _Y1] + sy
-                    if x1 < -hx - marg or x0 > hx + marg or y1 < -hy - marg \
-                            or y0 > hy + marg:
-                        continue
-                    x_in = x0 > -hx + marg and x1 < hx - marg
-                    y_in = y0 > -hy + marg and y1 < hy - marg
-                    w = 0.0
-                    if x_in and y_in:
-                        cx = node_f[nd, _CX]
-                        cy = node_f[nd, _CY]
-                        cz = node_f[nd, _CZ]
-                        dx, dy, dz = cx + sx, cy + sy, cz - zi
-                        if dx * dx + dy * dy + dz * dz > node_f[nd, _RC2]:
-                            w = node_f[nd, _CNT]
-                            cvx = node_f[nd, _VX]
-                            cvy = node_f[nd, _VY]
-                            cvz = node_f[nd, _VZ]
-                    else:
-                        lev = node_i[nd, _LEVEL]
-                        if (x_in or y_in) and 1 <= lev <= n_split:
-                            axis = 1 if x_in else 0
-                            cnt, cx, cy, cz, cvx, cvy, cvz, rc = _split_part(
-                                perm[axis, lev - 1], coord[axis, lev - 1], pre[axis, lev - 1],
-                                node_f, nd,
-                                node_i[nd, _START], node_i[nd, _END], axis, ks, ms,
-                                inv_theta, s, xi, yi, lx, ly, inv_lx, inv_ly, offset)
-                            if cnt == 0.0:
-                                continue  # none of this node's particles is seen here
-                            dx, dy, dz = cx + sx, cy + sy, cz - zi
-                            if dx * dx + dy * dy + dz * dz > rc * rc:
-                                w = cnt
-                    if w > 0.0:
-                        if x_in and y_in:
-                            n_mono += 1
-                        else:
-                            n_split_taken += 1
-                        seen += w
-                        px, py, pz, qx, qy, qz = _pair_term(
-                            dx, dy, dz, cvx - vxi, cvy + svy - vyi, cvz - vzi)
-                        ax += w * px
-                        ay += w * py
-                        az += w * pz
-                        jx += w * qx
-                        jy += w * qy
-                        jz += w * qz
-                    elif node_i[nd, _CHILD] < 0:
-                        n_leaf += node_i[nd, _END] - node_i[nd, _START]
-                        bx, by, bz, kx, ky, kz, cw = _leaf_sum(
-                            xi, yi, zi, vxi, vyi, vzi, s, node_i[nd, _START],
-                            node_i[nd, _END], ks, ms, lx, ly, inv_lx, inv_ly, offset)
-                        seen += cw
-                        ax += bx
-                        ay += by
-                        az += bz
-                        jx += kx
-                        jy += ky
-                        jz += kz
-                    else:
-                        n_open += 1
-                        c0 = node_i[nd, _CHILD]
-                        for c in range(c0, c0 + node_i[nd, _NCHILD]):
-                            stack[top] = c
-                            top += 1
+        ax, ay, az, jx, jy, jz = _sum_list(xi, yi, zi, vxi, vyi, vzi, lst, n_list)
+        seen = 0.0
+        if count:
+            for j in range(n_list):
+                seen += lst[6, j]
+        n_mono, n_split_taken, n_leaf, n_open = g_mono, 0, g_leaf, g_open
+        for e in range(n_edge):
+            bx, by, bz, kx, ky, kz, cw, a1, a2, a3, a4 = _node_walk(
+                edge[0, e], edge[1, e], edge[2, e], stack, xi, yi, zi, vxi, vyi, vzi, s,
+                node_i, node_f, perm, coord, pre, inv_theta, lx, ly, offset)
+            ax += bx
+            ay += by
+            az += bz
+            jx += kx
+            jy += ky
+            jz += kz
+            seen += cw
+            n_mono += a1
+            n_split_taken += a2
+            n_leaf += a3
+            n_open += a4
         i = order[p]
         if count:
             stats[i, 0] = n_mono
             stats[i, 1] = n_split_taken
             stats[i, 2] = n_leaf
             stats[i, 3] = n_open
-            stats[i, 4] = int(seen)
+            stats[i, 4] = int(seen + 0.5)
         acc[i, 0] = gm * ax
         acc[i, 1] = gm * ay
         acc[i, 2] = gm * az
         jerk[i, 0] = gm * jx
         jerk[i, 1] = gm * jy
         jerk[i, 2] = gm * jz
-
-
+    return lst, edge
 
 
 @nb.njit(parallel=True, cache=True)
 def _walk(s, order, node_i, node_f, split, theta, lx, ly, offset, gm, acc, jerk, stats):
     perm, coord, pre = split
-    n = order.shape[0]
     inv_theta = 1.0 / theta if theta > 0.0 else np.inf
-    n_blocks = (n + _BLOCK - 1) // _BLOCK
+    leaves = np.nonzero(node_i[:, _CHILD] < 0)[0]
+    n_groups = leaves.shape[0]
     # tasks interleaved over the Morton order, so that each thread's contiguous share of
     # tasks spreads over the whole box (clumps do not load one thread)
     stride = 16
-    per = (n_blocks + stride - 1) // stride
+    per = (n_groups + stride - 1) // stride
     for t in nb.prange(per * stride):
-        blk = (t % per) * stride + t // per  # a permutation of range(per * stride)
-        if blk < n_blocks:
+        grp = (t % per) * stride + t // per  # a permutation of range(per * stride)
+        if grp < n_groups:
             stack = np.empty(_STACK, dtype=np.int64)
-            _walk_block(blk * _BLOCK, min(n, (blk + 1) * _BLOCK), stack, s, order, node_i,
-                        node_f, perm, coord, pre, inv_theta, lx, ly, offset, gm, acc, jerk,
-                        stats)
+            lst = np.empty((7, _LIST0))
+            edge = np.empty((3, _EDGE0), dtype=np.int64)
+            _walk_group(leaves[grp], stack, lst, edge, s, order, node_i, node_f, perm, coord,
+                        pre, inv_theta, lx, ly, offset, gm, acc, jerk, stats)
 
 
 def gravity_tree(pos, vel, lx, ly, offset, gm, acc, jerk, theta=TREE_THETA,
