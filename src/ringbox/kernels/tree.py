@@ -51,8 +51,7 @@ TREE_LEAF_SIZE = 32  # most particles in a leaf (docs/performance/tree_accuracy.
 EDGE_MARGIN = 1e-9  # whole-node window tests keep this fraction of lx + ly from the edges
 
 _BITS = 21  # Morton key bits per axis: 42-bit keys, cells down to box / 2^21
-_LIST0 = 1024  # initial interaction list and edge list lengths per group (they grow)
-_EDGE0 = 64
+_LIST0 = 1024  # initial interaction and masked list lengths per group (they grow)
 _STACK = 4 * (_BITS + 2)  # depth-first stack: at most 3 siblings wait per level
 
 # node_f columns
@@ -273,202 +272,9 @@ def build_tree(pos, vel, lx, ly, theta=TREE_THETA, leaf_size=TREE_LEAF_SIZE):
 
 
 @nb.njit(inline="always")
-def _image_index(s, p, axis, xi, yi, lx, ly, inv_lx, inv_ly, offset):
-    """The rule's image index of particle p seen from i: k (axis 0) or m (axis 1)."""
-    dy0 = s[1, p] - yi
-    _dx, dy, _dvy, k = nearest_image(s[0, p] - xi, dy0, 0.0, lx, ly, inv_lx, inv_ly, offset)
-    if axis == 0:
-        return k
-    # the rule's y image index: dy - (dy0 - k offset) is m ly up to rounding
-    return np.rint((dy - (dy0 - k * offset)) * inv_ly)
-
-
-@nb.njit(inline="always")
-def _first_below(perm, coord, a, b, axis, limit, strict, cut, s, xi, yi, lx, ly, inv_lx,
-                 inv_ly, offset):
-    """First q in [a, b) whose particle's image index is < limit (strict) or <= limit. The
-    index falls (weakly) along the sorted order; a binary search on the coordinate against
-    ``cut`` (where the index changes, up to rounding) lands next to the answer, and the rule
-    itself then settles it exactly, a step or two at most."""
-    lo, hi = a, b
-    while lo < hi:
-        mid = (lo + hi) >> 1
-        if coord[mid] < cut:
-            lo = mid + 1
-        else:
-            hi = mid
-    q = lo
-    while q > a:
-        v = _image_index(s, perm[q - 1], axis, xi, yi, lx, ly, inv_lx, inv_ly, offset)
-        if not (v < limit if strict else v <= limit):
-            break
-        q -= 1
-    while q < b:
-        v = _image_index(s, perm[q], axis, xi, yi, lx, ly, inv_lx, inv_ly, offset)
-        if v < limit if strict else v <= limit:
-            break
-        q += 1
-    return q
-
-
-@nb.njit(inline="always", fastmath=True)
-def _leaf_sum(xi, yi, zi, vxi, vyi, vzi, s, a, b, ks, ms, lx, ly, inv_lx, inv_ly, offset):
-    """Pair terms of particles a..b-1 whose nearest image (by the rule itself) is at (ks, ms),
-    and how many those are."""
-    ax = ay = az = jx = jy = jz = cw = 0.0
-    for p in range(a, b):
-        dy0 = s[1, p] - yi
-        dx, dy, dvy, k = nearest_image(s[0, p] - xi, dy0, s[4, p] - vyi, lx, ly, inv_lx,
-                                       inv_ly, offset)
-        # the rule's y image index: dy - (dy0 - k offset) is m ly up to rounding
-        m = np.rint((dy - (dy0 - k * offset)) * inv_ly)
-        w = 1.0 if (k == ks and m == ms) else 0.0
-        px, py, pz, qx, qy, qz = _pair_term(dx, dy, s[2, p] - zi, s[3, p] - vxi, dvy,
-                                            s[5, p] - vzi)
-        ax += w * px
-        ay += w * py
-        az += w * pz
-        jx += w * qx
-        jy += w * qy
-        jz += w * qz
-        cw += w
-    return ax, ay, az, jx, jy, jz, cw
-
-
-@nb.njit(inline="always")
 def _part_sum(pre, lo, hi, a, d):
     """Sum of quantity d over positions lo..hi-1 of a node starting at a (running sums)."""
     return pre[hi - 1, d] - (pre[lo - 1, d] if lo > a else 0.0)
-
-
-@nb.njit(inline="always", fastmath=True)
-def _split_part(perm, coord, pre, node_f, nd, a, b, axis, ks, ms, inv_theta, s, xi, yi, lx,
-                ly, inv_lx, inv_ly, offset):
-    """The part of node nd (particles a..b-1, sorted along ``axis``) whose image is at (ks,
-    ms): count, centre of mass, mean velocity and opening radius s / theta + delta of the
-    part (count 0: none)."""
-    # image index ks (ms) is where x - xi (y - yi + ks offset) lies within half a box side
-    # of -ks lx (-ms ly)
-    if axis == 0:
-        limit, c = ks, xi - ks * lx
-        half = 0.5 * lx
-    else:
-        limit, c = ms, yi + ks * offset - ms * ly
-        half = 0.5 * ly
-    lo = _first_below(perm, coord, a, b, axis, limit, False, c - half, s, xi, yi, lx, ly,
-                      inv_lx, inv_ly, offset)
-    hi = _first_below(perm, coord, lo, b, axis, limit, True, c + half, s, xi, yi, lx, ly,
-                      inv_lx, inv_ly, offset)
-    if hi == lo:
-        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-    inv = 1.0 / (hi - lo)
-    cx = _part_sum(pre, lo, hi, a, 0) * inv
-    cy = _part_sum(pre, lo, hi, a, 1) * inv
-    cz = _part_sum(pre, lo, hi, a, 2) * inv
-    cvx = _part_sum(pre, lo, hi, a, 3) * inv
-    cvy = _part_sum(pre, lo, hi, a, 4) * inv
-    cvz = _part_sum(pre, lo, hi, a, 5) * inv
-    # the part's box: its own extent along the axis, the node's across it
-    x0, x1 = node_f[nd, _X0], node_f[nd, _X1]
-    y0, y1 = node_f[nd, _Y0], node_f[nd, _Y1]
-    if axis == 0:
-        x0, x1 = s[0, perm[lo]], s[0, perm[hi - 1]]
-    else:
-        y0, y1 = s[1, perm[lo]], s[1, perm[hi - 1]]
-    z0, z1 = node_f[nd, _Z0], node_f[nd, _Z1]
-    size = max(x1 - x0, y1 - y0, z1 - z0)
-    delta = math.sqrt((cx - 0.5 * (x0 + x1)) ** 2 + (cy - 0.5 * (y0 + y1)) ** 2
-                      + (cz - 0.5 * (z0 + z1)) ** 2)
-    return float(hi - lo), cx, cy, cz, cvx, cvy, cvz, size * inv_theta + delta
-
-
-@nb.njit(inline="always", fastmath=True)
-def _node_walk(nd0, ks, ms, stack, xi, yi, zi, vxi, vyi, vzi, s, node_i, node_f, perm, coord,
-               pre, inv_theta, lx, ly, offset):
-    """One particle's exact treatment of the subtree under nd0 at image shift (ks, ms): the
-    nodes that straddle a window edge of some member of a group (see _walk_group). Returns
-    the six sums, the count of particles taken and the work (whole, split, leaf terms, opened).
-    """
-    n_split = perm.shape[1]
-    inv_lx, inv_ly = 1.0 / lx, 1.0 / ly
-    hx, hy = 0.5 * lx, 0.5 * ly
-    marg = EDGE_MARGIN * (lx + ly)
-    n_mono = n_split_taken = n_leaf = n_open = 0
-    seen = 0.0
-    ax = ay = az = jx = jy = jz = 0.0
-    sx = ks * lx - xi  # shifted x minus xi
-    svy = -ks * SHEAR * lx
-    sy = -ks * offset + ms * ly - yi
-    stack[0] = nd0
-    top = 1
-    while top > 0:
-        top -= 1
-        nd = stack[top]
-        x0 = node_f[nd, _X0] + sx
-        x1 = node_f[nd, _X1] + sx
-        y0 = node_f[nd, _Y0] + sy
-        y1 = node_f[nd, _Y1] + sy
-        if x1 < -hx - marg or x0 > hx + marg or y1 < -hy - marg or y0 > hy + marg:
-            continue
-        x_in = x0 > -hx + marg and x1 < hx - marg
-        y_in = y0 > -hy + marg and y1 < hy - marg
-        w = 0.0
-        if x_in and y_in:
-            cx = node_f[nd, _CX]
-            cy = node_f[nd, _CY]
-            cz = node_f[nd, _CZ]
-            dx, dy, dz = cx + sx, cy + sy, cz - zi
-            if dx * dx + dy * dy + dz * dz > node_f[nd, _RC2]:
-                w = node_f[nd, _CNT]
-                cvx = node_f[nd, _VX]
-                cvy = node_f[nd, _VY]
-                cvz = node_f[nd, _VZ]
-        else:
-            lev = node_i[nd, _LEVEL]
-            if (x_in or y_in) and 1 <= lev <= n_split:
-                axis = 1 if x_in else 0
-                cnt, cx, cy, cz, cvx, cvy, cvz, rc = _split_part(
-                    perm[axis, lev - 1], coord[axis, lev - 1], pre[axis, lev - 1], node_f, nd,
-                    node_i[nd, _START], node_i[nd, _END], axis, ks, ms, inv_theta, s, xi, yi,
-                    lx, ly, inv_lx, inv_ly, offset)
-                if cnt == 0.0:
-                    continue  # none of this node's particles is seen here
-                dx, dy, dz = cx + sx, cy + sy, cz - zi
-                if dx * dx + dy * dy + dz * dz > rc * rc:
-                    w = cnt
-        if w > 0.0:
-            if x_in and y_in:
-                n_mono += 1
-            else:
-                n_split_taken += 1
-            seen += w
-            px, py, pz, qx, qy, qz = _pair_term(dx, dy, dz, cvx - vxi, cvy + svy - vyi,
-                                                cvz - vzi)
-            ax += w * px
-            ay += w * py
-            az += w * pz
-            jx += w * qx
-            jy += w * qy
-            jz += w * qz
-        elif node_i[nd, _CHILD] < 0:
-            n_leaf += node_i[nd, _END] - node_i[nd, _START]
-            bx, by, bz, kx, ky, kz, cw = _leaf_sum(
-                xi, yi, zi, vxi, vyi, vzi, s, node_i[nd, _START], node_i[nd, _END], ks, ms,
-                lx, ly, inv_lx, inv_ly, offset)
-            seen += cw
-            ax += bx
-            ay += by
-            az += bz
-            jx += kx
-            jy += ky
-            jz += kz
-        else:
-            n_open += 1
-            c0 = node_i[nd, _CHILD]
-            for c in range(c0, c0 + node_i[nd, _NCHILD]):
-                stack[top] = c
-                top += 1
-    return ax, ay, az, jx, jy, jz, seen, n_mono, n_split_taken, n_leaf, n_open
 
 
 @nb.njit(inline="always")
@@ -499,33 +305,89 @@ def _sum_list(xi, yi, zi, vxi, vyi, vzi, lst, n):
     return ax, ay, az, jx, jy, jz
 
 
+@nb.njit(inline="always", fastmath=True)
+def _sum_masked(xi, yi, zi, vxi, vyi, vzi, lst, n, lx, ly, inv_lx, inv_ly, offset):
+    """Pair terms of the first n entries of a masked list (rows x, y, z, vx, vy, vz as stored,
+    image indices k, m): each entry counts only if the nearest-image rule itself puts it at
+    image (k, m) seen from i. Returns the sums and how many entries counted."""
+    ax = ay = az = jx = jy = jz = cw = 0.0
+    for j in range(n):
+        dy0 = lst[1, j] - yi
+        dx, dy, dvy, k = nearest_image(lst[0, j] - xi, dy0, lst[4, j] - vyi, lx, ly, inv_lx,
+                                       inv_ly, offset)
+        # the rule's y image index: dy - (dy0 - k offset) is m ly up to rounding
+        m = np.rint((dy - (dy0 - k * offset)) * inv_ly)
+        w = 1.0 if (k == lst[6, j] and m == lst[7, j]) else 0.0
+        px, py, pz, qx, qy, qz = _pair_term(dx, dy, lst[2, j] - zi, lst[3, j] - vxi, dvy,
+                                            lst[5, j] - vzi)
+        ax += w * px
+        ay += w * py
+        az += w * pz
+        jx += w * qx
+        jy += w * qy
+        jz += w * qz
+        cw += w
+    return ax, ay, az, jx, jy, jz, cw
+
+
+@nb.njit(inline="always")
+def _put(lst, n, x, y, z, vx, vy, vz, w):
+    lst = _grown(lst, n)
+    lst[0, n] = x
+    lst[1, n] = y
+    lst[2, n] = z
+    lst[3, n] = vx
+    lst[4, n] = vy
+    lst[5, n] = vz
+    lst[6, n] = w
+    return lst
+
+
+@nb.njit(inline="always")
+def _put_masked(lst, n, s, p, ks, ms):
+    lst = _grown(lst, n)
+    for d in range(6):
+        lst[d, n] = s[d, p]
+    lst[6, n] = ks
+    lst[7, n] = ms
+    return lst
+
+
 @nb.njit(fastmath=True, cache=True)
-def _walk_group(g, stack, lst, edge, s, order, node_i, node_f, perm, coord, pre, inv_theta,
+def _walk_group(g, stack, lst, msk, s, order, node_i, node_f, perm, coord, pre, inv_theta,
                 lx, ly, offset, gm, acc, jerk, stats):
     """Rows of the particles of leaf g (the group). The tree is walked once per image shift
-    for the whole group, against the group's tight box:
-    - a node outside the union of the members' windows is skipped (outside every window);
-    - a node inside their intersection is inside every member's window: it goes whole on the
-      interaction list if it passes the opening test at the group box's point nearest to its
-      centre of mass (so it passes for every member), else its particles do if it is a leaf,
-      else it is opened;
-    - a node straddling some member's window edge goes on the edge list, for each member's
-      own exact treatment (_node_walk), if it is a leaf or a node with split data whose every
-      part passes the opening test from the whole group (conservative: box-to-box gap against
-      s / theta + half the node's diagonal), else it is opened.
-    Each member then sums the list (vectorised) and walks the edge nodes. Every particle is
-    still counted once at its nearest image: at each shift the skipped, listed and edge nodes
-    partition the tree, listed ones are inside the member's window and edge ones follow the
-    nearest-image rule per member. Returns the lengths of the grown buffers."""
+    for the whole group, against the group's tight box; with W the members' windows (shifted
+    into the node's frame):
+    - a node outside the union of W is skipped: it is outside every member's window;
+    - a node inside the intersection of W is inside every member's window: it goes whole on
+      the interaction list if it passes the opening test at the point of the group box
+      nearest to its centre of mass (so it passes for every member), else its particles do
+      if it is a leaf, else it is opened;
+    - a leaf straddling the band between them (some member's window edge) puts its particles
+      on the masked list, raw, with the image index (k, m): each member counts each one only
+      where the nearest-image rule itself puts it;
+    - a node with split data straddling one band (x or y), inside on the other axis, whose
+      every part passes the opening test from the whole group (box-to-box gap against s /
+      theta + half the node's diagonal, an upper bound of any part's opening radius), is cut
+      along that axis by two binary searches: the particles inside the intersection go on
+      the list as one node (from the running sums), those in the band on the masked list,
+      those beyond it are skipped;
+    - any other node is opened.
+    At each shift those cases partition the tree, so every particle is counted once, at its
+    nearest image, for every member. Each member then sums both lists in branch-free,
+    vectorised loops. Returns the (possibly grown) buffers."""
     n_split = perm.shape[1]
     hx, hy = 0.5 * lx, 0.5 * ly
+    inv_lx, inv_ly = 1.0 / lx, 1.0 / ly
     marg = EDGE_MARGIN * (lx + ly)
     gx0, gx1 = node_f[g, _X0], node_f[g, _X1]
     gy0, gy1 = node_f[g, _Y0], node_f[g, _Y1]
     gz0, gz1 = node_f[g, _Z0], node_f[g, _Z1]
+    # inside every window: ix0 < x < ix1, iy0 < y < iy1; outside all: beyond ux0..ux1, uy0..uy1
     ix0, ix1, iy0, iy1 = gx1 - hx + marg, gx0 + hx - marg, gy1 - hy + marg, gy0 + hy - marg
     ux0, ux1, uy0, uy1 = gx0 - hx - marg, gx1 + hx + marg, gy0 - hy - marg, gy1 + hy + marg
-    n_list = n_edge = g_mono = g_leaf = g_open = 0
+    n_list = n_msk = g_mono = g_split = g_open = 0
     for ks in range(-1, 2):
         sx = ks * lx
         svy = -ks * SHEAR * lx
@@ -543,7 +405,10 @@ def _walk_group(g, stack, lst, edge, s, order, node_i, node_f, perm, coord, pre,
                 if x1 < ux0 or x0 > ux1 or y1 < uy0 or y0 > uy1:
                     continue
                 leaf = node_i[nd, _CHILD] < 0
-                if x0 > ix0 and x1 < ix1 and y0 > iy0 and y1 < iy1:
+                a, b = node_i[nd, _START], node_i[nd, _END]
+                x_in = x0 > ix0 and x1 < ix1
+                y_in = y0 > iy0 and y1 < iy1
+                if x_in and y_in:
                     cx = node_f[nd, _CX] + sx
                     cy = node_f[nd, _CY] + sy
                     cz = node_f[nd, _CZ]
@@ -551,91 +416,94 @@ def _walk_group(g, stack, lst, edge, s, order, node_i, node_f, perm, coord, pre,
                     ey = max(gy0 - cy, 0.0, cy - gy1)
                     ez = max(gz0 - cz, 0.0, cz - gz1)
                     if ex * ex + ey * ey + ez * ez > node_f[nd, _RC2]:
-                        lst = _grown(lst, n_list)
-                        lst[0, n_list] = cx
-                        lst[1, n_list] = cy
-                        lst[2, n_list] = cz
-                        lst[3, n_list] = node_f[nd, _VX]
-                        lst[4, n_list] = node_f[nd, _VY] + svy
-                        lst[5, n_list] = node_f[nd, _VZ]
-                        lst[6, n_list] = node_f[nd, _CNT]
+                        lst = _put(lst, n_list, cx, cy, cz, node_f[nd, _VX],
+                                   node_f[nd, _VY] + svy, node_f[nd, _VZ], node_f[nd, _CNT])
                         n_list += 1
                         g_mono += 1
                         continue
                     if leaf:
-                        for p in range(node_i[nd, _START], node_i[nd, _END]):
-                            lst = _grown(lst, n_list)
-                            lst[0, n_list] = s[0, p] + sx
-                            lst[1, n_list] = s[1, p] + sy
-                            lst[2, n_list] = s[2, p]
-                            lst[3, n_list] = s[3, p]
-                            lst[4, n_list] = s[4, p] + svy
-                            lst[5, n_list] = s[5, p]
-                            lst[6, n_list] = 1.0
+                        for p in range(a, b):
+                            lst = _put(lst, n_list, s[0, p] + sx, s[1, p] + sy, s[2, p],
+                                       s[3, p], s[4, p] + svy, s[5, p], 1.0)
                             n_list += 1
-                            g_leaf += 1
                         continue
+                elif leaf:
+                    for p in range(a, b):
+                        msk = _put_masked(msk, n_msk, s, p, ks, ms)
+                        n_msk += 1
+                    continue
                 else:
                     lev = node_i[nd, _LEVEL]
-                    take = leaf
-                    if not leaf and 1 <= lev <= n_split:
+                    if (x_in or y_in) and 1 <= lev <= n_split:
                         size = max(x1 - x0, y1 - y0, node_f[nd, _Z1] - node_f[nd, _Z0])
                         ex = max(x0 - gx1, 0.0, gx0 - x1)
                         ey = max(y0 - gy1, 0.0, gy0 - y1)
                         ez = max(node_f[nd, _Z0] - gz1, 0.0, gz0 - node_f[nd, _Z1])
-                        rc = size * (inv_theta + 0.8661)  # + half the cube diagonal
-                        take = ex * ex + ey * ey + ez * ez > rc * rc
-                    if take:
-                        edge = _grown(edge, n_edge)
-                        edge[0, n_edge] = nd
-                        edge[1, n_edge] = ks
-                        edge[2, n_edge] = ms
-                        n_edge += 1
-                        continue
+                        rc = size * (inv_theta + 0.8661)  # + half the cube's diagonal
+                        if x_in:
+                            axis, sh, lo_in, hi_in = 1, sy, y0 > iy0, y1 < iy1
+                            in0, in1, out0, out1 = iy0, iy1, uy0, uy1
+                        else:
+                            axis, sh, lo_in, hi_in = 0, sx, x0 > ix0, x1 < ix1
+                            in0, in1, out0, out1 = ix0, ix1, ux0, ux1
+                        if ex * ex + ey * ey + ez * ez > rc * rc and (lo_in or hi_in):
+                            c = coord[axis, lev - 1]
+                            # sorted along the axis: [a, q0) and [q1, b) either side of the
+                            # band [q0, q1), the inside one taken whole, the other skipped
+                            if hi_in:  # straddles the low band: skip, band, inside
+                                q0 = _lower_bound(c, a, b, out0 - sh)
+                                q1 = _lower_bound(c, q0, b, in0 - sh)
+                                lo, hi = q1, b
+                            else:  # straddles the high band: inside, band, skip
+                                q0 = _lower_bound(c, a, b, in1 - sh)
+                                q1 = _lower_bound(c, q0, b, out1 - sh)
+                                lo, hi = a, q0
+                            if hi > lo:
+                                pr = pre[axis, lev - 1]
+                                inv = 1.0 / (hi - lo)
+                                lst = _put(lst, n_list, _part_sum(pr, lo, hi, a, 0) * inv + sx,
+                                           _part_sum(pr, lo, hi, a, 1) * inv + sy,
+                                           _part_sum(pr, lo, hi, a, 2) * inv,
+                                           _part_sum(pr, lo, hi, a, 3) * inv,
+                                           _part_sum(pr, lo, hi, a, 4) * inv + svy,
+                                           _part_sum(pr, lo, hi, a, 5) * inv, float(hi - lo))
+                                n_list += 1
+                                g_split += 1
+                            pm = perm[axis, lev - 1]
+                            for q in range(q0, q1):
+                                msk = _put_masked(msk, n_msk, s, pm[q], ks, ms)
+                                n_msk += 1
+                            continue
                 g_open += 1
                 c0 = node_i[nd, _CHILD]
                 for c in range(c0, c0 + node_i[nd, _NCHILD]):
                     stack[top] = c
                     top += 1
     count = stats.shape[0] > 1
+    seen0 = 0.0
+    if count:
+        for j in range(n_list):
+            seen0 += lst[6, j]
     for p in range(node_i[g, _START], node_i[g, _END]):
         xi, yi, zi = s[0, p], s[1, p], s[2, p]
         vxi, vyi, vzi = s[3, p], s[4, p], s[5, p]
         ax, ay, az, jx, jy, jz = _sum_list(xi, yi, zi, vxi, vyi, vzi, lst, n_list)
-        seen = 0.0
-        if count:
-            for j in range(n_list):
-                seen += lst[6, j]
-        n_mono, n_split_taken, n_leaf, n_open = g_mono, 0, g_leaf, g_open
-        for e in range(n_edge):
-            bx, by, bz, kx, ky, kz, cw, a1, a2, a3, a4 = _node_walk(
-                edge[0, e], edge[1, e], edge[2, e], stack, xi, yi, zi, vxi, vyi, vzi, s,
-                node_i, node_f, perm, coord, pre, inv_theta, lx, ly, offset)
-            ax += bx
-            ay += by
-            az += bz
-            jx += kx
-            jy += ky
-            jz += kz
-            seen += cw
-            n_mono += a1
-            n_split_taken += a2
-            n_leaf += a3
-            n_open += a4
+        bx, by, bz, kx, ky, kz, cw = _sum_masked(xi, yi, zi, vxi, vyi, vzi, msk, n_msk, lx, ly,
+                                                 inv_lx, inv_ly, offset)
         i = order[p]
         if count:
-            stats[i, 0] = n_mono
-            stats[i, 1] = n_split_taken
-            stats[i, 2] = n_leaf
-            stats[i, 3] = n_open
-            stats[i, 4] = int(seen + 0.5)
-        acc[i, 0] = gm * ax
-        acc[i, 1] = gm * ay
-        acc[i, 2] = gm * az
-        jerk[i, 0] = gm * jx
-        jerk[i, 1] = gm * jy
-        jerk[i, 2] = gm * jz
-    return lst, edge
+            stats[i, 0] = g_mono
+            stats[i, 1] = g_split
+            stats[i, 2] = n_list - g_mono - g_split + n_msk
+            stats[i, 3] = g_open
+            stats[i, 4] = int(seen0 + cw + 0.5)
+        acc[i, 0] = gm * (ax + bx)
+        acc[i, 1] = gm * (ay + by)
+        acc[i, 2] = gm * (az + bz)
+        jerk[i, 0] = gm * (jx + kx)
+        jerk[i, 1] = gm * (jy + ky)
+        jerk[i, 2] = gm * (jz + kz)
+    return lst, msk
 
 
 @nb.njit(parallel=True, cache=True)
@@ -653,8 +521,8 @@ def _walk(s, order, node_i, node_f, split, theta, lx, ly, offset, gm, acc, jerk,
         if grp < n_groups:
             stack = np.empty(_STACK, dtype=np.int64)
             lst = np.empty((7, _LIST0))
-            edge = np.empty((3, _EDGE0), dtype=np.int64)
-            _walk_group(leaves[grp], stack, lst, edge, s, order, node_i, node_f, perm, coord,
+            msk = np.empty((8, _LIST0))
+            _walk_group(leaves[grp], stack, lst, msk, s, order, node_i, node_f, perm, coord,
                         pre, inv_theta, lx, ly, offset, gm, acc, jerk, stats)
 
 
