@@ -52,6 +52,7 @@ EDGE_MARGIN = 1e-9  # whole-node window tests keep this fraction of lx + ly from
 
 _BITS = 21  # Morton key bits per axis: 42-bit keys, cells down to box / 2^21
 _LIST0 = 1024  # initial interaction and masked list lengths per group (they grow)
+_EDGE0 = 128  # initial edge list length per group
 _STACK = 4 * (_BITS + 2)  # depth-first stack: at most 3 siblings wait per level
 
 # node_f columns
@@ -353,8 +354,64 @@ def _put_masked(lst, n, s, p, ks, ms):
     return lst
 
 
+@nb.njit(inline="always", fastmath=True)
+def _edge_part(e, xi, yi, zi, vxi, vyi, vzi, s, perm, coord, pre, lx, ly, inv_lx, inv_ly,
+               offset, marg):
+    """One member's share of a node cut by a window edge (an edge-list entry of _walk_group:
+    axis, level, node range a..b, band q0..q1, whether the inside is above the band, image
+    k, m): the particles on the inside of the member's own window edge, as one node from the
+    running sums, and those within marg of that edge one by one by the nearest-image rule
+    (almost always none). Returns the six sums, the count taken and how many were tested
+    one by one."""
+    axis, lev, a, b, q0, q1, hi_in, ks, ms = e[0], e[1], e[2], e[3], e[4], e[5], e[6], e[7], e[8]
+    c = coord[axis, lev - 1]
+    sx = ks * lx
+    sy = -ks * offset + ms * ly
+    svy = -ks * SHEAR * lx
+    if axis == 0:
+        cut = xi - sx + (-0.5 * lx if hi_in else 0.5 * lx)
+    else:
+        cut = yi - sy + (-0.5 * ly if hi_in else 0.5 * ly)
+    j0 = _lower_bound(c, q0, q1, cut - marg)
+    j1 = j0
+    while j1 < q1 and c[j1] < cut + marg:
+        j1 += 1
+    lo, hi = (j1, b) if hi_in else (a, j0)
+    ax = ay = az = jx = jy = jz = cnt = 0.0
+    if hi > lo:
+        pr = pre[axis, lev - 1]
+        inv = 1.0 / (hi - lo)
+        cnt = float(hi - lo)
+        px, py, pz, qx, qy, qz = _pair_term(
+            _part_sum(pr, lo, hi, a, 0) * inv + sx - xi,
+            _part_sum(pr, lo, hi, a, 1) * inv + sy - yi,
+            _part_sum(pr, lo, hi, a, 2) * inv - zi,
+            _part_sum(pr, lo, hi, a, 3) * inv - vxi,
+            _part_sum(pr, lo, hi, a, 4) * inv + svy - vyi,
+            _part_sum(pr, lo, hi, a, 5) * inv - vzi)
+        ax, ay, az, jx, jy, jz = cnt * px, cnt * py, cnt * pz, cnt * qx, cnt * qy, cnt * qz
+    pm = perm[axis, lev - 1]
+    for q in range(j0, j1):
+        p = pm[q]
+        dy0 = s[1, p] - yi
+        dx, dy, dvy, k = nearest_image(s[0, p] - xi, dy0, s[4, p] - vyi, lx, ly, inv_lx,
+                                       inv_ly, offset)
+        m = np.rint((dy - (dy0 - k * offset)) * inv_ly)
+        if k == ks and m == ms:
+            px, py, pz, qx, qy, qz = _pair_term(dx, dy, s[2, p] - zi, s[3, p] - vxi, dvy,
+                                                s[5, p] - vzi)
+            ax += px
+            ay += py
+            az += pz
+            jx += qx
+            jy += qy
+            jz += qz
+            cnt += 1.0
+    return ax, ay, az, jx, jy, jz, cnt, float(j1 - j0)
+
+
 @nb.njit(fastmath=True, cache=True)
-def _walk_group(g, stack, lst, msk, s, order, node_i, node_f, perm, coord, pre, inv_theta,
+def _walk_group(g, stack, lst, msk, edge, s, order, node_i, node_f, perm, coord, pre, inv_theta,
                 lx, ly, offset, gm, acc, jerk, stats):
     """Rows of the particles of leaf g (the group). The tree is walked once per image shift
     for the whole group, against the group's tight box; with W the members' windows (shifted
@@ -387,7 +444,7 @@ def _walk_group(g, stack, lst, msk, s, order, node_i, node_f, perm, coord, pre, 
     # inside every window: ix0 < x < ix1, iy0 < y < iy1; outside all: beyond ux0..ux1, uy0..uy1
     ix0, ix1, iy0, iy1 = gx1 - hx + marg, gx0 + hx - marg, gy1 - hy + marg, gy0 + hy - marg
     ux0, ux1, uy0, uy1 = gx0 - hx - marg, gx1 + hx + marg, gy0 - hy - marg, gy1 + hy + marg
-    n_list = n_msk = g_mono = g_split = g_open = 0
+    n_list = n_msk = n_edge = g_mono = g_open = 0
     for ks in range(-1, 2):
         sx = ks * lx
         svy = -ks * SHEAR * lx
@@ -448,31 +505,26 @@ def _walk_group(g, stack, lst, msk, s, order, node_i, node_f, perm, coord, pre, 
                             in0, in1, out0, out1 = ix0, ix1, ux0, ux1
                         if ex * ex + ey * ey + ez * ez > rc * rc and (lo_in or hi_in):
                             c = coord[axis, lev - 1]
-                            # sorted along the axis: [a, q0) and [q1, b) either side of the
-                            # band [q0, q1), the inside one taken whole, the other skipped
-                            if hi_in:  # straddles the low band: skip, band, inside
+                            # sorted along the axis: the band [q0, q1) between the part
+                            # outside every window and the part inside every window; each
+                            # member cuts the band itself (_edge_part)
+                            if hi_in:  # straddles the low band: outside, band, inside
                                 q0 = _lower_bound(c, a, b, out0 - sh)
                                 q1 = _lower_bound(c, q0, b, in0 - sh)
-                                lo, hi = q1, b
-                            else:  # straddles the high band: inside, band, skip
+                            else:  # straddles the high band: inside, band, outside
                                 q0 = _lower_bound(c, a, b, in1 - sh)
                                 q1 = _lower_bound(c, q0, b, out1 - sh)
-                                lo, hi = a, q0
-                            if hi > lo:
-                                pr = pre[axis, lev - 1]
-                                inv = 1.0 / (hi - lo)
-                                lst = _put(lst, n_list, _part_sum(pr, lo, hi, a, 0) * inv + sx,
-                                           _part_sum(pr, lo, hi, a, 1) * inv + sy,
-                                           _part_sum(pr, lo, hi, a, 2) * inv,
-                                           _part_sum(pr, lo, hi, a, 3) * inv,
-                                           _part_sum(pr, lo, hi, a, 4) * inv + svy,
-                                           _part_sum(pr, lo, hi, a, 5) * inv, float(hi - lo))
-                                n_list += 1
-                                g_split += 1
-                            pm = perm[axis, lev - 1]
-                            for q in range(q0, q1):
-                                msk = _put_masked(msk, n_msk, s, pm[q], ks, ms)
-                                n_msk += 1
+                            edge = _grown(edge, n_edge)
+                            edge[0, n_edge] = axis
+                            edge[1, n_edge] = lev
+                            edge[2, n_edge] = a
+                            edge[3, n_edge] = b
+                            edge[4, n_edge] = q0
+                            edge[5, n_edge] = q1
+                            edge[6, n_edge] = hi_in
+                            edge[7, n_edge] = ks
+                            edge[8, n_edge] = ms
+                            n_edge += 1
                             continue
                 g_open += 1
                 c0 = node_i[nd, _CHILD]
@@ -490,11 +542,26 @@ def _walk_group(g, stack, lst, msk, s, order, node_i, node_f, perm, coord, pre, 
         ax, ay, az, jx, jy, jz = _sum_list(xi, yi, zi, vxi, vyi, vzi, lst, n_list)
         bx, by, bz, kx, ky, kz, cw = _sum_masked(xi, yi, zi, vxi, vyi, vzi, msk, n_msk, lx, ly,
                                                  inv_lx, inv_ly, offset)
+        n_split_taken = n_amb = 0
+        for e in range(n_edge):
+            ex_, ey_, ez_, kx_, ky_, kz_, cnt, amb = _edge_part(
+                edge[:, e], xi, yi, zi, vxi, vyi, vzi, s, perm, coord, pre, lx, ly, inv_lx,
+                inv_ly, offset, marg)
+            ax += ex_
+            ay += ey_
+            az += ez_
+            jx += kx_
+            jy += ky_
+            jz += kz_
+            cw += cnt
+            n_amb += amb
+            if cnt > amb:
+                n_split_taken += 1
         i = order[p]
         if count:
             stats[i, 0] = g_mono
-            stats[i, 1] = g_split
-            stats[i, 2] = n_list - g_mono - g_split + n_msk
+            stats[i, 1] = n_split_taken
+            stats[i, 2] = n_list - g_mono + n_msk + n_amb
             stats[i, 3] = g_open
             stats[i, 4] = int(seen0 + cw + 0.5)
         acc[i, 0] = gm * (ax + bx)
@@ -503,7 +570,7 @@ def _walk_group(g, stack, lst, msk, s, order, node_i, node_f, perm, coord, pre, 
         jerk[i, 0] = gm * (jx + kx)
         jerk[i, 1] = gm * (jy + ky)
         jerk[i, 2] = gm * (jz + kz)
-    return lst, msk
+    return lst, msk, edge
 
 
 @nb.njit(parallel=True, cache=True)
@@ -522,7 +589,8 @@ def _walk(s, order, node_i, node_f, split, theta, lx, ly, offset, gm, acc, jerk,
             stack = np.empty(_STACK, dtype=np.int64)
             lst = np.empty((7, _LIST0))
             msk = np.empty((8, _LIST0))
-            _walk_group(leaves[grp], stack, lst, msk, s, order, node_i, node_f, perm, coord,
+            edge = np.empty((9, _EDGE0), dtype=np.int64)
+            _walk_group(leaves[grp], stack, lst, msk, edge, s, order, node_i, node_f, perm, coord,
                         pre, inv_theta, lx, ly, offset, gm, acc, jerk, stats)
 
 
