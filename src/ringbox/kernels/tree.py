@@ -355,59 +355,75 @@ def _put_masked(lst, n, s, p, ks, ms):
 
 
 @nb.njit(inline="always", fastmath=True)
-def _edge_part(e, xi, yi, zi, vxi, vyi, vzi, s, perm, coord, pre, lx, ly, inv_lx, inv_ly,
-               offset, marg):
-    """One member's share of a node cut by a window edge (an edge-list entry of _walk_group:
-    axis, level, node range a..b, band q0..q1, whether the inside is above the band, image
+def _edge_sums(edge, n_edge, gs, ge, s, perm, coord, pre, n, lx, ly, inv_lx, inv_ly, offset,
+               marg):
+    """Each member's share of the nodes cut by a window edge (the edge list of _walk_group:
+    axis, level, node range a..b, band q0..q1, whether the inside lies above the band, image
     k, m): the particles on the inside of the member's own window edge, as one node from the
     running sums, and those within marg of that edge one by one by the nearest-image rule
-    (almost always none). Returns the six sums, the count taken and how many were tested
-    one by one."""
-    axis, lev, a, b, q0, q1, hi_in, ks, ms = e[0], e[1], e[2], e[3], e[4], e[5], e[6], e[7], e[8]
-    c = coord[axis, lev - 1]
-    sx = ks * lx
-    sy = -ks * offset + ms * ly
-    svy = -ks * SHEAR * lx
-    if axis == 0:
-        cut = xi - sx + (-0.5 * lx if hi_in else 0.5 * lx)
-    else:
-        cut = yi - sy + (-0.5 * ly if hi_in else 0.5 * ly)
-    j0 = _lower_bound(c, q0, q1, cut - marg)
-    j1 = j0
-    while j1 < q1 and c[j1] < cut + marg:
-        j1 += 1
-    lo, hi = (j1, b) if hi_in else (a, j0)
-    ax = ay = az = jx = jy = jz = cnt = 0.0
-    if hi > lo:
-        pr = pre[axis, lev - 1]
-        inv = 1.0 / (hi - lo)
-        cnt = float(hi - lo)
-        px, py, pz, qx, qy, qz = _pair_term(
-            _part_sum(pr, lo, hi, a, 0) * inv + sx - xi,
-            _part_sum(pr, lo, hi, a, 1) * inv + sy - yi,
-            _part_sum(pr, lo, hi, a, 2) * inv - zi,
-            _part_sum(pr, lo, hi, a, 3) * inv - vxi,
-            _part_sum(pr, lo, hi, a, 4) * inv + svy - vyi,
-            _part_sum(pr, lo, hi, a, 5) * inv - vzi)
-        ax, ay, az, jx, jy, jz = cnt * px, cnt * py, cnt * pz, cnt * qx, cnt * qy, cnt * qz
-    pm = perm[axis, lev - 1]
-    for q in range(j0, j1):
-        p = pm[q]
-        dy0 = s[1, p] - yi
-        dx, dy, dvy, k = nearest_image(s[0, p] - xi, dy0, s[4, p] - vyi, lx, ly, inv_lx,
-                                       inv_ly, offset)
-        m = np.rint((dy - (dy0 - k * offset)) * inv_ly)
-        if k == ks and m == ms:
-            px, py, pz, qx, qy, qz = _pair_term(dx, dy, s[2, p] - zi, s[3, p] - vxi, dvy,
-                                                s[5, p] - vzi)
-            ax += px
-            ay += py
-            az += pz
-            jx += qx
-            jy += qy
-            jz += qz
-            cnt += 1.0
-    return ax, ay, az, jx, jy, jz, cnt, float(j1 - j0)
+    (almost always none). Rows of the result, for members gs..ge-1: the six sums, the count
+    taken, how many were tested one by one, how many nodes were taken. Edge entries outside,
+    members inside: each entry's data is read once. perm, coord, pre: the split data
+    flattened over (axis, level), n particles per level."""
+    n_split = coord.shape[0] // (2 * n)
+    out = np.zeros((ge - gs, 9))
+    for e in range(n_edge):
+        axis, lev, a, b = edge[0, e], edge[1, e], edge[2, e], edge[3, e]
+        q0, q1, hi_in, ks, ms = edge[4, e], edge[5, e], edge[6, e], edge[7, e], edge[8, e]
+        base = (axis * n_split + lev - 1) * n
+        sx = ks * lx
+        sy = -ks * offset + ms * ly
+        svy = -ks * SHEAR * lx
+        if axis == 0:
+            cut0 = -sx + (-0.5 * lx if hi_in else 0.5 * lx)
+        else:
+            cut0 = -sy + (-0.5 * ly if hi_in else 0.5 * ly)
+        for r in range(ge - gs):
+            p = gs + r
+            xi, yi, zi = s[0, p], s[1, p], s[2, p]
+            vxi, vyi, vzi = s[3, p], s[4, p], s[5, p]
+            cut = s[axis, p] + cut0
+            j0 = _lower_bound(coord, base + q0, base + q1, cut - marg)
+            j1 = j0
+            while j1 < base + q1 and coord[j1] < cut + marg:
+                j1 += 1
+            lo, hi = (j1, base + b) if hi_in else (base + a, j0)
+            if hi > lo:
+                inv = 1.0 / (hi - lo)
+                w = float(hi - lo)
+                px, py, pz, qx, qy, qz = _pair_term(
+                    _part_sum(pre, lo, hi, base + a, 0) * inv + sx - xi,
+                    _part_sum(pre, lo, hi, base + a, 1) * inv + sy - yi,
+                    _part_sum(pre, lo, hi, base + a, 2) * inv - zi,
+                    _part_sum(pre, lo, hi, base + a, 3) * inv - vxi,
+                    _part_sum(pre, lo, hi, base + a, 4) * inv + svy - vyi,
+                    _part_sum(pre, lo, hi, base + a, 5) * inv - vzi)
+                out[r, 0] += w * px
+                out[r, 1] += w * py
+                out[r, 2] += w * pz
+                out[r, 3] += w * qx
+                out[r, 4] += w * qy
+                out[r, 5] += w * qz
+                out[r, 6] += w
+                out[r, 8] += 1.0
+            for q in range(j0, j1):
+                pj = perm[q]
+                dy0 = s[1, pj] - yi
+                dx, dy, dvy, k = nearest_image(s[0, pj] - xi, dy0, s[4, pj] - vyi, lx, ly,
+                                               inv_lx, inv_ly, offset)
+                m = np.rint((dy - (dy0 - k * offset)) * inv_ly)
+                if k == ks and m == ms:
+                    px, py, pz, qx, qy, qz = _pair_term(dx, dy, s[2, pj] - zi, s[3, pj] - vxi,
+                                                        dvy, s[5, pj] - vzi)
+                    out[r, 0] += px
+                    out[r, 1] += py
+                    out[r, 2] += pz
+                    out[r, 3] += qx
+                    out[r, 4] += qy
+                    out[r, 5] += qz
+                    out[r, 6] += 1.0
+            out[r, 7] += j1 - j0
+    return out
 
 
 @nb.njit(fastmath=True, cache=True)
@@ -531,32 +547,27 @@ def _walk_group(g, stack, lst, msk, edge, s, order, node_i, node_f, perm, coord,
                 for c in range(c0, c0 + node_i[nd, _NCHILD]):
                     stack[top] = c
                     top += 1
+    gs, ge = node_i[g, _START], node_i[g, _END]
+    n = s.shape[1]
+    flat = perm.shape[0] * perm.shape[1] * n  # the split data flattened over (axis, level)
+    edge_out = _edge_sums(edge, n_edge, gs, ge, s, perm.reshape(flat), coord.reshape(flat),
+                          pre.reshape((flat, 6)), n, lx, ly, inv_lx, inv_ly, offset, marg)
     count = stats.shape[0] > 1
     seen0 = 0.0
     if count:
         for j in range(n_list):
             seen0 += lst[6, j]
-    for p in range(node_i[g, _START], node_i[g, _END]):
+    for p in range(gs, ge):
         xi, yi, zi = s[0, p], s[1, p], s[2, p]
         vxi, vyi, vzi = s[3, p], s[4, p], s[5, p]
         ax, ay, az, jx, jy, jz = _sum_list(xi, yi, zi, vxi, vyi, vzi, lst, n_list)
         bx, by, bz, kx, ky, kz, cw = _sum_masked(xi, yi, zi, vxi, vyi, vzi, msk, n_msk, lx, ly,
                                                  inv_lx, inv_ly, offset)
-        n_split_taken = n_amb = 0
-        for e in range(n_edge):
-            ex_, ey_, ez_, kx_, ky_, kz_, cnt, amb = _edge_part(
-                edge[:, e], xi, yi, zi, vxi, vyi, vzi, s, perm, coord, pre, lx, ly, inv_lx,
-                inv_ly, offset, marg)
-            ax += ex_
-            ay += ey_
-            az += ez_
-            jx += kx_
-            jy += ky_
-            jz += kz_
-            cw += cnt
-            n_amb += amb
-            if cnt > amb:
-                n_split_taken += 1
+        er = edge_out[p - gs]
+        ax, ay, az = ax + er[0], ay + er[1], az + er[2]
+        jx, jy, jz = jx + er[3], jy + er[4], jz + er[5]
+        cw += er[6]
+        n_amb, n_split_taken = int(er[7]), int(er[8])
         i = order[p]
         if count:
             stats[i, 0] = g_mono
