@@ -13,27 +13,34 @@ by binary searches on the sorted keys (serial: cheap), the leaves' moments in pa
 internal nodes' from their children's, the split data in parallel over nodes. Nodes hold their
 particles' tight bounding box, count, centre of mass and mean velocity (equal masses).
 
-Walk (prange over particles, each row written by one iteration only, in a fixed order, so the
-result does not depend on the thread count): once per image shift (k, m) of the box, the image
-at (x + k lx, y - k offset + m ly) moving with vy - 1.5 k lx, k in -1..1, m in -2..2 (shifts
-whose image misses i's window are rejected at the root). A node is
-- skipped if its shifted box lies outside i's window,
+Walk (prange over groups, the tree's leaves; each group writes only its members' rows, in a
+fixed order, so the result does not depend on the thread count): once per image shift (k, m)
+of the box, the image at (x + k lx, y - k offset + m ly) moving with vy - 1.5 k lx, k in -1..1,
+m in -2..2, the tree is walked once for the whole group against the group's tight box
+(``_walk_group``). With W the members' box-sized windows, a node is
+- skipped if its shifted box lies outside the union of W,
 - taken whole as a monopole (mass, centre of mass, mean velocity: the pair term of the direct
   sum, so the jerk is the exact time derivative of the monopole force) if its shifted box lies
-  inside i's window and it passes the opening test d > s / theta + delta (d: distance from i to
+  inside the intersection of W and it passes the opening test d > s / theta + delta at the
+  point of the group box nearest to its centre of mass, so for every member (d: distance to
   its centre of mass, s: its size, delta: centre of mass to box centre; Barnes 1994's guard
   against a far-off centre of mass),
-- taken split by the window edge when it straddles one edge (x or y, not both) and passes the
-  opening test with the part inside: the particles of a node in the top levels are also kept
-  sorted by x and by y with prefix sums of their moments, so the part on the window's side of
-  the edge is two binary searches away (``split_levels``, ``_split_data``); the searches end
-  by applying the nearest-image rule to the particles themselves, so the split agrees with it
-  exactly,
-- else opened; a leaf's particles are each tested with the nearest-image rule itself and counted
-  only at the shift the rule gives them.
-So every particle is counted exactly once, at its nearest image, and theta -> 0 reproduces the
-direct sum to rounding. Whole-node decisions keep a margin (EDGE_MARGIN) from the window edge so
-that rounding can never put a particle of an accepted node on the other side of the rule.
+- cut by the window edge when it straddles the band between the two (x or y, not both) and
+  every part of it passes the opening test from the whole group: the particles of a node in
+  the top levels are also kept sorted by x and by y with running sums of their moments
+  (``split_levels``, ``_split_data``); the group finds the band's particles by two binary
+  searches, and each member cuts the band at its own window edge by one more and takes the
+  part inside as a monopole, testing the (rare) particles within EDGE_MARGIN of its edge one
+  by one with the nearest-image rule (``_edge_sums``),
+- else opened; an opened leaf inside the intersection puts its particles on the group's list,
+  one straddling the band puts them on a masked list, where each member counts each one only
+  at the shift the nearest-image rule gives it.
+The members then sum the lists in branch-free, vectorised loops (``_sum_list``,
+``_sum_masked``).
+So every particle is counted exactly once by every member, at its nearest image, and theta -> 0
+reproduces the direct sum to rounding. Whole-node and band decisions keep a margin
+(EDGE_MARGIN) from the window edges so that rounding can never put a particle taken in bulk
+on the other side of the rule.
 
 Positions must lie within half a box of the box (predicted, not yet wrapped states do).
 """
@@ -222,10 +229,12 @@ def _moments(s, node_i, theta):
 
 
 def split_levels(theta):
-    """Levels 1..L whose nodes can be split by a window edge: a node straddling an edge is
-    at least half a box side from i, so it is taken (whole or split) once its size is below
-    about theta / 2 of the box, from level log2(2 / theta) on; two levels more cover clumped
-    (smaller) nodes and off-centre parts. Finer straddling nodes are opened as usual."""
+    """Levels 1..L whose nodes can be cut by a window edge: a node straddling an edge is
+    about half a box side from the group, so it is taken (cut) once its size is below about
+    theta / 2 of the box, from level log2(2 / theta) on; two levels more cover clumped
+    (smaller) nodes and off-centre parts. Finer straddling nodes are opened as usual (6
+    levels instead of 4 at theta 0.5 cut the leaf terms by 16% at N 1e5, at 128 bytes per
+    particle and level: not adopted, docs/performance/tree_accuracy.md)."""
     if theta <= 0.0:
         return 0
     return max(1, math.ceil(math.log2(2.0 / theta)) + 2)
@@ -354,6 +363,20 @@ def _put_masked(lst, n, s, p, ks, ms):
     return lst
 
 
+@nb.njit(inline="always")
+def _lower_bound_flat(keys, a, b, value):
+    """_lower_bound without data-dependent branches: its steps depend only on b - a, the
+    same for every member of a group, so they predict, and the halving is a select."""
+    length = b - a
+    while length > 1:
+        half = length >> 1
+        a = a + half if keys[a + half - 1] < value else a
+        length -= half
+    if length == 1 and keys[a] < value:
+        a += 1
+    return a
+
+
 @nb.njit(inline="always", fastmath=True)
 def _edge_sums(edge, n_edge, gs, ge, s, perm, coord, pre, n, lx, ly, inv_lx, inv_ly, offset,
                marg):
@@ -383,7 +406,7 @@ def _edge_sums(edge, n_edge, gs, ge, s, perm, coord, pre, n, lx, ly, inv_lx, inv
             xi, yi, zi = s[0, p], s[1, p], s[2, p]
             vxi, vyi, vzi = s[3, p], s[4, p], s[5, p]
             cut = s[axis, p] + cut0
-            j0 = _lower_bound(coord, base + q0, base + q1, cut - marg)
+            j0 = _lower_bound_flat(coord, base + q0, base + q1, cut - marg)
             j1 = j0
             while j1 < base + q1 and coord[j1] < cut + marg:
                 j1 += 1
