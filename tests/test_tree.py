@@ -146,6 +146,31 @@ def test_thread_count_independent():
     assert np.array_equal(ref[0], one[0]) and np.array_equal(ref[1], one[1])
 
 
+def lattice_state(nx, ny, seed, lx=LX, ly=LY):
+    """A regular grid (spacings lx / nx, ly / ny, nx and ny even): many separations are half a
+    box side to rounding, so the nearest-image rule decides ties at the window edges, where the
+    group walk cuts nodes by each member's own edge."""
+    rng = np.random.default_rng(seed)
+    gx, gy = np.meshgrid((np.arange(nx) + 0.5) * lx / nx - lx / 2,
+                         (np.arange(ny) + 0.5) * ly / ny - ly / 2, indexing="ij")
+    pos = np.column_stack([gx.ravel(), gy.ravel(), rng.normal(0.0, 0.3, nx * ny)])
+    return _with_velocities(pos, rng)
+
+
+@pytest.mark.parametrize("offset", [0.0, OFFSET])
+@pytest.mark.parametrize("leaf_size", [4, 32, 128])
+def test_ties_at_the_window_edges(leaf_size, offset):
+    """Counted once at every theta, and the direct sum at theta 0, with particles on the
+    window edges of others (shear offset 0 puts y ties exactly on the grid too)."""
+    pos, vel = lattice_state(40, 30, seed=7)
+    for theta in (0.3, 0.5, 1.0):
+        stats = tree_stats(pos, vel, LX, LY, offset, theta, leaf_size)
+        assert np.all(stats[:, 4] == len(pos)), theta
+    acc, jerk = direct(pos, vel, offset=offset)
+    acc_t, jerk_t = tree(pos, vel, 0.0, leaf_size, offset=offset)
+    assert np.max(errors(acc_t, acc)) < 1e-12 and np.max(errors(jerk_t, jerk)) < 1e-12
+
+
 def test_predicted_positions_just_outside_the_box():
     """The Hermite predictor hands the kernel unwrapped positions, a little outside."""
     pos, vel = random_state(600, seed=6)
