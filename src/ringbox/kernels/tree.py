@@ -364,7 +364,7 @@ def _put_masked(lst, n, s, p, ks, ms):
 
 
 @nb.njit(inline="always")
-def _lower_bound_flat(keys, a, b, value):
+def _lower_bound_branchless(keys, a, b, value):
     """_lower_bound without data-dependent branches: its steps depend only on b - a, the
     same for every member of a group, so they predict, and the halving is a select."""
     length = b - a
@@ -406,7 +406,7 @@ def _edge_sums(edge, n_edge, gs, ge, s, perm, coord, pre, n, lx, ly, inv_lx, inv
             xi, yi, zi = s[0, p], s[1, p], s[2, p]
             vxi, vyi, vzi = s[3, p], s[4, p], s[5, p]
             cut = s[axis, p] + cut0
-            j0 = _lower_bound_flat(coord, base + q0, base + q1, cut - marg)
+            j0 = _lower_bound_branchless(coord, base + q0, base + q1, cut - marg)
             j1 = j0
             while j1 < base + q1 and coord[j1] < cut + marg:
                 j1 += 1
@@ -546,7 +546,7 @@ def _walk_group(g, stack, lst, msk, edge, s, order, node_i, node_f, perm, coord,
                             c = coord[axis, lev - 1]
                             # sorted along the axis: the band [q0, q1) between the part
                             # outside every window and the part inside every window; each
-                            # member cuts the band itself (_edge_part)
+                            # member cuts the band itself (_edge_sums)
                             if hi_in:  # straddles the low band: outside, band, inside
                                 q0 = _lower_bound(c, a, b, out0 - sh)
                                 q1 = _lower_bound(c, q0, b, in0 - sh)
