@@ -13,27 +13,34 @@ by binary searches on the sorted keys (serial: cheap), the leaves' moments in pa
 internal nodes' from their children's, the split data in parallel over nodes. Nodes hold their
 particles' tight bounding box, count, centre of mass and mean velocity (equal masses).
 
-Walk (prange over particles, each row written by one iteration only, in a fixed order, so the
-result does not depend on the thread count): once per image shift (k, m) of the box, the image
-at (x + k lx, y - k offset + m ly) moving with vy - 1.5 k lx, k in -1..1, m in -2..2 (shifts
-whose image misses i's window are rejected at the root). A node is
-- skipped if its shifted box lies outside i's window,
+Walk (prange over groups, the tree's leaves; each group writes only its members' rows, in a
+fixed order, so the result does not depend on the thread count): once per image shift (k, m)
+of the box, the image at (x + k lx, y - k offset + m ly) moving with vy - 1.5 k lx, k in -1..1,
+m in -2..2, the tree is walked once for the whole group against the group's tight box
+(``_walk_group``). With W the members' box-sized windows, a node is
+- skipped if its shifted box lies outside the union of W,
 - taken whole as a monopole (mass, centre of mass, mean velocity: the pair term of the direct
   sum, so the jerk is the exact time derivative of the monopole force) if its shifted box lies
-  inside i's window and it passes the opening test d > s / theta + delta (d: distance from i to
+  inside the intersection of W and it passes the opening test d > s / theta + delta at the
+  point of the group box nearest to its centre of mass, so for every member (d: distance to
   its centre of mass, s: its size, delta: centre of mass to box centre; Barnes 1994's guard
   against a far-off centre of mass),
-- taken split by the window edge when it straddles one edge (x or y, not both) and passes the
-  opening test with the part inside: the particles of a node in the top levels are also kept
-  sorted by x and by y with prefix sums of their moments, so the part on the window's side of
-  the edge is two binary searches away (``split_levels``, ``_split_data``); the searches end
-  by applying the nearest-image rule to the particles themselves, so the split agrees with it
-  exactly,
-- else opened; a leaf's particles are each tested with the nearest-image rule itself and counted
-  only at the shift the rule gives them.
-So every particle is counted exactly once, at its nearest image, and theta -> 0 reproduces the
-direct sum to rounding. Whole-node decisions keep a margin (EDGE_MARGIN) from the window edge so
-that rounding can never put a particle of an accepted node on the other side of the rule.
+- cut by the window edge when it straddles the band between the two (x or y, not both) and
+  every part of it passes the opening test from the whole group: the particles of a node in
+  the top levels are also kept sorted by x and by y with running sums of their moments
+  (``split_levels``, ``_split_data``); the group finds the band's particles by two binary
+  searches, and each member cuts the band at its own window edge by one more and takes the
+  part inside as a monopole, testing the (rare) particles within EDGE_MARGIN of its edge one
+  by one with the nearest-image rule (``_edge_sums``),
+- else opened; an opened leaf inside the intersection puts its particles on the group's list,
+  one straddling the band puts them on a masked list, where each member counts each one only
+  at the shift the nearest-image rule gives it.
+The members then sum the lists in branch-free, vectorised loops (``_sum_list``,
+``_sum_masked``).
+So every particle is counted exactly once by every member, at its nearest image, and theta -> 0
+reproduces the direct sum to rounding. Whole-node and band decisions keep a margin
+(EDGE_MARGIN) from the window edges so that rounding can never put a particle taken in bulk
+on the other side of the rule.
 
 Positions must lie within half a box of the box (predicted, not yet wrapped states do).
 """
@@ -51,7 +58,8 @@ TREE_LEAF_SIZE = 32  # most particles in a leaf (docs/performance/tree_accuracy.
 EDGE_MARGIN = 1e-9  # whole-node window tests keep this fraction of lx + ly from the edges
 
 _BITS = 21  # Morton key bits per axis: 42-bit keys, cells down to box / 2^21
-_BLOCK = 32  # particles per walk task: each task allocates one stack
+_LIST0 = 1024  # initial interaction and masked list lengths per group (they grow)
+_EDGE0 = 128  # initial edge list length per group
 _STACK = 4 * (_BITS + 2)  # depth-first stack: at most 3 siblings wait per level
 
 # node_f columns
@@ -221,10 +229,12 @@ def _moments(s, node_i, theta):
 
 
 def split_levels(theta):
-    """Levels 1..L whose nodes can be split by a window edge: a node straddling an edge is
-    at least half a box side from i, so it is taken (whole or split) once its size is below
-    about theta / 2 of the box, from level log2(2 / theta) on; two levels more cover clumped
-    (smaller) nodes and off-centre parts. Finer straddling nodes are opened as usual."""
+    """Levels 1..L whose nodes can be cut by a window edge: a node straddling an edge is
+    about half a box side from the group, so it is taken (cut) once its size is below about
+    theta / 2 of the box, from level log2(2 / theta) on; two levels more cover clumped
+    (smaller) nodes and off-centre parts. Finer straddling nodes are opened as usual (6
+    levels instead of 4 at theta 0.5 cut the leaf terms by 16% at N 1e5, at 128 bytes per
+    particle and level: not adopted, docs/performance/tree_accuracy.md)."""
     if theta <= 0.0:
         return 0
     return max(1, math.ceil(math.log2(2.0 / theta)) + 2)
@@ -272,58 +282,54 @@ def build_tree(pos, vel, lx, ly, theta=TREE_THETA, leaf_size=TREE_LEAF_SIZE):
 
 
 @nb.njit(inline="always")
-def _image_index(s, p, axis, xi, yi, lx, ly, inv_lx, inv_ly, offset):
-    """The rule's image index of particle p seen from i: k (axis 0) or m (axis 1)."""
-    dy0 = s[1, p] - yi
-    _dx, dy, _dvy, k = nearest_image(s[0, p] - xi, dy0, 0.0, lx, ly, inv_lx, inv_ly, offset)
-    if axis == 0:
-        return k
-    # the rule's y image index: dy - (dy0 - k offset) is m ly up to rounding
-    return np.rint((dy - (dy0 - k * offset)) * inv_ly)
+def _part_sum(pre, lo, hi, a, d):
+    """Sum of quantity d over positions lo..hi-1 of a node starting at a (running sums)."""
+    return pre[hi - 1, d] - (pre[lo - 1, d] if lo > a else 0.0)
 
 
 @nb.njit(inline="always")
-def _first_below(perm, coord, a, b, axis, limit, strict, cut, s, xi, yi, lx, ly, inv_lx,
-                 inv_ly, offset):
-    """First q in [a, b) whose particle's image index is < limit (strict) or <= limit. The
-    index falls (weakly) along the sorted order; a binary search on the coordinate against
-    ``cut`` (where the index changes, up to rounding) lands next to the answer, and the rule
-    itself then settles it exactly, a step or two at most."""
-    lo, hi = a, b
-    while lo < hi:
-        mid = (lo + hi) >> 1
-        if coord[mid] < cut:
-            lo = mid + 1
-        else:
-            hi = mid
-    q = lo
-    while q > a:
-        v = _image_index(s, perm[q - 1], axis, xi, yi, lx, ly, inv_lx, inv_ly, offset)
-        if not (v < limit if strict else v <= limit):
-            break
-        q -= 1
-    while q < b:
-        v = _image_index(s, perm[q], axis, xi, yi, lx, ly, inv_lx, inv_ly, offset)
-        if v < limit if strict else v <= limit:
-            break
-        q += 1
-    return q
+def _grown(a, used):
+    """a (2-D), or a copy twice as long when its columns are all used."""
+    if used < a.shape[1]:
+        return a
+    b = np.empty((a.shape[0], 2 * a.shape[1]), dtype=a.dtype)
+    b[:, :used] = a[:, :used]
+    return b
 
 
 @nb.njit(inline="always", fastmath=True)
-def _leaf_sum(xi, yi, zi, vxi, vyi, vzi, s, a, b, ks, ms, lx, ly, inv_lx, inv_ly, offset):
-    """Pair terms of particles a..b-1 whose nearest image (by the rule itself) is at (ks, ms),
-    and how many those are."""
+def _sum_list(xi, yi, zi, vxi, vyi, vzi, lst, n):
+    """Weighted pair terms of the first n entries of an interaction list (rows x, y, z, vx,
+    vy, vz, weight, already at their image): one branch-free, vectorised loop."""
+    ax = ay = az = jx = jy = jz = 0.0
+    for j in range(n):
+        w = lst[6, j]
+        px, py, pz, qx, qy, qz = _pair_term(lst[0, j] - xi, lst[1, j] - yi, lst[2, j] - zi,
+                                            lst[3, j] - vxi, lst[4, j] - vyi, lst[5, j] - vzi)
+        ax += w * px
+        ay += w * py
+        az += w * pz
+        jx += w * qx
+        jy += w * qy
+        jz += w * qz
+    return ax, ay, az, jx, jy, jz
+
+
+@nb.njit(inline="always", fastmath=True)
+def _sum_masked(xi, yi, zi, vxi, vyi, vzi, lst, n, lx, ly, inv_lx, inv_ly, offset):
+    """Pair terms of the first n entries of a masked list (rows x, y, z, vx, vy, vz as stored,
+    image indices k, m): each entry counts only if the nearest-image rule itself puts it at
+    image (k, m) seen from i. Returns the sums and how many entries counted."""
     ax = ay = az = jx = jy = jz = cw = 0.0
-    for p in range(a, b):
-        dy0 = s[1, p] - yi
-        dx, dy, dvy, k = nearest_image(s[0, p] - xi, dy0, s[4, p] - vyi, lx, ly, inv_lx,
+    for j in range(n):
+        dy0 = lst[1, j] - yi
+        dx, dy, dvy, k = nearest_image(lst[0, j] - xi, dy0, lst[4, j] - vyi, lx, ly, inv_lx,
                                        inv_ly, offset)
         # the rule's y image index: dy - (dy0 - k offset) is m ly up to rounding
         m = np.rint((dy - (dy0 - k * offset)) * inv_ly)
-        w = 1.0 if (k == ks and m == ms) else 0.0
-        px, py, pz, qx, qy, qz = _pair_term(dx, dy, s[2, p] - zi, s[3, p] - vxi, dvy,
-                                            s[5, p] - vzi)
+        w = 1.0 if (k == lst[6, j] and m == lst[7, j]) else 0.0
+        px, py, pz, qx, qy, qz = _pair_term(dx, dy, lst[2, j] - zi, lst[3, j] - vxi, dvy,
+                                            lst[5, j] - vzi)
         ax += w * px
         ay += w * py
         az += w * pz
@@ -335,178 +341,291 @@ def _leaf_sum(xi, yi, zi, vxi, vyi, vzi, s, a, b, ks, ms, lx, ly, inv_lx, inv_ly
 
 
 @nb.njit(inline="always")
-def _part_sum(pre, lo, hi, a, d):
-    """Sum of quantity d over positions lo..hi-1 of a node starting at a (running sums)."""
-    return pre[hi - 1, d] - (pre[lo - 1, d] if lo > a else 0.0)
+def _put(lst, n, x, y, z, vx, vy, vz, w):
+    lst = _grown(lst, n)
+    lst[0, n] = x
+    lst[1, n] = y
+    lst[2, n] = z
+    lst[3, n] = vx
+    lst[4, n] = vy
+    lst[5, n] = vz
+    lst[6, n] = w
+    return lst
+
+
+@nb.njit(inline="always")
+def _put_masked(lst, n, s, p, ks, ms):
+    lst = _grown(lst, n)
+    for d in range(6):
+        lst[d, n] = s[d, p]
+    lst[6, n] = ks
+    lst[7, n] = ms
+    return lst
+
+
+@nb.njit(inline="always")
+def _lower_bound_branchless(keys, a, b, value):
+    """_lower_bound without data-dependent branches: its steps depend only on b - a, the
+    same for every member of a group, so they predict, and the halving is a select."""
+    length = b - a
+    while length > 1:
+        half = length >> 1
+        a = a + half if keys[a + half - 1] < value else a
+        length -= half
+    if length == 1 and keys[a] < value:
+        a += 1
+    return a
 
 
 @nb.njit(inline="always", fastmath=True)
-def _split_part(perm, coord, pre, node_f, nd, a, b, axis, ks, ms, inv_theta, s, xi, yi, lx,
-                ly, inv_lx, inv_ly, offset):
-    """The part of node nd (particles a..b-1, sorted along ``axis``) whose image is at (ks,
-    ms): count, centre of mass, mean velocity and opening radius s / theta + delta of the
-    part (count 0: none)."""
-    # image index ks (ms) is where x - xi (y - yi + ks offset) lies within half a box side
-    # of -ks lx (-ms ly)
-    if axis == 0:
-        limit, c = ks, xi - ks * lx
-        half = 0.5 * lx
-    else:
-        limit, c = ms, yi + ks * offset - ms * ly
-        half = 0.5 * ly
-    lo = _first_below(perm, coord, a, b, axis, limit, False, c - half, s, xi, yi, lx, ly,
-                      inv_lx, inv_ly, offset)
-    hi = _first_below(perm, coord, lo, b, axis, limit, True, c + half, s, xi, yi, lx, ly,
-                      inv_lx, inv_ly, offset)
-    if hi == lo:
-        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-    inv = 1.0 / (hi - lo)
-    cx = _part_sum(pre, lo, hi, a, 0) * inv
-    cy = _part_sum(pre, lo, hi, a, 1) * inv
-    cz = _part_sum(pre, lo, hi, a, 2) * inv
-    cvx = _part_sum(pre, lo, hi, a, 3) * inv
-    cvy = _part_sum(pre, lo, hi, a, 4) * inv
-    cvz = _part_sum(pre, lo, hi, a, 5) * inv
-    # the part's box: its own extent along the axis, the node's across it
-    x0, x1 = node_f[nd, _X0], node_f[nd, _X1]
-    y0, y1 = node_f[nd, _Y0], node_f[nd, _Y1]
-    if axis == 0:
-        x0, x1 = s[0, perm[lo]], s[0, perm[hi - 1]]
-    else:
-        y0, y1 = s[1, perm[lo]], s[1, perm[hi - 1]]
-    z0, z1 = node_f[nd, _Z0], node_f[nd, _Z1]
-    size = max(x1 - x0, y1 - y0, z1 - z0)
-    delta = math.sqrt((cx - 0.5 * (x0 + x1)) ** 2 + (cy - 0.5 * (y0 + y1)) ** 2
-                      + (cz - 0.5 * (z0 + z1)) ** 2)
-    return float(hi - lo), cx, cy, cz, cvx, cvy, cvz, size * inv_theta + delta
+def _edge_sums(edge, n_edge, gs, ge, s, perm, coord, pre, n, lx, ly, inv_lx, inv_ly, offset,
+               marg):
+    """Each member's share of the nodes cut by a window edge (the edge list of _walk_group:
+    axis, level, node range a..b, band q0..q1, whether the inside lies above the band, image
+    k, m): the particles on the inside of the member's own window edge, as one node from the
+    running sums, and those within marg of that edge one by one by the nearest-image rule
+    (almost always none). Rows of the result, for members gs..ge-1: the six sums, the count
+    taken, how many were tested one by one, how many nodes were taken. Edge entries outside,
+    members inside: each entry's data is read once. perm, coord, pre: the split data
+    flattened over (axis, level), n particles per level."""
+    n_split = coord.shape[0] // (2 * n)
+    out = np.zeros((ge - gs, 9))
+    for e in range(n_edge):
+        axis, lev, a, b = edge[0, e], edge[1, e], edge[2, e], edge[3, e]
+        q0, q1, hi_in, ks, ms = edge[4, e], edge[5, e], edge[6, e], edge[7, e], edge[8, e]
+        base = (axis * n_split + lev - 1) * n
+        sx = ks * lx
+        sy = -ks * offset + ms * ly
+        svy = -ks * SHEAR * lx
+        if axis == 0:
+            cut0 = -sx + (-0.5 * lx if hi_in else 0.5 * lx)
+        else:
+            cut0 = -sy + (-0.5 * ly if hi_in else 0.5 * ly)
+        for r in range(ge - gs):
+            p = gs + r
+            xi, yi, zi = s[0, p], s[1, p], s[2, p]
+            vxi, vyi, vzi = s[3, p], s[4, p], s[5, p]
+            cut = s[axis, p] + cut0
+            j0 = _lower_bound_branchless(coord, base + q0, base + q1, cut - marg)
+            j1 = j0
+            while j1 < base + q1 and coord[j1] < cut + marg:
+                j1 += 1
+            lo, hi = (j1, base + b) if hi_in else (base + a, j0)
+            if hi > lo:
+                inv = 1.0 / (hi - lo)
+                w = float(hi - lo)
+                px, py, pz, qx, qy, qz = _pair_term(
+                    _part_sum(pre, lo, hi, base + a, 0) * inv + sx - xi,
+                    _part_sum(pre, lo, hi, base + a, 1) * inv + sy - yi,
+                    _part_sum(pre, lo, hi, base + a, 2) * inv - zi,
+                    _part_sum(pre, lo, hi, base + a, 3) * inv - vxi,
+                    _part_sum(pre, lo, hi, base + a, 4) * inv + svy - vyi,
+                    _part_sum(pre, lo, hi, base + a, 5) * inv - vzi)
+                out[r, 0] += w * px
+                out[r, 1] += w * py
+                out[r, 2] += w * pz
+                out[r, 3] += w * qx
+                out[r, 4] += w * qy
+                out[r, 5] += w * qz
+                out[r, 6] += w
+                out[r, 8] += 1.0
+            for q in range(j0, j1):
+                pj = perm[q]
+                dy0 = s[1, pj] - yi
+                dx, dy, dvy, k = nearest_image(s[0, pj] - xi, dy0, s[4, pj] - vyi, lx, ly,
+                                               inv_lx, inv_ly, offset)
+                m = np.rint((dy - (dy0 - k * offset)) * inv_ly)
+                if k == ks and m == ms:
+                    px, py, pz, qx, qy, qz = _pair_term(dx, dy, s[2, pj] - zi, s[3, pj] - vxi,
+                                                        dvy, s[5, pj] - vzi)
+                    out[r, 0] += px
+                    out[r, 1] += py
+                    out[r, 2] += pz
+                    out[r, 3] += qx
+                    out[r, 4] += qy
+                    out[r, 5] += qz
+                    out[r, 6] += 1.0
+            out[r, 7] += j1 - j0
+    return out
 
 
 @nb.njit(fastmath=True, cache=True)
-def _walk_block(p0, p1, stack, s, order, node_i, node_f, perm, coord, pre, inv_theta, lx, ly,
-                offset, gm, acc, jerk, stats):
-    """Rows p0..p1-1 (tree order) of the field; a function of its own so that the parfor
-    pass of _walk sees no reductions in it."""
+def _walk_group(g, stack, lst, msk, edge, s, order, node_i, node_f, perm, coord, pre, inv_theta,
+                lx, ly, offset, gm, acc, jerk, stats):
+    """Rows of the particles of leaf g (the group). The tree is walked once per image shift
+    for the whole group, against the group's tight box; with W the members' windows (shifted
+    into the node's frame):
+    - a node outside the union of W is skipped: it is outside every member's window;
+    - a node inside the intersection of W is inside every member's window: it goes whole on
+      the interaction list if it passes the opening test at the point of the group box
+      nearest to its centre of mass (so it passes for every member), else its particles do
+      if it is a leaf, else it is opened;
+    - a leaf straddling the band between them (some member's window edge) puts its particles
+      on the masked list, raw, with the image index (k, m): each member counts each one only
+      where the nearest-image rule itself puts it;
+    - a node with split data straddling one band (x or y), inside on the other axis, whose
+      every part passes the opening test from the whole group (box-to-box gap against s /
+      theta + half the node's diagonal, an upper bound of any part's opening radius), is cut
+      along that axis by two binary searches: the particles inside the intersection go on
+      the list as one node (from the running sums), those in the band on the masked list,
+      those beyond it are skipped;
+    - any other node is opened.
+    At each shift those cases partition the tree, so every particle is counted once, at its
+    nearest image, for every member. Each member then sums both lists in branch-free,
+    vectorised loops. Returns the (possibly grown) buffers."""
     n_split = perm.shape[1]
-    inv_lx, inv_ly = 1.0 / lx, 1.0 / ly
     hx, hy = 0.5 * lx, 0.5 * ly
+    inv_lx, inv_ly = 1.0 / lx, 1.0 / ly
     marg = EDGE_MARGIN * (lx + ly)
+    gx0, gx1 = node_f[g, _X0], node_f[g, _X1]
+    gy0, gy1 = node_f[g, _Y0], node_f[g, _Y1]
+    gz0, gz1 = node_f[g, _Z0], node_f[g, _Z1]
+    # inside every window: ix0 < x < ix1, iy0 < y < iy1; outside all: beyond ux0..ux1, uy0..uy1
+    ix0, ix1, iy0, iy1 = gx1 - hx + marg, gx0 + hx - marg, gy1 - hy + marg, gy0 + hy - marg
+    ux0, ux1, uy0, uy1 = gx0 - hx - marg, gx1 + hx + marg, gy0 - hy - marg, gy1 + hy + marg
+    n_list = n_msk = n_edge = g_mono = g_open = 0
+    for ks in range(-1, 2):
+        sx = ks * lx
+        svy = -ks * SHEAR * lx
+        for ms in range(-2, 3):
+            sy = -ks * offset + ms * ly
+            stack[0] = 0
+            top = 1
+            while top > 0:
+                top -= 1
+                nd = stack[top]
+                x0 = node_f[nd, _X0] + sx
+                x1 = node_f[nd, _X1] + sx
+                y0 = node_f[nd, _Y0] + sy
+                y1 = node_f[nd, _Y1] + sy
+                if x1 < ux0 or x0 > ux1 or y1 < uy0 or y0 > uy1:
+                    continue
+                leaf = node_i[nd, _CHILD] < 0
+                a, b = node_i[nd, _START], node_i[nd, _END]
+                x_in = x0 > ix0 and x1 < ix1
+                y_in = y0 > iy0 and y1 < iy1
+                if x_in and y_in:
+                    cx = node_f[nd, _CX] + sx
+                    cy = node_f[nd, _CY] + sy
+                    cz = node_f[nd, _CZ]
+                    ex = max(gx0 - cx, 0.0, cx - gx1)
+                    ey = max(gy0 - cy, 0.0, cy - gy1)
+                    ez = max(gz0 - cz, 0.0, cz - gz1)
+                    if ex * ex + ey * ey + ez * ez > node_f[nd, _RC2]:
+                        lst = _put(lst, n_list, cx, cy, cz, node_f[nd, _VX],
+                                   node_f[nd, _VY] + svy, node_f[nd, _VZ], node_f[nd, _CNT])
+                        n_list += 1
+                        g_mono += 1
+                        continue
+                    if leaf:
+                        for p in range(a, b):
+                            lst = _put(lst, n_list, s[0, p] + sx, s[1, p] + sy, s[2, p],
+                                       s[3, p], s[4, p] + svy, s[5, p], 1.0)
+                            n_list += 1
+                        continue
+                elif leaf:
+                    for p in range(a, b):
+                        msk = _put_masked(msk, n_msk, s, p, ks, ms)
+                        n_msk += 1
+                    continue
+                else:
+                    lev = node_i[nd, _LEVEL]
+                    if (x_in or y_in) and 1 <= lev <= n_split:
+                        size = max(x1 - x0, y1 - y0, node_f[nd, _Z1] - node_f[nd, _Z0])
+                        ex = max(x0 - gx1, 0.0, gx0 - x1)
+                        ey = max(y0 - gy1, 0.0, gy0 - y1)
+                        ez = max(node_f[nd, _Z0] - gz1, 0.0, gz0 - node_f[nd, _Z1])
+                        rc = size * (inv_theta + 0.8661)  # + half the cube's diagonal
+                        if x_in:
+                            axis, sh, lo_in, hi_in = 1, sy, y0 > iy0, y1 < iy1
+                            in0, in1, out0, out1 = iy0, iy1, uy0, uy1
+                        else:
+                            axis, sh, lo_in, hi_in = 0, sx, x0 > ix0, x1 < ix1
+                            in0, in1, out0, out1 = ix0, ix1, ux0, ux1
+                        if ex * ex + ey * ey + ez * ez > rc * rc and (lo_in or hi_in):
+                            c = coord[axis, lev - 1]
+                            # sorted along the axis: the band [q0, q1) between the part
+                            # outside every window and the part inside every window; each
+                            # member cuts the band itself (_edge_sums)
+                            if hi_in:  # straddles the low band: outside, band, inside
+                                q0 = _lower_bound(c, a, b, out0 - sh)
+                                q1 = _lower_bound(c, q0, b, in0 - sh)
+                            else:  # straddles the high band: inside, band, outside
+                                q0 = _lower_bound(c, a, b, in1 - sh)
+                                q1 = _lower_bound(c, q0, b, out1 - sh)
+                            edge = _grown(edge, n_edge)
+                            edge[0, n_edge] = axis
+                            edge[1, n_edge] = lev
+                            edge[2, n_edge] = a
+                            edge[3, n_edge] = b
+                            edge[4, n_edge] = q0
+                            edge[5, n_edge] = q1
+                            edge[6, n_edge] = hi_in
+                            edge[7, n_edge] = ks
+                            edge[8, n_edge] = ms
+                            n_edge += 1
+                            continue
+                g_open += 1
+                c0 = node_i[nd, _CHILD]
+                for c in range(c0, c0 + node_i[nd, _NCHILD]):
+                    stack[top] = c
+                    top += 1
+    gs, ge = node_i[g, _START], node_i[g, _END]
+    n = s.shape[1]
+    flat = perm.shape[0] * perm.shape[1] * n  # the split data flattened over (axis, level)
+    edge_out = _edge_sums(edge, n_edge, gs, ge, s, perm.reshape(flat), coord.reshape(flat),
+                          pre.reshape((flat, 6)), n, lx, ly, inv_lx, inv_ly, offset, marg)
     count = stats.shape[0] > 1
-    for p in range(p0, p1):
-        n_mono = n_split_taken = n_leaf = n_open = 0
-        seen = 0.0
+    seen0 = 0.0
+    if count:
+        for j in range(n_list):
+            seen0 += lst[6, j]
+    for p in range(gs, ge):
         xi, yi, zi = s[0, p], s[1, p], s[2, p]
         vxi, vyi, vzi = s[3, p], s[4, p], s[5, p]
-        ax = ay = az = jx = jy = jz = 0.0
-        for ks in range(-1, 2):
-            sx = ks * lx - xi  # shifted x minus xi
-            svy = -ks * SHEAR * lx
-            for ms in range(-2, 3):
-                sy = -ks * offset + ms * ly - yi
-                stack[0] = 0
-                top = 1
-                while top > 0:
-                    top -= 1
-                    nd = stack[top]
-                    x0 = node_f[nd, _X0] + sx
-                    x1 = node_f[nd, _X1] + sx
-                    y0 = node_f[nd, _Y0] + sy
-                    y1 = node_f[nd, _Y1] + sy
-                    if x1 < -hx - marg or x0 > hx + marg or y1 < -hy - marg \
-                            or y0 > hy + marg:
-                        continue
-                    x_in = x0 > -hx + marg and x1 < hx - marg
-                    y_in = y0 > -hy + marg and y1 < hy - marg
-                    w = 0.0
-                    if x_in and y_in:
-                        cx = node_f[nd, _CX]
-                        cy = node_f[nd, _CY]
-                        cz = node_f[nd, _CZ]
-                        dx, dy, dz = cx + sx, cy + sy, cz - zi
-                        if dx * dx + dy * dy + dz * dz > node_f[nd, _RC2]:
-                            w = node_f[nd, _CNT]
-                            cvx = node_f[nd, _VX]
-                            cvy = node_f[nd, _VY]
-                            cvz = node_f[nd, _VZ]
-                    else:
-                        lev = node_i[nd, _LEVEL]
-                        if (x_in or y_in) and 1 <= lev <= n_split:
-                            axis = 1 if x_in else 0
-                            cnt, cx, cy, cz, cvx, cvy, cvz, rc = _split_part(
-                                perm[axis, lev - 1], coord[axis, lev - 1], pre[axis, lev - 1],
-                                node_f, nd,
-                                node_i[nd, _START], node_i[nd, _END], axis, ks, ms,
-                                inv_theta, s, xi, yi, lx, ly, inv_lx, inv_ly, offset)
-                            if cnt == 0.0:
-                                continue  # none of this node's particles is seen here
-                            dx, dy, dz = cx + sx, cy + sy, cz - zi
-                            if dx * dx + dy * dy + dz * dz > rc * rc:
-                                w = cnt
-                    if w > 0.0:
-                        if x_in and y_in:
-                            n_mono += 1
-                        else:
-                            n_split_taken += 1
-                        seen += w
-                        px, py, pz, qx, qy, qz = _pair_term(
-                            dx, dy, dz, cvx - vxi, cvy + svy - vyi, cvz - vzi)
-                        ax += w * px
-                        ay += w * py
-                        az += w * pz
-                        jx += w * qx
-                        jy += w * qy
-                        jz += w * qz
-                    elif node_i[nd, _CHILD] < 0:
-                        n_leaf += node_i[nd, _END] - node_i[nd, _START]
-                        bx, by, bz, kx, ky, kz, cw = _leaf_sum(
-                            xi, yi, zi, vxi, vyi, vzi, s, node_i[nd, _START],
-                            node_i[nd, _END], ks, ms, lx, ly, inv_lx, inv_ly, offset)
-                        seen += cw
-                        ax += bx
-                        ay += by
-                        az += bz
-                        jx += kx
-                        jy += ky
-                        jz += kz
-                    else:
-                        n_open += 1
-                        c0 = node_i[nd, _CHILD]
-                        for c in range(c0, c0 + node_i[nd, _NCHILD]):
-                            stack[top] = c
-                            top += 1
+        ax, ay, az, jx, jy, jz = _sum_list(xi, yi, zi, vxi, vyi, vzi, lst, n_list)
+        bx, by, bz, kx, ky, kz, cw = _sum_masked(xi, yi, zi, vxi, vyi, vzi, msk, n_msk, lx, ly,
+                                                 inv_lx, inv_ly, offset)
+        er = edge_out[p - gs]
+        ax, ay, az = ax + er[0], ay + er[1], az + er[2]
+        jx, jy, jz = jx + er[3], jy + er[4], jz + er[5]
+        cw += er[6]
+        n_amb, n_split_taken = int(er[7]), int(er[8])
         i = order[p]
         if count:
-            stats[i, 0] = n_mono
+            stats[i, 0] = g_mono
             stats[i, 1] = n_split_taken
-            stats[i, 2] = n_leaf
-            stats[i, 3] = n_open
-            stats[i, 4] = int(seen)
-        acc[i, 0] = gm * ax
-        acc[i, 1] = gm * ay
-        acc[i, 2] = gm * az
-        jerk[i, 0] = gm * jx
-        jerk[i, 1] = gm * jy
-        jerk[i, 2] = gm * jz
-
-
+            stats[i, 2] = n_list - g_mono + n_msk + n_amb
+            stats[i, 3] = g_open
+            stats[i, 4] = int(seen0 + cw + 0.5)
+        acc[i, 0] = gm * (ax + bx)
+        acc[i, 1] = gm * (ay + by)
+        acc[i, 2] = gm * (az + bz)
+        jerk[i, 0] = gm * (jx + kx)
+        jerk[i, 1] = gm * (jy + ky)
+        jerk[i, 2] = gm * (jz + kz)
+    return lst, msk, edge
 
 
 @nb.njit(parallel=True, cache=True)
 def _walk(s, order, node_i, node_f, split, theta, lx, ly, offset, gm, acc, jerk, stats):
     perm, coord, pre = split
-    n = order.shape[0]
     inv_theta = 1.0 / theta if theta > 0.0 else np.inf
-    n_blocks = (n + _BLOCK - 1) // _BLOCK
+    leaves = np.nonzero(node_i[:, _CHILD] < 0)[0]
+    n_groups = leaves.shape[0]
     # tasks interleaved over the Morton order, so that each thread's contiguous share of
     # tasks spreads over the whole box (clumps do not load one thread)
     stride = 16
-    per = (n_blocks + stride - 1) // stride
+    per = (n_groups + stride - 1) // stride
     for t in nb.prange(per * stride):
-        blk = (t % per) * stride + t // per  # a permutation of range(per * stride)
-        if blk < n_blocks:
+        grp = (t % per) * stride + t // per  # a permutation of range(per * stride)
+        if grp < n_groups:
             stack = np.empty(_STACK, dtype=np.int64)
-            _walk_block(blk * _BLOCK, min(n, (blk + 1) * _BLOCK), stack, s, order, node_i,
-                        node_f, perm, coord, pre, inv_theta, lx, ly, offset, gm, acc, jerk,
-                        stats)
+            lst = np.empty((7, _LIST0))
+            msk = np.empty((8, _LIST0))
+            edge = np.empty((9, _EDGE0), dtype=np.int64)
+            _walk_group(leaves[grp], stack, lst, msk, edge, s, order, node_i, node_f, perm, coord,
+                        pre, inv_theta, lx, ly, offset, gm, acc, jerk, stats)
 
 
 def gravity_tree(pos, vel, lx, ly, offset, gm, acc, jerk, theta=TREE_THETA,
