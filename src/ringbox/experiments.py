@@ -398,9 +398,10 @@ def fig4(*, n: int = FIG4_N) -> Experiment:
              f"{cost_per_orbit(FIG4_PAPER_N) * 10 / 3600:.2g} h per run on one core here by "
              "the cost model of ringbox.experiments).",
              f"Averages and the spectrum from t = {FIG4_T_MIN:g} orbits; the KS test is of the "
-             "last snapshot (ringbox.summary.summarize). The spectral-peak test "
-             "(analysis.peak_period) is being revised for red-noise spectra: the peak checks "
-             "report what summarize gives today."]
+             "last snapshot (ringbox.summary.summarize). A spectral peak is a regular "
+             "oscillation when it stands above the fitted red-noise background and carries at "
+             "least half of the variance (analysis.peak_period); wakes need a crest of "
+             "contrast MIN_WAKE_CONTRAST in at least half of the snapshots (README, Analysis)."]
     return Experiment("fig4", f"Fig. 4: unstructured (tau 0.3) and structured (tau 1.2) rings, "
                       f"N = {n} (epsilon 0.4, r_h/2r_p 0.675)", tuple(runs),
                       ("vx_rms", "local_vx_rms", "spectrum_peak_period"), "tau",
