@@ -219,9 +219,10 @@ def _table1_checks(exp: Experiment, summaries: dict) -> list[Check]:
 
 TABLE2_FIXED = dict(n=1600, lx=TABLE1_BOX, ly=TABLE1_BOX, rh_ratio=0.82, seed=1,
                     snapshot_every=1.0, checkpoint_every=0.5)
-# as made: eps 0.5 is Table 1's 20-orbit tau 0.4 run, 0.6 and 0.7 ran 20 orbits, the other rows
+# as made: eps 0.5 is Table 1's 20-orbit tau 0.4 run, 0.6 ran 20 orbits, 0.7 30 (it relaxes slowly:
+# its 2-orbit means fall from 5.1 to 3.8 until orbit ~16), the other rows
 # 10 (one session's machine time; the relaxation takes 1-3 orbits)
-TABLE2_ORBITS = {0.1: 10.0, 0.2: 10.0, 0.3: 10.0, 0.4: 10.0, 0.5: 20.0, 0.6: 20.0, 0.7: 20.0}
+TABLE2_ORBITS = {0.1: 10.0, 0.2: 10.0, 0.3: 10.0, 0.4: 10.0, 0.5: 20.0, 0.6: 20.0, 0.7: 30.0}
 
 
 def table2() -> Experiment:
