@@ -1,33 +1,75 @@
-"""Speed benchmarks: ``ringbox bench``.
+"""Speed benchmarks: ``ringbox bench`` (the one implementation; benchmarks/ scripts wrap it).
 
-Two figures per N, measured in the same process so their ratio is meaningful:
-- the direct gravity kernel alone (acc + jerk over nearest images), as pair interactions per
-  second (N (N - 1) per call);
-- the full step (timestep, Hermite predictor and corrector with the kernel, boundaries,
-  collisions, the gravity update of collided particles), as particle-steps per second.
-The ratio full step / kernel says what everything but gravity costs. Medians of repeated
-timings: these machines are noisy. The states are the paper's initial conditions for that N,
-advanced a few steps (warm caches, collisions happening), not relaxed rings.
+Two tables, measured in one process so their ratios are meaningful:
+
+1. The kernel table (``kernel_table``): the direct gravity kernel alone (acc + jerk over nearest
+   images) as pair interactions per second (N (N - 1) per call), and the full Hermite step as
+   particle-steps per second; medians of interleaved repeats.
+2. The scaling table (``scaling_table``): for each N at the paper's parameters for that N
+   (``case_config``), ringbox {hermite, sei} x {direct, tree} with collisions, and REBOUND (SEI,
+   tree gravity, tree collisions, constant epsilon: benchmarks/rebound_sheet.py, launched as a
+   SEPARATE process when it and rebound are found; ringbox never imports rebound) on the same
+   initial state. Each code runs ``warmup`` untimed steps (compilation, tree allocation, the
+   first collisions), then ``steps`` timed ones; seconds per orbit = seconds per step x steps
+   per orbit (SEI: 1 / dt; Hermite: measured from its own step criterion over the timed steps),
+   so a large N costs a fixed number of steps, not an orbit. The states are the paper's initial
+   conditions, not relaxed rings: collisions are rarer than in a clumpy ring and Hermite's
+   steps are those of the start-up.
+
+Wall and process-CPU seconds are both recorded: the machine is shared, and cpu/wall says how
+much of the wall time the process actually got (ringbox runs numba's threads, REBOUND's wheel
+one thread). Each ringbox row also carries a per-part profile of its timed steps (gravity, the
+integrator's own work, boundaries + collisions, the gravity update after collisions).
 """
 
 from __future__ import annotations
 
+import contextlib
+import importlib.util
+import json
+import math
 import platform
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numba
 import numpy as np
 
+from . import simulation as _simulation
 from . import units
+from .box import ShearingBox
 from .config import RingConfig
+from .initial import initial_conditions
 from .kernels.gravity import gravity_direct
+from .kernels.tree import gravity_tree
 from .simulation import Simulation
 
-# (label, config) at the paper's parameters for that N
+# The paper's parameters for that N: (label, RingConfig inputs).
+_TAU12 = dict(epsilon=0.4, rh_ratio=0.675)  # Fig. 4 and Table 3: tau 1.2
 CASES = {
     1600: ("Table 1, tau 0.4", dict(n=1600, lx=68.3, ly=68.3, epsilon=0.5, rh_ratio=0.82)),
-    5052: ("Fig. 4, tau 1.2", dict(n=5052, lx=85.2, ly=85.2, epsilon=0.4, rh_ratio=0.675)),
+    5052: ("Fig. 4, tau 1.2", dict(n=5052, lx=85.2, ly=85.2, **_TAU12)),
+    21290: ("Table 3, 120 x 260", dict(n=21290, lx=120.0, ly=260.0, **_TAU12)),
+    42780: ("Table 3, 240 x 260", dict(n=42780, lx=240.0, ly=260.0, **_TAU12)),
 }
+SCALED_TAU = 1.2  # any other N: tau 1.2 (Fig. 4's physics) in a square box scaled to hold N
+QUICK_NS = (1600, 5052)
+FULL_NS = (1600, 5052, 21290, 42780, 100_000)
+TREE_ALONE_N = 1_000_000  # --full: the tree gravity evaluation alone at this N
+# One direct evaluation above this many pair terms takes more than ~60 s here (1.2e9 pairs/s
+# on 2 threads, README; 68 s at N 1e5 on one thread, docs/performance/tree_accuracy.md):
+# the direct rows are skipped above it.
+DIRECT_MAX_PAIRS = 5e9
+# Timed steps per N in the full table (after WARMUP_STEPS): enough for a stable median at
+# small N, a fixed few at large N where one step takes seconds.
+FULL_STEPS = {1600: 20, 5052: 10, 21290: 3, 42780: 2, 100_000: 2}
+WARMUP_STEPS = 2
+FIT_MIN_N = 10_000  # the cost-per-orbit exponent is fitted above this N
+HARNESS = Path(__file__).resolve().parents[2] / "benchmarks" / "rebound_sheet.py"
+COMBOS = (("hermite", "direct"), ("hermite", "tree"), ("sei", "direct"), ("sei", "tree"))
 
 
 def median_time(fn, repeats: int = 7) -> float:
@@ -40,9 +82,21 @@ def median_time(fn, repeats: int = 7) -> float:
     return float(np.median(times))
 
 
+def case_config(n: int, **changes) -> tuple[str, RingConfig]:
+    """(label, config) at the paper's parameters for n; other n: tau 1.2 in a square box."""
+    if n in CASES:
+        label, params = CASES[n]
+    else:
+        label, params = f"tau {SCALED_TAU}, box scaled", dict(n=n, tau=SCALED_TAU, **_TAU12)
+    return label, RingConfig(**params).replace(**changes)
+
+
+# --- the kernel table (pairs/s, quoted in the README) --------------------------------------
+
+
 def bench_case(n: int, repeats: int = 7, steps: int = 20) -> dict:
-    label, params = CASES[n]
-    sim = Simulation(RingConfig(**params))
+    label, cfg = case_config(n)
+    sim = Simulation(cfg)
     for _ in range(5):  # compile, and let the first collisions happen
         sim.step(sim.timestep())
     g = np.empty_like(sim.pos)
@@ -68,18 +122,351 @@ def bench_case(n: int, repeats: int = 7, steps: int = 20) -> dict:
             "step_over_kernel": t_step / t_kernel}
 
 
-def main(quick: bool = False) -> list[dict]:
-    repeats, steps = (3, 5) if quick else (9, 10)
-    print(f"ringbox bench: {platform.processor() or platform.machine()}, "
-          f"{numba.get_num_threads()} numba threads, float64, medians of {repeats}")
-    header = (f"{'N':>6}  {'case':<18} {'kernel ms':>10} {'pairs/s':>10} {'step ms':>9} "
-              f"{'particle-steps/s':>17} {'step/kernel':>11}")
-    print(header)
+def kernel_table(ns=QUICK_NS, repeats: int = 9, steps: int = 10) -> tuple[list[dict], str]:
+    rows = [bench_case(n, repeats, steps) for n in ns]
+    lines = [f"Kernel: direct gravity (acc + jerk) vs full Hermite step, medians of {repeats}",
+             f"{'N':>7}  {'case':<20} {'kernel ms':>10} {'pairs/s':>10} {'step ms':>9} "
+             f"{'particle-steps/s':>17} {'step/kernel':>11}"]
+    for r in rows:
+        lines.append(f"{r['n']:>7}  {r['case']:<20} {1e3 * r['kernel_s']:>10.2f} "
+                     f"{r['pairs_per_s']:>10.3g} {1e3 * r['step_s']:>9.2f} "
+                     f"{r['particle_steps_per_s']:>17.3g} {r['step_over_kernel']:>11.2f}")
+    return rows, "\n".join(lines)
+
+
+# --- ringbox timings with a per-part profile ------------------------------------------------
+
+
+class _Profile:
+    """Wall seconds per part of the step, by wrapping the Simulation's own calls (the step
+    itself is not re-implemented): gravity, boundaries + collisions, the update after
+    collisions (gravity_delta, or the fresh evaluation that replaces it); the integrator's
+    own work (drift / predict-correct, the step criterion) is the rest of the step."""
+
+    PARTS = ("gravity", "collisions", "update")
+
+    def __init__(self):
+        self.t = dict.fromkeys(self.PARTS, 0.0)
+        self.calls_this_step = 0
+
+    def timed(self, part, fn):
+        def wrapper(*args, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                self.t[part] += time.perf_counter() - t0
+        return wrapper
+
+    @contextlib.contextmanager
+    def attach(self, sim: Simulation):
+        if sim.config.integrator == "sei":
+            kick = sim._kick_gravity
+
+            def kick_gravity(t):
+                acc = kick(t)
+                return None if acc is None else self.timed("gravity", acc)
+            sim._kick_gravity = kick_gravity
+        else:
+            gravity = sim._gravity
+
+            def counted(*args):  # Hermite: the first evaluation of a step is the predictor's
+                part = "gravity" if self.calls_this_step == 0 else "update"
+                self.calls_this_step += 1
+                return self.timed(part, gravity)(*args)
+            sim._gravity = counted
+        sim._boundaries_and_collisions = self.timed("collisions", sim._boundaries_and_collisions)
+        delta = _simulation.gravity_delta
+        _simulation.gravity_delta = self.timed("update", delta)
+        try:
+            yield self
+        finally:
+            _simulation.gravity_delta = delta
+            for name in ("_kick_gravity", "_gravity", "_boundaries_and_collisions"):
+                sim.__dict__.pop(name, None)
+
+
+def _advance(sim: Simulation) -> float:
+    """One step as ``Simulation.run`` takes it (criterion, then step); returns h."""
+    if sim.config.integrator == "sei":
+        h = sim.config.dt_sei
+        sim.step(h)
+        return h
+    acc, jerk = sim.derivatives()
+    h = sim.timestep(acc, jerk)
+    sim.step(h, acc, jerk)
+    return h
+
+
+def time_ringbox(cfg: RingConfig, steps: int, warmup: int, pos=None, vel=None) -> dict:
+    """Wall and CPU seconds of ``steps`` steps after ``warmup`` untimed ones, with a profile."""
+    sim = Simulation(cfg, pos=None if pos is None else pos.copy(),
+                     vel=None if vel is None else vel.copy())
+    for _ in range(warmup):
+        _advance(sim)
+    prof = _Profile()
+    h_sum = 0.0
+    with prof.attach(sim):
+        t0, c0 = time.perf_counter(), time.process_time()
+        for _ in range(steps):
+            prof.calls_this_step = 0
+            h_sum += _advance(sim)
+        wall = time.perf_counter() - t0
+        cpu = time.process_time() - c0
+    steps_per_orbit = units.T_ORBIT * steps / h_sum
+    parts = {k: v / steps for k, v in prof.t.items()}
+    parts["integrator"] = wall / steps - sum(parts.values())
+    return {"code": "ringbox", "integrator": cfg.integrator, "gravity": cfg.gravity,
+            "n": cfg.n, "steps": steps, "wall_s": wall, "cpu_s": cpu,
+            "threads": numba.get_num_threads(), "steps_per_orbit": steps_per_orbit,
+            "s_per_step": wall / steps, "s_per_orbit": wall / steps * steps_per_orbit,
+            "cpu_s_per_orbit": cpu / steps * steps_per_orbit,
+            "particle_steps_per_s": cfg.n * steps / wall, "profile_s_per_step": parts}
+
+
+def time_tree_alone(n: int) -> dict:
+    """One tree gravity evaluation (acc + jerk) at n, the paper's tau 1.2 initial state; its
+    s/orbit is that of SEI's 1 / dt evaluations (gravity only: no drift, no collisions).
+    Call after a smaller tree evaluation has compiled the kernels."""
+    _, cfg = case_config(n, gravity="tree", integrator="sei")
+    pos, vel, _ = initial_conditions(cfg)
+    box = ShearingBox(cfg.lx, cfg.ly)  # no Simulation: its start-up evaluation would double it
+    acc = np.zeros_like(pos)
+    jerk = np.zeros_like(pos)
+    t0, c0 = time.perf_counter(), time.process_time()
+    gravity_tree(pos, vel, box.lx, box.ly, box.offset(0.0), units.G * units.MASS, acc, jerk,
+                 cfg.tree_theta)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    steps_per_orbit = units.T_ORBIT / cfg.dt_sei
+    return {"code": "ringbox", "integrator": "tree step alone", "gravity": "tree", "n": n,
+            "steps": 1, "wall_s": wall, "cpu_s": cpu, "threads": numba.get_num_threads(),
+            "steps_per_orbit": steps_per_orbit, "s_per_step": wall,
+            "s_per_orbit": wall * steps_per_orbit, "cpu_s_per_orbit": cpu * steps_per_orbit,
+            "particle_steps_per_s": n / wall}
+
+
+# --- REBOUND, as a separate process -----------------------------------------------------------
+
+
+def rebound_available(harness: Path | None = None) -> str | None:
+    """None if the REBOUND column can be run, else why not (a note for the table)."""
+    harness = HARNESS if harness is None else harness
+    if not harness.is_file():
+        return (f"REBOUND column skipped: the harness {harness} is not here (a source "
+                "checkout has it)")
+    if importlib.util.find_spec("rebound") is None:  # looks, does not import
+        return "REBOUND column skipped: rebound is not installed (pip install ringbox[bench])"
+    return None
+
+
+def time_rebound(npz: Path, cfg: RingConfig, steps: int, warmup: int,
+                 harness: Path | None = None, python=sys.executable) -> dict:
+    """The REBOUND harness on the same start (SEI at ringbox's dt_sei), in its own process."""
+    harness = HARNESS if harness is None else harness
+    dt_orbits = cfg.dt_sei / units.T_ORBIT
+    cmd = [python, str(harness), "--initial", str(npz), "--lx", repr(cfg.lx), "--ly",
+           repr(cfg.ly), "--epsilon", repr(cfg.epsilon), "--rh-ratio", repr(cfg.rh_ratio),
+           "--dt", repr(dt_orbits), "--steps", str(steps), "--warmup-steps", str(warmup),
+           "--sample-every", repr(steps * dt_orbits), "--no-overlap"]
+    r = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    base = {"code": "rebound", "integrator": "sei", "gravity": "tree", "n": cfg.n}
+    if r.returncode != 0:
+        return base | {"error": (r.stderr.strip().splitlines() or ["failed"])[-1]}
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    steps_per_orbit = 1.0 / dt_orbits
+    return base | {"version": out["version"], "steps": out["steps"], "wall_s": out["wall_s"],
+                   "cpu_s": out["cpu_s"], "threads": 1, "steps_per_orbit": steps_per_orbit,
+                   "s_per_step": out["wall_s"] / out["steps"],
+                   "s_per_orbit": out["wall_s"] / out["steps"] * steps_per_orbit,
+                   "cpu_s_per_orbit": out["cpu_s"] / out["steps"] * steps_per_orbit,
+                   "particle_steps_per_s": out["particle_steps_per_s"],
+                   "collisions": out["collisions"]}
+
+
+# --- the scaling table --------------------------------------------------------------------------
+
+
+def scaling_table(ns, steps=None, warmup: int = WARMUP_STEPS, with_rebound: bool = True,
+                  tree_alone: int | None = None, combos=None, log=None) -> dict:
+    """Time every code for each n; returns {"rows": [...], "notes": [...]}. ``steps``: timed
+    steps per n (default FULL_STEPS, else 3); ``log``: called with each result as it comes."""
+    combos = COMBOS if combos is None else combos
+    notes = []
+    if with_rebound:
+        why = rebound_available()
+        if why:
+            notes.append(why)
+            with_rebound = False
     rows = []
-    for n in CASES:
-        r = bench_case(n, repeats, steps)
-        rows.append(r)
-        print(f"{r['n']:>6}  {r['case']:<18} {1e3 * r['kernel_s']:>10.2f} "
-              f"{r['pairs_per_s']:>10.3g} {1e3 * r['step_s']:>9.2f} "
-              f"{r['particle_steps_per_s']:>17.3g} {r['step_over_kernel']:>11.2f}")
-    return rows
+    with tempfile.TemporaryDirectory(prefix="ringbox_bench_") as tmp:
+        for n in ns:
+            k = steps if steps is not None else FULL_STEPS.get(n, 3)
+            label, cfg = case_config(n)
+            pos, vel, _ = initial_conditions(cfg)
+            for integrator, gravity in combos:
+                if gravity == "direct" and n * (n - 1) > DIRECT_MAX_PAIRS:
+                    notes.append(f"N {n}: direct gravity skipped (one evaluation would take "
+                                 f"over a minute here: {n * (n - 1):.2g} pair terms)")
+                    continue
+                r = time_ringbox(cfg.replace(integrator=integrator, gravity=gravity), k, warmup,
+                                 pos, vel)
+                rows.append(r | {"case": label, "lx": cfg.lx, "ly": cfg.ly})
+                if log:
+                    log(rows[-1])
+            if with_rebound:
+                npz = Path(tmp) / f"start_{n}.npz"
+                np.savez(npz, pos=pos, vel=vel)
+                r = time_rebound(npz, cfg.replace(integrator="sei"), k, warmup)
+                rows.append(r | {"case": label, "lx": cfg.lx, "ly": cfg.ly})
+                if log:
+                    log(rows[-1])
+    if tree_alone:
+        rows.append(time_tree_alone(tree_alone) | {"case": f"tau {SCALED_TAU}, box scaled"})
+        notes.append(f"N {tree_alone}: the tree gravity evaluation alone (acc + jerk), s/orbit "
+                     "= its time x SEI's 1000 steps an orbit (no drift, no collisions)")
+        if log:
+            log(rows[-1])
+    return {"rows": rows, "notes": notes}
+
+
+def _ratios(rows, r):
+    """REBOUND / ringbox s/orbit (wall, CPU) for ringbox row r, from the REBOUND row of its N."""
+    peer = next((p for p in rows if p["code"] == "rebound" and p["n"] == r["n"]
+                 and "error" not in p), None)
+    if peer is None or r["code"] != "ringbox":
+        return None, None
+    return (peer["s_per_orbit"] / r["s_per_orbit"],
+            peer["cpu_s_per_orbit"] / r["cpu_s_per_orbit"])
+
+
+def fit_exponent(rows, integrator="sei", gravity="tree", min_n=FIT_MIN_N, extra=()):
+    """Least-squares slope of log s/orbit against log N over ringbox rows with n >= min_n
+    (plus rows whose integrator is in ``extra``); None below two points."""
+    pts = sorted((r["n"], r["s_per_orbit"]) for r in rows
+                 if r["code"] == "ringbox" and r["gravity"] == gravity and r["n"] >= min_n
+                 and r["integrator"] in (integrator, *extra))
+    if len(pts) < 2:
+        return None
+    n, s = np.log(np.array(pts, float)).T
+    return float(np.polyfit(n, s, 1)[0])
+
+
+def format_scaling(result) -> str:
+    rows = result["rows"]
+    lines = [f"{'N':>7} {'case':<20} {'code':<8} {'integrator':<15} {'gravity':<7} "
+             f"{'steps/orbit':>11} {'s/step':>9} {'s/orbit':>9} {'part-steps/s':>12} "
+             f"{'cpu/wall':>8} {'RB/rb wall':>10} {'RB/rb cpu':>9}"]
+    for r in rows:
+        head = (f"{r['n']:>7} {r['case']:<20} {r['code']:<8} {r['integrator']:<15} "
+                f"{r['gravity']:<7} ")
+        if "error" in r:
+            lines.append(head + f"error: {r['error']}")
+            continue
+        wall, cpu = _ratios(rows, r)
+        fmt = lambda x: f"{x:.2f}x" if x is not None else "-"  # noqa: E731
+        lines.append(head + f"{r['steps_per_orbit']:>11.0f} {r['s_per_step']:>9.3g} "
+                     f"{r['s_per_orbit']:>9.3g} {r['particle_steps_per_s']:>12.3g} "
+                     f"{r['cpu_s'] / r['wall_s']:>8.2f} {fmt(wall):>10} {fmt(cpu):>9}")
+    lines.append("RB/rb: REBOUND's seconds per orbit over ringbox's (> 1: ringbox is faster); "
+                 "wall from wall clocks, cpu from process CPU seconds (ringbox's summed over "
+                 "its threads).")
+    for integrator, extra in (("sei", ()), ("sei", ("tree step alone",))):
+        p = fit_exponent(rows, integrator, extra=extra)
+        if p is not None:
+            lines.append(f"Fit s/orbit ~ N^p, ringbox {integrator} tree, N >= {FIT_MIN_N}"
+                         f"{' with the tree step alone' if extra else ''}: p = {p:.2f}")
+    lines.extend(f"Note: {note}" for note in result["notes"])
+    return "\n".join(lines)
+
+
+def format_profile(rows, ns=None) -> str:
+    lines = ["Profile of one ringbox step (ms; integrator = drift or predict-correct and the "
+             "step criterion)",
+             f"{'N':>7} {'integrator':<8} {'gravity':<7} {'gravity ms':>10} {'integr. ms':>10} "
+             f"{'coll. ms':>9} {'update ms':>9} {'step ms':>9}"]
+    for r in rows:
+        p = r.get("profile_s_per_step")
+        if p is None or (ns is not None and r["n"] not in ns):
+            continue
+        lines.append(f"{r['n']:>7} {r['integrator']:<8} {r['gravity']:<7} "
+                     f"{1e3 * p['gravity']:>10.3g} {1e3 * p['integrator']:>10.3g} "
+                     f"{1e3 * p['collisions']:>9.3g} {1e3 * p['update']:>9.3g} "
+                     f"{1e3 * r['s_per_step']:>9.3g}")
+    return "\n".join(lines)
+
+
+def plot_scaling(result, path) -> None:
+    """Log-log s/orbit against N per code / integrator / gravity, with an N log N guide."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = [r for r in result["rows"] if "error" not in r]
+    fig, ax = plt.subplots(figsize=(7, 5))
+    keys = sorted({(r["code"], r["integrator"], r["gravity"]) for r in rows})
+    for key in keys:
+        pts = sorted((r["n"], r["s_per_orbit"]) for r in rows
+                     if (r["code"], r["integrator"], r["gravity"]) == key)
+        n, s = np.array(pts).T
+        ax.loglog(n, s, "o-" if key[0] == "ringbox" else "s--", label=" ".join(key))
+    tree = sorted((r["n"], r["s_per_orbit"]) for r in rows if r["code"] == "ringbox"
+                  and r["gravity"] == "tree" and r["integrator"] != "hermite"
+                  and r["n"] >= FIT_MIN_N)
+    if tree:
+        n0, s0 = tree[0]
+        n = np.geomspace(n0, max(r["n"] for r in rows), 20)
+        ax.loglog(n, s0 * n * np.log(n) / (n0 * math.log(n0)), "k:", label="N log N guide")
+    p = fit_exponent(result["rows"], extra=("tree step alone",))
+    title = "cost per simulated orbit"
+    if p is not None:
+        title += f"; ringbox SEI tree above N 1e4: N^{p:.2f}"
+    ax.set(xlabel="N", ylabel="wall s / orbit", title=title)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def machine_line() -> str:
+    import os
+
+    load = " ".join(f"{x:.2f}" for x in os.getloadavg())
+    return (f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+            f"{numba.get_num_threads()} numba threads, float64, load average {load}")
+
+
+def main(quick: bool = False, full: bool = False, ns=None, steps=None, rebound: bool = True,
+         json_path=None, plot_path=None, echo=print) -> dict:
+    """``ringbox bench``: the kernel table and the scaling table (quick: N 1600 and 5052, a few
+    steps; full: every N, and the tree step alone at 1e6); ns / steps override the sizes."""
+    echo(f"ringbox bench: {machine_line()}")
+
+    def log(r):  # progress, to stderr: the full table takes tens of minutes
+        print(f"  done: N {r['n']} {r['code']} {r['integrator']} {r['gravity']}: "
+              f"{r.get('s_per_step', float('nan')):.3g} s/step {r.get('error', '')}",
+              file=sys.stderr, flush=True)
+    kernel_ns = ns or QUICK_NS
+    repeats, ksteps = (3, 5) if quick else (9, 10)
+    kernel_rows, text = kernel_table(kernel_ns, repeats, ksteps)
+    echo(text)
+    if ns is None:
+        ns = FULL_NS if full else QUICK_NS
+    if steps is None and not full:
+        steps = 3 if quick else 5
+    echo(f"\nScaling: {WARMUP_STEPS} untimed steps, then "
+         f"{steps if steps else 'FULL_STEPS'} timed; s/orbit = s/step x steps per orbit "
+         "(SEI: 1/dt; Hermite: its own criterion over the timed steps)")
+    result = scaling_table(ns, steps, with_rebound=rebound,
+                           tree_alone=TREE_ALONE_N if full else None, log=log)
+    result["kernel"] = kernel_rows
+    result["machine"] = machine_line()
+    echo(format_scaling(result))
+    echo("")
+    echo(format_profile(result["rows"]))
+    if json_path:
+        Path(json_path).write_text(json.dumps(result, indent=2) + "\n")
+    if plot_path:
+        plot_scaling(result, plot_path)
+    return result

@@ -725,13 +725,37 @@ def plot_cmd(run_file, kind, index, ids, t_min, with_movie, output):
 
 
 @cli.command("bench")
-@click.option("--quick", is_flag=True, help="A short version (seconds, not minutes).")
-def bench_cmd(quick):
-    """Time the kernels and the integrator and print a table."""
+@click.option("--quick", is_flag=True, help="A shorter version of the default table (fewer "
+              "repeats and steps).")
+@click.option("--full", is_flag=True, help="The whole table: N 1600, 5052, 21290, 42780, 1e5 "
+              "and the tree step alone at 1e6 (tens of minutes).")
+@click.option("--json", "json_path", type=click.Path(dir_okay=False),
+              help="Also write the results here (JSON).")
+@click.option("--plot", "plot_path", type=click.Path(dir_okay=False),
+              help="Also draw s/orbit against N here (log-log PNG).")
+@click.option("--no-rebound", is_flag=True, help="Skip the REBOUND column.")
+@click.option("--n", "n_list", hidden=True, help="Comma-separated N (tests and custom sizes).")
+@click.option("--steps", type=int, hidden=True, help="Timed steps per N.")
+def bench_cmd(quick, full, json_path, plot_path, no_rebound, n_list, steps):
+    """Time ringbox (Hermite, SEI x direct, tree) against REBOUND by N and print the tables.
+
+    By default N 1600 and 5052 (a few minutes); --full runs the whole table.
+    """
     try:
         from . import bench
     except ModuleNotFoundError as e:
         if e.name != f"{__package__}.bench":
             raise
         raise RingboxError("ringbox bench is not available in this version.") from None
-    bench.main(quick=quick)
+    ns = None
+    if n_list is not None:
+        try:
+            ns = [int(x) for x in n_list.split(",") if x.strip()]
+        except ValueError:
+            raise RingboxError(f"--n must be comma-separated integers, got {n_list!r}.") from None
+        if not ns or min(ns) < 2:
+            raise RingboxError(f"--n must list integers >= 2, got {n_list!r}.")
+    if steps is not None and steps < 1:
+        raise RingboxError(f"--steps must be >= 1, got {steps}.")
+    bench.main(quick=quick, full=full, ns=ns, steps=steps, rebound=not no_rebound,
+               json_path=json_path, plot_path=plot_path, echo=click.echo)

@@ -1,0 +1,120 @@
+"""ringbox bench: the table builder, the ratios, the exponent fit, the CLI path (no REBOUND)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from ringbox import bench
+from ringbox.cli import cli
+from ringbox.units import T_ORBIT
+
+
+def _row(code, integrator, gravity, n, s_per_step, steps_per_orbit, cpu_per_wall=1.0):
+    return {"code": code, "integrator": integrator, "gravity": gravity, "n": n, "case": "x",
+            "steps": 1, "wall_s": s_per_step, "cpu_s": cpu_per_wall * s_per_step,
+            "steps_per_orbit": steps_per_orbit, "s_per_step": s_per_step,
+            "s_per_orbit": s_per_step * steps_per_orbit,
+            "cpu_s_per_orbit": cpu_per_wall * s_per_step * steps_per_orbit,
+            "particle_steps_per_s": n / s_per_step}
+
+
+def test_ratios_are_rebound_over_ringbox_per_orbit():
+    # ringbox: 0.01 s/step x 4000 steps = 40 s/orbit, cpu 2x wall (two threads) = 80 cpu s;
+    # REBOUND: 0.02 s/step x 1000 = 20 s/orbit, one thread: wall ratio 0.5, cpu ratio 0.25
+    rows = [_row("ringbox", "hermite", "tree", 1000, 0.01, 4000, cpu_per_wall=2.0),
+            _row("rebound", "sei", "tree", 1000, 0.02, 1000)]
+    wall, cpu = bench._ratios(rows, rows[0])
+    assert wall == pytest.approx(0.5)
+    assert cpu == pytest.approx(0.25)
+    text = bench.format_scaling({"rows": rows, "notes": ["hello"]})
+    assert "0.50x" in text and "0.25x" in text and "Note: hello" in text
+    assert bench._ratios(rows, rows[1]) == (None, None)  # no ratio of REBOUND to itself
+
+
+def test_fit_exponent_recovers_a_power_law():
+    ns = [2e4, 4e4, 1e5, 1e6]
+    rows = [_row("ringbox", "sei", "tree", n, 3e-9 * n**1.3, 1000) for n in ns]
+    rows.append(_row("ringbox", "sei", "tree", 1600, 1.0, 1000))  # below FIT_MIN_N: ignored
+    assert bench.fit_exponent(rows) == pytest.approx(1.3, abs=1e-9)
+    assert bench.fit_exponent(rows[:1]) is None
+
+
+def test_time_ringbox_sei_and_hermite_tiny():
+    _, cfg = bench.case_config(60)
+    assert cfg.tau == pytest.approx(bench.SCALED_TAU) and cfg.epsilon == 0.4
+    sei = bench.time_ringbox(cfg.replace(integrator="sei"), steps=2, warmup=1)
+    assert sei["steps_per_orbit"] == pytest.approx(T_ORBIT / cfg.dt_sei)
+    assert sei["s_per_orbit"] == pytest.approx(sei["s_per_step"] * 1000)
+    assert sum(sei["profile_s_per_step"].values()) == pytest.approx(sei["s_per_step"])
+    assert sei["profile_s_per_step"]["gravity"] > 0
+    her = bench.time_ringbox(cfg.replace(integrator="hermite"), steps=2, warmup=1)
+    # Hermite's steps are its criterion's: at most dt_max long
+    assert her["steps_per_orbit"] >= T_ORBIT / cfg.dt_max
+    assert her["profile_s_per_step"]["gravity"] > 0
+
+
+def test_profile_leaves_the_simulation_as_it_was():
+    from ringbox.simulation import Simulation
+
+    _, cfg = bench.case_config(60, integrator="hermite")
+    a, b = Simulation(cfg), Simulation(cfg)
+    prof = bench._Profile()
+    with prof.attach(b):
+        for _ in range(3):
+            prof.calls_this_step = 0
+            bench._advance(b)
+    for _ in range(3):
+        bench._advance(a)
+    np.testing.assert_array_equal(a.pos, b.pos)  # timing wrappers change no physics
+    assert "_gravity" not in b.__dict__ and "_boundaries_and_collisions" not in b.__dict__
+    assert bench._simulation.gravity_delta.__name__ == "gravity_delta"
+
+
+def test_missing_harness_skips_the_rebound_column(tmp_path, monkeypatch):
+    monkeypatch.setattr(bench, "HARNESS", tmp_path / "absent.py")
+    assert "skipped" in bench.rebound_available()
+    out = bench.scaling_table([60], steps=1, warmup=0, combos=(("sei", "direct"),))
+    assert [r["code"] for r in out["rows"]] == ["ringbox"]
+    assert any("REBOUND column skipped" in note for note in out["notes"])
+
+
+def test_large_n_skips_direct(monkeypatch):
+    monkeypatch.setattr(bench, "DIRECT_MAX_PAIRS", 100.0)
+    out = bench.scaling_table([60], steps=1, warmup=0, with_rebound=False,
+                              combos=(("sei", "direct"),))
+    assert out["rows"] == [] and "direct gravity skipped" in out["notes"][0]
+
+
+def test_cli_bench_help_and_tiny_run(tmp_path, monkeypatch):
+    monkeypatch.setattr(bench, "HARNESS", tmp_path / "absent.py")  # as on CI: no REBOUND
+    monkeypatch.setattr(bench, "COMBOS", (("hermite", "direct"), ("sei", "tree")))
+    runner = CliRunner()
+    help_text = runner.invoke(cli, ["bench", "--help"]).output
+    for option in ("--quick", "--full", "--json", "--plot"):
+        assert option in help_text
+    out_json = tmp_path / "b.json"
+    r = runner.invoke(cli, ["bench", "--quick", "--n", "60", "--steps", "1", "--json",
+                            str(out_json)], catch_exceptions=False)
+    assert r.exit_code == 0, r.output
+    assert "REBOUND column skipped" in r.output and "pairs/s" in r.output
+    data = json.loads(out_json.read_text())
+    assert {(x["integrator"], x["gravity"]) for x in data["rows"]} == {("hermite", "direct"),
+                                                                       ("sei", "tree")}
+    assert all(math.isfinite(x["s_per_orbit"]) for x in data["rows"])
+
+
+def test_cli_bench_rejects_bad_sizes():
+    r = CliRunner().invoke(cli, ["bench", "--n", "abc"])
+    assert r.exit_code == 2 and "ringbox: error: --n must be" in r.output
+
+
+def test_plot_writes_a_png(tmp_path):
+    rows = [_row("ringbox", "sei", "tree", n, 1e-6 * n, 1000) for n in (2e4, 1e5)]
+    rows.append(_row("rebound", "sei", "tree", 2e4, 0.03, 1000))
+    bench.plot_scaling({"rows": rows, "notes": []}, tmp_path / "p.png")
+    assert (tmp_path / "p.png").read_bytes()[:4] == b"\x89PNG"
