@@ -21,7 +21,7 @@ import numba
 import numpy as np
 
 from ringbox import units
-from ringbox.bench import CASES
+from ringbox.bench import CASES, QUICK_NS
 from ringbox.config import RingConfig
 from ringbox.kernels.gravity import gravity_direct, gravity_direct_acc
 from ringbox.simulation import Simulation
@@ -77,7 +77,7 @@ def main(quick: bool = False):
     print(f"{'N':>6} {'acc+jerk':>14} {'acc only':>14} {'ratio':>6} {'Hermite step':>16} "
           f"{'SEI step':>14} {'ratio':>6}")
     rows = []
-    for n in CASES:
+    for n in QUICK_NS:  # CASES also holds Table 3's large N (ringbox bench --full)
         r = bench(n, repeats, steps)
         rows.append(r)
         cell = lambda k, r=r: f"{r[k + '_ms']:.2f} ({r[k + '_cpu_ms']:.2f})"  # noqa: E731

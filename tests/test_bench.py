@@ -34,6 +34,8 @@ def test_ratios_are_rebound_over_ringbox_per_orbit():
     text = bench.format_scaling({"rows": rows, "notes": ["hello"]})
     assert "0.50x" in text and "0.25x" in text and "Note: hello" in text
     assert bench._ratios(rows, rows[1]) == (None, None)  # no ratio of REBOUND to itself
+    md = bench.format_markdown({"rows": rows})
+    assert "| 0.50 | 0.25 |" in md and md.count("\n") == 3
 
 
 def test_fit_exponent_recovers_a_power_law():
@@ -42,6 +44,11 @@ def test_fit_exponent_recovers_a_power_law():
     rows.append(_row("ringbox", "sei", "tree", 1600, 1.0, 1000))  # below FIT_MIN_N: ignored
     assert bench.fit_exponent(rows) == pytest.approx(1.3, abs=1e-9)
     assert bench.fit_exponent(rows[:1]) is None
+    assert bench.fit_exponent(rows, key="cpu_s_per_orbit") == pytest.approx(1.3, abs=1e-9)
+    # N log N over two points: slope 1 + d ln ln N / d ln N
+    two = [_row("ringbox", "sei", "tree", n, 1.0, 1000) for n in (1e4, 1e6)]
+    want = 1 + (math.log(math.log(1e6)) - math.log(math.log(1e4))) / math.log(100)
+    assert bench.nlogn_exponent(two) == pytest.approx(want)
 
 
 def test_time_ringbox_sei_and_hermite_tiny():

@@ -198,6 +198,23 @@ def _advance(sim: Simulation) -> float:
     return h
 
 
+WARM_N = 200  # a tiny run that loads every kernel from numba's cache before any timing
+
+
+def warm_up_kernels(combos=COMBOS) -> None:
+    """Load (or compile) every kernel a timed step may call, gravity_delta included: the first
+    call in a process costs tenths of a second, which a few timed steps would otherwise carry
+    (measured: 19 ms a step of 'update' at N 1600 from a first gravity_delta call)."""
+    for integrator, gravity in combos:
+        _, cfg = case_config(WARM_N, integrator=integrator, gravity=gravity)
+        sim = Simulation(cfg)
+        _advance(sim)
+        changed = np.array([0], dtype=np.int64)
+        _simulation.gravity_delta(sim.pos, sim.vel, sim.pos + 0.01, sim.vel, changed,
+                                  cfg.lx, cfg.ly, 0.0, units.G * units.MASS, sim.g.copy(),
+                                  sim.jg.copy())
+
+
 def time_ringbox(cfg: RingConfig, steps: int, warmup: int, pos=None, vel=None) -> dict:
     """Wall and CPU seconds of ``steps`` steps after ``warmup`` untimed ones, with a profile."""
     sim = Simulation(cfg, pos=None if pos is None else pos.copy(),
@@ -297,16 +314,18 @@ def scaling_table(ns, steps=None, warmup: int = WARMUP_STEPS, with_rebound: bool
         if why:
             notes.append(why)
             with_rebound = False
+    warm_up_kernels(combos)
     rows = []
     with tempfile.TemporaryDirectory(prefix="ringbox_bench_") as tmp:
         for n in ns:
             k = steps if steps is not None else FULL_STEPS.get(n, 3)
             label, cfg = case_config(n)
             pos, vel, _ = initial_conditions(cfg)
+            if n * (n - 1) > DIRECT_MAX_PAIRS and any(g == "direct" for _, g in combos):
+                notes.append(f"N {n}: direct gravity skipped (one evaluation would take "
+                             f"over a minute here: {n * (n - 1):.2g} pair terms)")
             for integrator, gravity in combos:
                 if gravity == "direct" and n * (n - 1) > DIRECT_MAX_PAIRS:
-                    notes.append(f"N {n}: direct gravity skipped (one evaluation would take "
-                                 f"over a minute here: {n * (n - 1):.2g} pair terms)")
                     continue
                 r = time_ringbox(cfg.replace(integrator=integrator, gravity=gravity), k, warmup,
                                  pos, vel)
@@ -339,16 +358,27 @@ def _ratios(rows, r):
             peer["cpu_s_per_orbit"] / r["cpu_s_per_orbit"])
 
 
-def fit_exponent(rows, integrator="sei", gravity="tree", min_n=FIT_MIN_N, extra=()):
-    """Least-squares slope of log s/orbit against log N over ringbox rows with n >= min_n
-    (plus rows whose integrator is in ``extra``); None below two points."""
-    pts = sorted((r["n"], r["s_per_orbit"]) for r in rows
+def fit_exponent(rows, integrator="sei", gravity="tree", min_n=FIT_MIN_N, extra=(),
+                 key="s_per_orbit"):
+    """Least-squares slope of log ``key`` (s_per_orbit: wall; cpu_s_per_orbit: CPU) against
+    log N over ringbox rows with n >= min_n (plus rows whose integrator is in ``extra``); None
+    below two points."""
+    pts = sorted((r["n"], r[key]) for r in rows
                  if r["code"] == "ringbox" and r["gravity"] == gravity and r["n"] >= min_n
                  and r["integrator"] in (integrator, *extra))
     if len(pts) < 2:
         return None
     n, s = np.log(np.array(pts, float)).T
     return float(np.polyfit(n, s, 1)[0])
+
+
+def nlogn_exponent(rows, extra=()) -> float:
+    """The slope of log(N log N) against log N over the same N as fit_exponent: what "no faster
+    than N log N" allows."""
+    ns = sorted({r["n"] for r in rows if r["code"] == "ringbox" and r["gravity"] == "tree"
+                 and r["n"] >= FIT_MIN_N and r["integrator"] in ("sei", *extra)})
+    x = np.log(np.array(ns, float))
+    return float(np.polyfit(x, x + np.log(x), 1)[0])
 
 
 def format_scaling(result) -> str:
@@ -370,12 +400,34 @@ def format_scaling(result) -> str:
     lines.append("RB/rb: REBOUND's seconds per orbit over ringbox's (> 1: ringbox is faster); "
                  "wall from wall clocks, cpu from process CPU seconds (ringbox's summed over "
                  "its threads).")
-    for integrator, extra in (("sei", ()), ("sei", ("tree step alone",))):
-        p = fit_exponent(rows, integrator, extra=extra)
+    for extra in ((), ("tree step alone",)):
+        p = fit_exponent(rows, extra=extra)
+        q = fit_exponent(rows, extra=extra, key="cpu_s_per_orbit")
         if p is not None:
-            lines.append(f"Fit s/orbit ~ N^p, ringbox {integrator} tree, N >= {FIT_MIN_N}"
-                         f"{' with the tree step alone' if extra else ''}: p = {p:.2f}")
+            lines.append(f"Fit s/orbit ~ N^p, ringbox sei tree, N >= {FIT_MIN_N}"
+                         f"{' and the tree step alone' if extra else ''}: p = {p:.2f} (wall), "
+                         f"{q:.2f} (CPU); N log N's local exponent there: "
+                         f"{nlogn_exponent(rows, extra):.2f}")
     lines.extend(f"Note: {note}" for note in result["notes"])
+    return "\n".join(lines)
+
+
+def format_markdown(result) -> str:
+    """The scaling table as Markdown (docs and README), from a result or its saved JSON."""
+    rows = result["rows"]
+    lines = ["| N | case | code | integrator | gravity | steps/orbit | s/step | s/orbit | "
+             "particle-steps/s | cpu/wall | REBOUND/ringbox (wall) | REBOUND/ringbox (CPU) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        if "error" in r:
+            lines.append(f"| {r['n']} | {r['case']} | {r['code']} | error: {r['error']} |")
+            continue
+        wall, cpu = _ratios(rows, r)
+        fmt = lambda x: f"{x:.2f}" if x is not None else ""  # noqa: E731
+        lines.append(f"| {r['n']} | {r['case']} | {r['code']} | {r['integrator']} | "
+                     f"{r['gravity']} | {r['steps_per_orbit']:.0f} | {r['s_per_step']:.3g} | "
+                     f"{r['s_per_orbit']:.3g} | {r['particle_steps_per_s']:.3g} | "
+                     f"{r['cpu_s'] / r['wall_s']:.2f} | {fmt(wall)} | {fmt(cpu)} |")
     return "\n".join(lines)
 
 
@@ -395,6 +447,11 @@ def format_profile(rows, ns=None) -> str:
     return "\n".join(lines)
 
 
+def plot_from_json(json_path, png_path) -> None:
+    """Redraw the plot of a saved ``--json`` result."""
+    plot_scaling(json.loads(Path(json_path).read_text()), png_path)
+
+
 def plot_scaling(result, path) -> None:
     """Log-log s/orbit against N per code / integrator / gravity, with an N log N guide."""
     import matplotlib
@@ -409,7 +466,9 @@ def plot_scaling(result, path) -> None:
         pts = sorted((r["n"], r["s_per_orbit"]) for r in rows
                      if (r["code"], r["integrator"], r["gravity"]) == key)
         n, s = np.array(pts).T
-        ax.loglog(n, s, "o-" if key[0] == "ringbox" else "s--", label=" ".join(key))
+        label = ("ringbox tree gravity alone x 1000 steps" if key[1] == "tree step alone"
+                 else " ".join(key))
+        ax.loglog(n, s, "o-" if key[0] == "ringbox" else "s--", label=label)
     tree = sorted((r["n"], r["s_per_orbit"]) for r in rows if r["code"] == "ringbox"
                   and r["gravity"] == "tree" and r["integrator"] != "hermite"
                   and r["n"] >= FIT_MIN_N)
@@ -418,9 +477,10 @@ def plot_scaling(result, path) -> None:
         n = np.geomspace(n0, max(r["n"] for r in rows), 20)
         ax.loglog(n, s0 * n * np.log(n) / (n0 * math.log(n0)), "k:", label="N log N guide")
     p = fit_exponent(result["rows"], extra=("tree step alone",))
+    q = fit_exponent(result["rows"], extra=("tree step alone",), key="cpu_s_per_orbit")
     title = "cost per simulated orbit"
     if p is not None:
-        title += f"; ringbox SEI tree above N 1e4: N^{p:.2f}"
+        title += f"\nringbox SEI tree above N 1e4: N^{p:.2f} (wall), N^{q:.2f} (CPU)"
     ax.set(xlabel="N", ylabel="wall s / orbit", title=title)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
