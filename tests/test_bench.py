@@ -125,3 +125,16 @@ def test_plot_writes_a_png(tmp_path):
     rows.append(_row("rebound", "sei", "tree", 2e4, 0.03, 1000))
     bench.plot_scaling({"rows": rows, "notes": []}, tmp_path / "p.png")
     assert (tmp_path / "p.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_median_run_keeps_the_middle_round():
+    runs = [{"s_per_orbit": x, "tag": i} for i, x in enumerate((3.0, 1.0, 2.0))]
+    med = bench._median_run(runs + [{"error": "x"}])
+    assert med["tag"] == 2 and med["s_per_orbit_runs"] == [3.0, 1.0, 2.0]
+    assert bench._median_run(runs[:2])["s_per_orbit"] == 1.0  # even count: the lower middle
+
+
+def test_repeats_give_one_row_per_code(tmp_path, monkeypatch):
+    monkeypatch.setattr(bench, "HARNESS", tmp_path / "absent.py")
+    out = bench.scaling_table([60], steps=1, warmup=0, combos=(("sei", "direct"),), repeats=2)
+    assert len(out["rows"]) == 1 and len(out["rows"][0]["s_per_orbit_runs"]) == 2

@@ -66,6 +66,7 @@ DIRECT_MAX_PAIRS = 5e9
 # Timed steps per N in the full table (after WARMUP_STEPS): enough for a stable median at
 # small N, a fixed few at large N where one step takes seconds.
 FULL_STEPS = {1600: 20, 5052: 10, 21290: 3, 42780: 2, 100_000: 2}
+FULL_REPEATS = 3  # --full: interleaved rounds per N (single timings moved 2x between runs)
 WARMUP_STEPS = 2
 FIT_MIN_N = 10_000  # the cost-per-orbit exponent is fitted above this N
 HARNESS = Path(__file__).resolve().parents[2] / "benchmarks" / "rebound_sheet.py"
@@ -202,9 +203,8 @@ WARM_N = 200  # a tiny run that loads every kernel from numba's cache before any
 
 
 def warm_up_kernels(combos=COMBOS) -> None:
-    """Load (or compile) every kernel a timed step may call, gravity_delta included: the first
-    call in a process costs tenths of a second, which a few timed steps would otherwise carry
-    (measured: 19 ms a step of 'update' at N 1600 from a first gravity_delta call)."""
+    """Load (or compile) every kernel a timed step may call, gravity_delta included, so that
+    no timed step carries a first call's loading from numba's cache."""
     for integrator, gravity in combos:
         _, cfg = case_config(WARM_N, integrator=integrator, gravity=gravity)
         sim = Simulation(cfg)
@@ -303,10 +303,24 @@ def time_rebound(npz: Path, cfg: RingConfig, steps: int, warmup: int,
 # --- the scaling table --------------------------------------------------------------------------
 
 
+def _median_run(runs: list[dict]) -> dict:
+    """The run with the median s/orbit (an actual run, so its profile and CPU seconds belong
+    to it), with every run's s/orbit kept beside it."""
+    ok = [r for r in runs if "error" not in r]
+    if not ok:
+        return runs[-1]
+    ok.sort(key=lambda r: r["s_per_orbit"])
+    return ok[(len(ok) - 1) // 2] | {"s_per_orbit_runs": [r["s_per_orbit"] for r in runs
+                                                         if "error" not in r]}
+
+
 def scaling_table(ns, steps=None, warmup: int = WARMUP_STEPS, with_rebound: bool = True,
-                  tree_alone: int | None = None, combos=None, log=None) -> dict:
+                  tree_alone: int | None = None, combos=None, log=None,
+                  repeats: int = 1) -> dict:
     """Time every code for each n; returns {"rows": [...], "notes": [...]}. ``steps``: timed
-    steps per n (default FULL_STEPS, else 3); ``log``: called with each result as it comes."""
+    steps per n (default FULL_STEPS, else 3); ``repeats``: rounds over all the codes of one n,
+    interleaved so that a burst of load elsewhere hits every code alike; each row is the
+    median round of its code; ``log``: called with each result as it comes."""
     combos = COMBOS if combos is None else combos
     notes = []
     if with_rebound:
@@ -324,27 +338,32 @@ def scaling_table(ns, steps=None, warmup: int = WARMUP_STEPS, with_rebound: bool
             if n * (n - 1) > DIRECT_MAX_PAIRS and any(g == "direct" for _, g in combos):
                 notes.append(f"N {n}: direct gravity skipped (one evaluation would take "
                              f"over a minute here: {n * (n - 1):.2g} pair terms)")
-            for integrator, gravity in combos:
-                if gravity == "direct" and n * (n - 1) > DIRECT_MAX_PAIRS:
-                    continue
-                r = time_ringbox(cfg.replace(integrator=integrator, gravity=gravity), k, warmup,
-                                 pos, vel)
-                rows.append(r | {"case": label, "lx": cfg.lx, "ly": cfg.ly})
-                if log:
-                    log(rows[-1])
+            todo = [c for c in combos if c[1] != "direct" or n * (n - 1) <= DIRECT_MAX_PAIRS]
+            npz = Path(tmp) / f"start_{n}.npz"
             if with_rebound:
-                npz = Path(tmp) / f"start_{n}.npz"
                 np.savez(npz, pos=pos, vel=vel)
-                r = time_rebound(npz, cfg.replace(integrator="sei"), k, warmup)
-                rows.append(r | {"case": label, "lx": cfg.lx, "ly": cfg.ly})
-                if log:
-                    log(rows[-1])
+                todo.append(("rebound", None))
+            runs = {c: [] for c in todo}
+            for _ in range(repeats):
+                for c in todo:
+                    if c[0] == "rebound":
+                        r = time_rebound(npz, cfg.replace(integrator="sei"), k, warmup)
+                    else:
+                        r = time_ringbox(cfg.replace(integrator=c[0], gravity=c[1]), k, warmup,
+                                         pos, vel)
+                    runs[c].append(r | {"case": label, "lx": cfg.lx, "ly": cfg.ly})
+                    if log:
+                        log(runs[c][-1])
+            rows.extend(_median_run(runs[c]) for c in todo)
     if tree_alone:
         rows.append(time_tree_alone(tree_alone) | {"case": f"tau {SCALED_TAU}, box scaled"})
         notes.append(f"N {tree_alone}: the tree gravity evaluation alone (acc + jerk), s/orbit "
                      "= its time x SEI's 1000 steps an orbit (no drift, no collisions)")
         if log:
             log(rows[-1])
+    if repeats > 1:
+        notes.append(f"each row: the median of {repeats} interleaved rounds (s_per_orbit_runs "
+                     "in the JSON); the tree step alone: one evaluation")
     return {"rows": rows, "notes": notes}
 
 
@@ -498,7 +517,7 @@ def machine_line() -> str:
 
 
 def main(quick: bool = False, full: bool = False, ns=None, steps=None, rebound: bool = True,
-         json_path=None, plot_path=None, echo=print) -> dict:
+         json_path=None, plot_path=None, echo=print, repeats=None) -> dict:
     """``ringbox bench``: the kernel table and the scaling table (quick: N 1600 and 5052, a few
     steps; full: every N, and the tree step alone at 1e6); ns / steps override the sizes."""
     echo(f"ringbox bench: {machine_line()}")
@@ -519,7 +538,9 @@ def main(quick: bool = False, full: bool = False, ns=None, steps=None, rebound: 
          f"{steps if steps else 'FULL_STEPS'} timed; s/orbit = s/step x steps per orbit "
          "(SEI: 1/dt; Hermite: its own criterion over the timed steps)")
     result = scaling_table(ns, steps, with_rebound=rebound,
-                           tree_alone=TREE_ALONE_N if full else None, log=log)
+                           tree_alone=TREE_ALONE_N if full else None, log=log,
+                           repeats=repeats if repeats is not None else
+                           (FULL_REPEATS if full else 1))
     result["kernel"] = kernel_rows
     result["machine"] = machine_line()
     echo(format_scaling(result))

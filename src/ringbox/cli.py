@@ -736,7 +736,9 @@ def plot_cmd(run_file, kind, index, ids, t_min, with_movie, output):
 @click.option("--no-rebound", is_flag=True, help="Skip the REBOUND column.")
 @click.option("--n", "n_list", hidden=True, help="Comma-separated N (tests and custom sizes).")
 @click.option("--steps", type=int, hidden=True, help="Timed steps per N.")
-def bench_cmd(quick, full, json_path, plot_path, no_rebound, n_list, steps):
+@click.option("--repeats", type=int, help="Interleaved rounds per N, median kept (default 1; "
+              "--full: 3).")
+def bench_cmd(quick, full, json_path, plot_path, no_rebound, n_list, steps, repeats):
     """Time ringbox (Hermite, SEI x direct, tree) against REBOUND by N and print the tables.
 
     By default N 1600 and 5052 (a few minutes); --full runs the whole table.
@@ -755,7 +757,8 @@ def bench_cmd(quick, full, json_path, plot_path, no_rebound, n_list, steps):
             raise RingboxError(f"--n must be comma-separated integers, got {n_list!r}.") from None
         if not ns or min(ns) < 2:
             raise RingboxError(f"--n must list integers >= 2, got {n_list!r}.")
-    if steps is not None and steps < 1:
-        raise RingboxError(f"--steps must be >= 1, got {steps}.")
+    for name, value in (("--steps", steps), ("--repeats", repeats)):
+        if value is not None and value < 1:
+            raise RingboxError(f"{name} must be >= 1, got {value}.")
     bench.main(quick=quick, full=full, ns=ns, steps=steps, rebound=not no_rebound,
-               json_path=json_path, plot_path=plot_path, echo=click.echo)
+               json_path=json_path, plot_path=plot_path, echo=click.echo, repeats=repeats)
