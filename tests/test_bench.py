@@ -113,6 +113,7 @@ def test_cli_bench_help_and_tiny_run(tmp_path, monkeypatch):
     assert {(x["integrator"], x["gravity"]) for x in data["rows"]} == {("hermite", "direct"),
                                                                        ("sei", "tree")}
     assert all(math.isfinite(x["s_per_orbit"]) for x in data["rows"])
+    assert all(len(x["s_per_orbit_runs"]) == 1 for x in data["rows"])  # default: one round
 
 
 def test_cli_bench_rejects_bad_sizes():

@@ -527,8 +527,8 @@ def main(quick: bool = False, full: bool = False, ns=None, steps=None, rebound: 
               f"{r.get('s_per_step', float('nan')):.3g} s/step {r.get('error', '')}",
               file=sys.stderr, flush=True)
     kernel_ns = ns or QUICK_NS
-    repeats, ksteps = (3, 5) if quick else (9, 10)
-    kernel_rows, text = kernel_table(kernel_ns, repeats, ksteps)
+    k_repeats, ksteps = (3, 5) if quick else (9, 10)
+    kernel_rows, text = kernel_table(kernel_ns, k_repeats, ksteps)
     echo(text)
     if ns is None:
         ns = FULL_NS if full else QUICK_NS
