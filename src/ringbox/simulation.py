@@ -56,8 +56,9 @@ from .runfile import RunWriter, default_output_path, open_run
 DELTA_MAX_FRACTION = 0.5
 # With gravity="tree" the update (the changed rows recomputed in full, the others corrected by
 # exact pair terms: consistent with the tree's field to its own error) wins below this many
-# changed particles, whatever N (benchmarks/tree_delta.py; docs/performance/tree_accuracy.md).
-TREE_DELTA_MAX_CHANGED = 2000
+# changed particles, whatever N: measured crossing at k = 1500 (N 21290) and 1640 (N 1e5) with
+# the group-walk tree (benchmarks/tree_delta.py; docs/performance/tree_accuracy.md).
+TREE_DELTA_MAX_CHANGED = 1500
 
 
 class Simulation:
