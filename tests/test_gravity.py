@@ -10,9 +10,9 @@ acc_i = G m sum r/r^3 and jerk_i = G m sum [v/r^3 - 3 (r.v) r/r^5], in numpy.
 import math
 from fractions import Fraction
 
-import numba
 import numpy as np
 import pytest
+from conftest import on_one_and_two_threads
 
 from ringbox.box import ShearingBox
 from ringbox.kernels.gravity import gravity_delta, gravity_direct, gravity_direct_acc
@@ -218,17 +218,14 @@ def test_thread_count_does_not_change_result():
     new_pos[changed] += 0.05
     new_vel[changed] -= 0.1
     offset = ShearingBox(LX, LY).offset(T)
-    saved = numba.get_num_threads()
-    out = []
-    try:
-        for threads in (1, min(2, numba.config.NUMBA_NUM_THREADS)):
-            numba.set_num_threads(threads)
-            acc, jerk = kernel(pos, vel, T)
-            a2, j2 = acc.copy(), jerk.copy()
-            gravity_delta(new_pos, new_vel, old_pos, old_vel, changed, LX, LY, offset, GM, a2, j2)
-            out.append((acc, jerk, a2, j2))
-    finally:
-        numba.set_num_threads(saved)
+
+    def run():
+        acc, jerk = kernel(pos, vel, T)
+        a2, j2 = acc.copy(), jerk.copy()
+        gravity_delta(new_pos, new_vel, old_pos, old_vel, changed, LX, LY, offset, GM, a2, j2)
+        return acc, jerk, a2, j2
+
+    out = on_one_and_two_threads(run)
     for x, y in zip(out[0], out[1], strict=True):
         assert np.array_equal(x, y)
 
@@ -240,15 +237,12 @@ def test_acceleration_only_equals_brute_force(t, tol):
     pos, vel = particles(200, seed=1)
     acc_bf, _ = brute_force(pos, vel, LX, LY, t)
     offset = ShearingBox(LX, LY).offset(t)
-    saved = numba.get_num_threads()
-    out = []
-    try:
-        for threads in (1, min(2, numba.config.NUMBA_NUM_THREADS)):
-            numba.set_num_threads(threads)
-            acc = np.full_like(pos, np.nan)
-            gravity_direct_acc(pos, LX, LY, offset, GM, acc)
-            out.append(acc)
-    finally:
-        numba.set_num_threads(saved)
+
+    def run():
+        acc = np.full_like(pos, np.nan)
+        gravity_direct_acc(pos, LX, LY, offset, GM, acc)
+        return acc
+
+    out = on_one_and_two_threads(run)
     assert rel_err(out[0], acc_bf) < tol
     assert np.array_equal(out[0], out[1])

@@ -15,9 +15,9 @@ crests, as wakes are), at a nonzero shear offset.
 
 import math
 
-import numba
 import numpy as np
 import pytest
+from conftest import on_one_and_two_threads
 
 from ringbox import RingConfig, Simulation, open_run
 from ringbox.box import ShearingBox
@@ -136,14 +136,8 @@ def test_error_falls_with_theta():
 
 def test_thread_count_independent():
     pos, vel = clumped_state(4000, seed=5)
-    threads = numba.get_num_threads()
-    try:
-        ref = tree(pos, vel, TREE_THETA)
-        numba.set_num_threads(1)
-        one = tree(pos, vel, TREE_THETA)
-    finally:
-        numba.set_num_threads(threads)
-    assert np.array_equal(ref[0], one[0]) and np.array_equal(ref[1], one[1])
+    one, two = on_one_and_two_threads(lambda: tree(pos, vel, TREE_THETA))
+    assert np.array_equal(one[0], two[0]) and np.array_equal(one[1], two[1])
 
 
 def lattice_state(nx, ny, seed, lx=LX, ly=LY):

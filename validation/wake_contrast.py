@@ -14,27 +14,11 @@ crest reaches MIN_WAKE_CONTRAST.
 import argparse
 
 import numpy as np
-from scipy import ndimage
 
 from ringbox import units
 from ringbox.analysis import autocorrelation_map, wake_wavelength
-from ringbox.analysis.correlation import MIN_WAKE_CONTRAST, RIDGE_SEED_BINS
+from ringbox.analysis.correlation import MIN_WAKE_CONTRAST, crest_contrast, radial_profile
 from ringbox.runfile import open_run
-
-
-def crest_contrast(r_edges, s_edges, corr, lam):
-    """Height of the folded, s-averaged, smoothed profile at lam above its trough inside."""
-    rc = 0.5 * (r_edges[1:] + r_edges[:-1])
-    sc = 0.5 * (s_edges[1:] + s_edges[:-1])
-    i0, j0 = int(np.argmin(np.abs(rc))), int(np.argmin(np.abs(sc)))
-    cols = np.abs(sc - sc[j0]) <= 2.0 * (sc[1] - sc[0]) * (1 + 1e-9)
-    prof = corr[:, cols].mean(axis=1)
-    m = min(i0, len(rc) - 1 - i0)
-    folded = 0.5 * (prof[i0:i0 + m + 1] + prof[i0 - m:i0 + 1][::-1])
-    folded = ndimage.gaussian_filter1d(folded, 1.0, mode="mirror")
-    k = int(np.argmin(np.abs(rc[i0:i0 + m + 1] - rc[i0] - lam)))
-    kc = int(np.argmax(folded[:RIDGE_SEED_BINS + 1]))
-    return float(folded[k] - folded[kc:k].min())
 
 
 def main():
@@ -56,7 +40,8 @@ def main():
             r_e, s_e, corr = autocorrelation_map(snap.pos, lx, ly, snap.t)
             lam, _ = wake_wavelength(r_e, s_e, corr, min_contrast=0.0)
             if lam is not None:
-                contrasts.append(crest_contrast(r_e, s_e, corr, lam))
+                r, profile, _ = radial_profile(r_e, s_e, corr)
+                contrasts.append(crest_contrast(profile, int(np.argmin(np.abs(r - lam)))))
         c = np.array(contrasts)
         q = np.quantile(c, [0.1, 0.5, 0.9]) if len(c) else [np.nan] * 3
         print(f"{path}: {n_snap} snapshots, {len(c)} with a noise-significant crest; contrast "

@@ -160,6 +160,34 @@ MIN_WAKE_CONTRAST = 0.15
 RIDGE_SEED_BINS = 3
 
 
+def radial_profile(r_edges, s_edges, corr, *, s_halfwidth: float | None = None,
+                   smooth: float = 1.0):
+    """The cross section of Corr that ``wake_wavelength`` reads (Fig. 14): Corr averaged over
+    |s| <= ``s_halfwidth`` (default two bins) and over +-r, smoothed by a Gaussian of
+    ``smooth`` bins. Returns (r >= 0, profile, number of s columns averaged)."""
+    rc = 0.5 * (r_edges[1:] + r_edges[:-1])
+    sc = 0.5 * (s_edges[1:] + s_edges[:-1])
+    ds = sc[1] - sc[0]
+    i0 = int(np.argmin(np.abs(rc)))
+    j0 = int(np.argmin(np.abs(sc)))
+    hw = 2.0 * ds if s_halfwidth is None else float(s_halfwidth)
+    cols = np.abs(sc - sc[j0]) <= hw + 1e-9 * ds
+    profile = np.asarray(corr, dtype=float)[:, cols].mean(axis=1)
+    m = min(i0, len(rc) - 1 - i0)  # lags available on both sides
+    folded = 0.5 * (profile[i0:i0 + m + 1] + profile[i0 - m:i0 + 1][::-1])
+    if smooth > 0:
+        folded = ndimage.gaussian_filter1d(folded, smooth, mode="mirror")
+    return rc[i0:i0 + m + 1] - rc[i0], folded, int(cols.sum())
+
+
+def crest_contrast(profile, k: int) -> float:
+    """Height of ``radial_profile``'s point k above the trough between it and the central
+    crest (the highest point within RIDGE_SEED_BINS of the origin, which may be depleted by
+    the particles' excluded volume)."""
+    kc = int(np.argmax(profile[:RIDGE_SEED_BINS + 1]))
+    return float(profile[k] - profile[kc:k].min()) if k > kc else 0.0
+
+
 def wake_wavelength(r_edges, s_edges, corr, *, s_halfwidth: float | None = None,
                     smooth: float = 1.0, level: float | None = None,
                     min_prominence: float = 7.0, min_contrast: float = MIN_WAKE_CONTRAST):
@@ -209,19 +237,13 @@ def wake_wavelength(r_edges, s_edges, corr, *, s_halfwidth: float | None = None,
     ds = sc[1] - sc[0]
     i0 = int(np.argmin(np.abs(rc)))
     j0 = int(np.argmin(np.abs(sc)))
-    hw = 2.0 * ds if s_halfwidth is None else float(s_halfwidth)
-    cols = np.abs(sc - sc[j0]) <= hw + 1e-9 * ds
-    profile = corr[:, cols].mean(axis=1)
-    m = min(i0, len(rc) - 1 - i0)  # lags available on both sides
-    folded = 0.5 * (profile[i0:i0 + m + 1] + profile[i0 - m:i0 + 1][::-1])
-    r = rc[i0:i0 + m + 1] - rc[i0]
-    if smooth > 0:
-        folded = ndimage.gaussian_filter1d(folded, smooth, mode="mirror")
+    r, folded, n_cols = radial_profile(r_edges, s_edges, corr, s_halfwidth=s_halfwidth,
+                                       smooth=smooth)
     # noise of the profile: pixel noise of Corr (robust, from the map's small-scale residual)
     # reduced by the averaging over columns and the smoothing
     resid = corr - ndimage.gaussian_filter(corr, 2.0, mode="wrap")
     sigma_pix = 1.4826 * float(np.median(np.abs(resid - np.median(resid))))
-    reduce = np.sqrt(cols.sum() * (2.0 * np.sqrt(np.pi) * smooth if smooth > 0 else 1.0))
+    reduce = np.sqrt(n_cols * (2.0 * np.sqrt(np.pi) * smooth if smooth > 0 else 1.0))
     # a floor at the window's edge lets a crest near the edge be measured against the trough
     # inside it rather than against the edge sample
     padded = np.append(folded, folded.min())
@@ -230,7 +252,7 @@ def wake_wavelength(r_edges, s_edges, corr, *, s_halfwidth: float | None = None,
     # depleted by the particles' excluded volume)
     kc = int(np.argmax(folded[:RIDGE_SEED_BINS + 1]))
     peaks = peaks[(peaks > kc) & (peaks < len(folded) - 1)]
-    peaks = [k for k in peaks if folded[k] - folded[kc:k].min() >= min_contrast]
+    peaks = [k for k in peaks if crest_contrast(folded, k) >= min_contrast]
     if len(peaks) == 0:
         return None, None
     k = int(peaks[0])
