@@ -14,7 +14,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ringbox.box import ShearingBox
-from ringbox.kernels.collisions import find_pairs, resolve_collisions
+from conftest import on_one_and_two_threads
+
+from ringbox.kernels.collisions import PAIRS_PER_PARTICLE, find_pairs, resolve_collisions
 
 SHEAR = 1.5
 D = 0.6  # a diameter (rh_ratio ~ 0.83)
@@ -279,3 +281,23 @@ def test_find_pairs_property(lx, ly, t, seed, reach):
     pos = clustered(300, lx, ly, ShearingBox(lx, ly).offset(t), rng,
                     spread=min(1.2, lx / 4, ly / 4))
     check_find_pairs(pos, lx, ly, t, reach)
+
+
+def test_find_pairs_in_parallel_is_the_serial_order_and_survives_a_full_buffer():
+    """find_pairs scans ranges of i in parallel into per-range buffers: the result must be the
+    serial scan's, sorted by i, identical on 1 and 2 threads. A packed clump (every particle
+    with more than PAIRS_PER_PARTICLE neighbours within the reach) overflows the first buffers,
+    and the doubled retry must still find exactly the brute-force pairs."""
+    lx = ly = 12.0
+    t = 3.7
+    offset = ShearingBox(lx, ly).offset(t)
+    rng = np.random.default_rng(11)
+    pos = np.column_stack([rng.uniform(-lx / 2, lx / 2, 400), rng.uniform(-ly / 2, ly / 2, 400),
+                           rng.normal(0.0, 0.3, 400)])
+    reach = 0.999 * lx / 3
+    pairs, _ = find_pairs(pos, lx, ly, offset, reach)
+    assert len(pairs) > 2 * PAIRS_PER_PARTICLE * len(pos)  # more than any buffer holds
+    check_find_pairs(pos, lx, ly, t, reach)
+    assert np.all(np.diff(pairs[:, 0]) >= 0)
+    one, two = on_one_and_two_threads(lambda: find_pairs(pos, lx, ly, offset, reach))
+    assert np.array_equal(one[0], two[0]) and np.array_equal(one[1], two[1])

@@ -109,7 +109,7 @@ def test_frozen():
     [("epsilon", 1.5), ("epsilon", -0.1), ("rh_ratio", 0.0), ("lx", -1.0), ("n", 0),
      ("seed", -1), ("gravity", "pm"), ("integrator", "leapfrog"), ("alpha", 0.0),
      ("dt_max", -1.0), ("eta_coll", 1.0), ("eta_coll", 0.0), ("collision_sweeps", 0),
-     ("tree_theta", -0.1), ("tree_theta", 1.5),
+     ("tree_theta", -0.1), ("tree_theta", 1.5), ("gravity_precision", "float16"),
      ("slab_thickness", 2.0), ("max_filling", 0.5), ("max_filling", 0.0), ("v_init", -1.0),
      ("q_init_min", -1.0), ("orbits", 0.0), ("sample_every", 0.0), ("snapshot_every", -1.0),
      ("checkpoint_every", 0.0), ("tau", -0.1), ("tau", float("nan")), ("lx", float("inf"))],
@@ -266,3 +266,15 @@ def test_round_trips_for_any_derivation(rh_ratio, lx, aspect, tau, which):
     assert RingConfig.from_dict(cfg.to_dict()) == cfg
     assert RingConfig.from_toml(cfg.to_toml()) == cfg
     assert cfg.replace() == cfg
+
+
+@pytest.mark.parametrize("method", [dict(gravity="tree", integrator="sei"),
+                                    dict(gravity="direct", integrator="hermite")])
+def test_float32_gravity_only_with_direct_sei(method):
+    """float32 pair maths exists for the SEI kick's direct kernel only; elsewhere it is an
+    error naming the combination, not a silent float64 run."""
+    with pytest.raises(ConfigError, match="gravity_precision = float32") as e:
+        RingConfig(gravity_precision="float32", **method)
+    assert method["gravity"] in str(e.value) and method["integrator"] in str(e.value)
+    assert RingConfig(gravity_precision="float32", gravity="direct",
+                      integrator="sei").gravity_precision == "float32"

@@ -15,7 +15,8 @@ import pytest
 from conftest import on_one_and_two_threads
 
 from ringbox.box import ShearingBox
-from ringbox.kernels.gravity import gravity_delta, gravity_direct, gravity_direct_acc
+from ringbox.kernels.gravity import (gravity_delta, gravity_direct, gravity_direct_acc,
+                                    gravity_direct_acc32)
 
 SHEAR = 1.5
 GM = 1.5  # G = 1, m = 1.5 (DESIGN.md section 1)
@@ -245,4 +246,28 @@ def test_acceleration_only_equals_brute_force(t, tol):
 
     out = on_one_and_two_threads(run)
     assert rel_err(out[0], acc_bf) < tol
+    assert np.array_equal(out[0], out[1])
+
+
+@pytest.mark.parametrize("t", [T, 1234.5678])
+def test_float32_acceleration_within_its_stated_error(t):
+    """gravity_direct_acc32 (gravity_precision = "float32"): the brute-force acceleration to
+    float32 accuracy. Positions carry 2^-24 ~ 6e-8 of the box; the per-particle error measured
+    in validation/accuracy.py is median ~1e-6, 99th percentile ~1e-5 of |a|. Here the bound is
+    on the worst particle (3e-4), and the median must be float32-sized (below 1e-5) yet not
+    float64-sized (above 1e-9: the arithmetic really is single precision). Bit-identical on 1
+    and 2 threads."""
+    pos, vel = particles(200, seed=3)
+    acc_bf, _ = brute_force(pos, vel, LX, LY, t)
+    offset = ShearingBox(LX, LY).offset(t)
+
+    def run():
+        acc = np.full_like(pos, np.nan)
+        gravity_direct_acc32(pos, LX, LY, offset, GM, acc)
+        return acc
+
+    out = on_one_and_two_threads(run)
+    err = np.linalg.norm(out[0] - acc_bf, axis=1) / np.linalg.norm(acc_bf, axis=1)
+    assert err.max() < 3e-4
+    assert 1e-9 < np.median(err) < 1e-5
     assert np.array_equal(out[0], out[1])

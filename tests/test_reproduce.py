@@ -192,6 +192,41 @@ def test_an_existing_file_of_another_config_is_an_error(tmp_path, monkeypatch):
     assert not (tmp_path / "b.h5").exists()
 
 
+def test_a_file_of_another_method_is_refused_and_one_without_a_newer_key_is_not(tmp_path,
+                                                                               monkeypatch):
+    """The method keys are pinned (dt_sei, tree_theta, gravity_precision among them): a run
+    made with another integrator is refused. A stored config that lacks a key ringbox added
+    later was made with that key's default, so it still matches."""
+    from ringbox.sweep import MismatchError, mismatches
+
+    exp = tiny(0.02)
+    monkeypatch.setitem(E.EXPERIMENTS, "tiny", lambda: exp)
+    Simulation(RingConfig(**dict(TINY, orbits=0.02, integrator="sei"))).run(
+        output=tmp_path / "a.h5")
+    with pytest.raises(MismatchError, match="integrator 'sei' != 'hermite'"):
+        status(tmp_path / "a.h5", exp.run("a").config)
+    sei = E.with_method(exp, integrator="sei")
+    assert status(tmp_path / "a.h5", sei.run("a").config) == "finished"
+    assert "--integrator sei" in sei.command and sei.run("b").config.integrator == "sei"
+    stored = RingConfig(**dict(TINY, orbits=0.02)).to_dict()
+    for key in ("dt_sei", "tree_theta", "gravity_precision"):
+        del stored[key]
+    assert mismatches(stored, RingConfig(**dict(TINY, orbits=0.02))) == []
+    assert mismatches(stored, RingConfig(**dict(TINY, orbits=0.02, tree_theta=0.3))) == [
+        "tree_theta 0.5 != 0.3"]
+
+
+def test_method_options_reach_every_run_and_the_default_directory():
+    exp = E.get("table3", gravity="tree", integrator="sei")
+    assert {(r.config.gravity, r.config.integrator) for r in exp.runs} == {("tree", "sei")}
+    assert R.default_out(exp).name == "table3-tree-sei"
+    assert R.default_out(E.get("table3", quick=True, gravity="tree")).name == (
+        "table3-tree-hermite-quick")
+    assert R.default_out(E.get("table3")).name == "table3"
+    with pytest.raises(E.ConfigError, match="--gravity must be one of direct, tree"):
+        E.get("table1", gravity="pm")
+
+
 @pytest.mark.parametrize("args, fragment", [
     (["nosuch"], "Unknown experiment 'nosuch'; the experiments are table1, table2"),
     (["table2", "--n", "100"], "--n does not apply to table2"),

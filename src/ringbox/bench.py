@@ -70,7 +70,24 @@ FULL_REPEATS = 3  # --full: interleaved rounds per N (single timings moved 2x be
 WARMUP_STEPS = 2
 FIT_MIN_N = 10_000  # the cost-per-orbit exponent is fitted above this N
 HARNESS = Path(__file__).resolve().parents[2] / "benchmarks" / "rebound_sheet.py"
-COMBOS = (("hermite", "direct"), ("hermite", "tree"), ("sei", "direct"), ("sei", "tree"))
+# (integrator, gravity method); "direct32" is direct gravity in float32 pair arithmetic
+# (RingConfig.gravity_precision, validation/accuracy.py), which exists for SEI only
+COMBOS = (("hermite", "direct"), ("hermite", "tree"), ("sei", "direct"), ("sei", "direct32"),
+          ("sei", "tree"))
+FLOAT32_SUFFIX = "32"
+
+
+def method_inputs(integrator: str, gravity: str) -> dict:
+    """RingConfig inputs of a COMBOS entry."""
+    if gravity.endswith(FLOAT32_SUFFIX):
+        return dict(integrator=integrator, gravity=gravity[:-len(FLOAT32_SUFFIX)],
+                    gravity_precision="float32")
+    return dict(integrator=integrator, gravity=gravity, gravity_precision="float64")
+
+
+def method_label(cfg: RingConfig) -> str:
+    """The gravity column of a row: the COMBOS name of cfg's method."""
+    return cfg.gravity + (FLOAT32_SUFFIX if cfg.gravity_precision == "float32" else "")
 
 
 def median_time(fn, repeats: int = 7) -> float:
@@ -206,7 +223,7 @@ def warm_up_kernels(combos=COMBOS) -> None:
     """Load (or compile) every kernel a timed step may call, gravity_delta included, so that
     no timed step carries a first call's loading from numba's cache."""
     for integrator, gravity in combos:
-        _, cfg = case_config(WARM_N, integrator=integrator, gravity=gravity)
+        _, cfg = case_config(WARM_N, **method_inputs(integrator, gravity))
         sim = Simulation(cfg)
         _advance(sim)
         changed = np.array([0], dtype=np.int64)
@@ -233,7 +250,7 @@ def time_ringbox(cfg: RingConfig, steps: int, warmup: int, pos=None, vel=None) -
     steps_per_orbit = units.T_ORBIT * steps / h_sum
     parts = {k: v / steps for k, v in prof.t.items()}
     parts["integrator"] = wall / steps - sum(parts.values())
-    return {"code": "ringbox", "integrator": cfg.integrator, "gravity": cfg.gravity,
+    return {"code": "ringbox", "integrator": cfg.integrator, "gravity": method_label(cfg),
             "n": cfg.n, "steps": steps, "wall_s": wall, "cpu_s": cpu,
             "threads": numba.get_num_threads(), "steps_per_orbit": steps_per_orbit,
             "s_per_step": wall / steps, "s_per_orbit": wall / steps * steps_per_orbit,
@@ -335,10 +352,11 @@ def scaling_table(ns, steps=None, warmup: int = WARMUP_STEPS, with_rebound: bool
             k = steps if steps is not None else FULL_STEPS.get(n, 3)
             label, cfg = case_config(n)
             pos, vel, _ = initial_conditions(cfg)
-            if n * (n - 1) > DIRECT_MAX_PAIRS and any(g == "direct" for _, g in combos):
+            direct = [c for c in combos if c[1].startswith("direct")]
+            if n * (n - 1) > DIRECT_MAX_PAIRS and direct:
                 notes.append(f"N {n}: direct gravity skipped (one evaluation would take "
                              f"over a minute here: {n * (n - 1):.2g} pair terms)")
-            todo = [c for c in combos if c[1] != "direct" or n * (n - 1) <= DIRECT_MAX_PAIRS]
+            todo = [c for c in combos if c not in direct or n * (n - 1) <= DIRECT_MAX_PAIRS]
             npz = Path(tmp) / f"start_{n}.npz"
             if with_rebound:
                 np.savez(npz, pos=pos, vel=vel)
@@ -349,8 +367,8 @@ def scaling_table(ns, steps=None, warmup: int = WARMUP_STEPS, with_rebound: bool
                     if c[0] == "rebound":
                         r = time_rebound(npz, cfg.replace(integrator="sei"), k, warmup)
                     else:
-                        r = time_ringbox(cfg.replace(integrator=c[0], gravity=c[1]), k, warmup,
-                                         pos, vel)
+                        r = time_ringbox(cfg.replace(**method_inputs(*c)), k, warmup, pos,
+                                         vel)
                     runs[c].append(r | {"case": label, "lx": cfg.lx, "ly": cfg.ly})
                     if log:
                         log(runs[c][-1])

@@ -779,7 +779,8 @@ REPRODUCE_HELP = """Run one of the paper's experiments and compare it with the p
   fig7    the oscillation period against N, tau, epsilon, r_h/2r_p
 
 Each run is its own file, DIR/<run>.h5 (DIR: --out, default
-runs/reproduction/NAME, or NAME-quick). Running again skips finished
+runs/reproduction/NAME, NAME-quick, or NAME-tree-sei with --gravity tree
+--integrator sei). Running again skips finished
 runs and resumes killed ones from their checkpoints; an existing file
 made with another configuration is an error. The runs go in parallel
 through dask.distributed: by default a LocalCluster with one worker
@@ -824,7 +825,7 @@ class RunFailed(click.ClickException):
               help="Address of a running dask scheduler (default: a LocalCluster here).")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path),
               help="Directory of the run files and the report (default "
-                   "runs/reproduction/NAME[-quick]).")
+                   "runs/reproduction/NAME[-GRAVITY-INTEGRATOR][-quick]).")
 @click.option("--report-dir", "report_dir", type=click.Path(file_okay=False, path_type=Path),
               help="Write report.md, results.json and the figures here instead of --out.")
 @click.option("--workers", type=int,
@@ -832,10 +833,15 @@ class RunFailed(click.ClickException):
 @click.option("--step-study", "step_study", is_flag=True,
               help="table1: also the rows tau 0.1 and 0.4 with halved step parameters.")
 @click.option("--n", "n", type=int, help="fig4: the number of particles (boxes keep tau).")
+@click.option("--gravity", type=click.Choice(["direct", "tree"]),
+              help="Every run with this gravity solver (default: the experiment's, direct).")
+@click.option("--integrator", type=click.Choice(["hermite", "sei"]),
+              help="Every run with this integrator (default: the experiment's, hermite).")
 @click.option("--no-run", "no_run", is_flag=True,
               help="Run nothing: report on the run files as they are (unfinished ones measured "
                    "up to where they are, and listed as such).")
-def reproduce_cmd(name, quick, scheduler, out, report_dir, workers, step_study, n, no_run):
+def reproduce_cmd(name, quick, scheduler, out, report_dir, workers, step_study, n, gravity,
+                  integrator, no_run):
     from . import experiments, reproduce
     from .config import ConfigError
     from .sweep import SweepError
@@ -845,7 +851,8 @@ def reproduce_cmd(name, quick, scheduler, out, report_dir, workers, step_study, 
     if workers is not None and scheduler:
         raise RingboxError("--workers applies to the local cluster; not with --scheduler.")
     try:
-        exp = experiments.get(name, quick=quick, step_study=step_study, n=n)
+        exp = experiments.get(name, quick=quick, step_study=step_study, n=n, gravity=gravity,
+                              integrator=integrator)
     except ConfigError as e:
         raise RingboxError(str(e)) from None
     out = Path(out) if out is not None else reproduce.default_out(exp)

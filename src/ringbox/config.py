@@ -40,6 +40,15 @@ DEFAULT_DT_SEI = units.T_ORBIT / 1000
 DEFAULT_ETA_COLL = 0.05
 DEFAULT_COLLISION_SWEEPS = 1
 DEFAULT_TREE_THETA = 0.5  # kernels.tree.TREE_THETA; docs/performance/tree_accuracy.md
+# Precision of the pair arithmetic of gravity="direct" under integrator="sei" (the kick's
+# acceleration-only kernel). float32 pair maths (positions rounded to float32, sums in float32)
+# is about 3x faster (2.9-3.3x kernel alone, docs/validation/accuracy.md); its force error,
+# median 2e-7-8e-7 and 99th percentile 1e-6-1e-5 of |a|, is a thousand times below the tree's
+# at theta 0.5, and over 2-3 seeds it moves the mean vx_rms of whole runs by -0.04 +- 0.09
+# (Table 1 tau 0.4) and +0.07 +- 0.4 (tau 1.2, N 2460), overlaps unchanged
+# (validation/accuracy.py). The default stays float64: the exact reference, and what every
+# committed run used.
+DEFAULT_GRAVITY_PRECISION = "float64"
 DEFAULT_SLAB_THICKNESS = 20.0
 DEFAULT_MAX_FILLING = 0.25
 DEFAULT_V_INIT = 5.0
@@ -51,6 +60,7 @@ DEFAULT_CHECKPOINT_EVERY = 0.5
 
 GRAVITY_CHOICES = ("direct", "tree", "none")
 INTEGRATOR_CHOICES = ("hermite", "sei")
+GRAVITY_PRECISION_CHOICES = ("float64", "float32")
 DERIVED_CHOICES = ("n", "tau", "lx", "ly", "box")
 MIN_BOX_DIAMETERS = 3  # cell lists need at least 3 cells of one diameter per side
 
@@ -116,6 +126,7 @@ _RULES = {
     "gravity": (_choice(GRAVITY_CHOICES), None, None),
     "collisions": (_boolean, None, None),
     "integrator": (_choice(INTEGRATOR_CHOICES), None, None),
+    "gravity_precision": (_choice(GRAVITY_PRECISION_CHOICES), None, None),
     "alpha": (_real, "> 0", lambda x: x > 0),
     "dt_max": (_real, "> 0", lambda x: x > 0),
     "dt_sei": (_real, "in (0, pi) (half an orbit)", lambda x: 0 < x < math.pi),
@@ -184,6 +195,7 @@ class RingConfig:
     eta_coll: float = DEFAULT_ETA_COLL  # largest approach per step, as a fraction of 2 r_p
     collision_sweeps: int = DEFAULT_COLLISION_SWEEPS
     tree_theta: float = DEFAULT_TREE_THETA  # opening angle of gravity="tree" (0: exact)
+    gravity_precision: str = DEFAULT_GRAVITY_PRECISION  # float32: direct + sei only
     slab_thickness: float = DEFAULT_SLAB_THICKNESS  # full thickness of the initial slab, in r_p
     max_filling: float = DEFAULT_MAX_FILLING  # largest volume filling factor of that slab
     v_init: float = DEFAULT_V_INIT  # initial peculiar components uniform in [-v_init, v_init]
@@ -205,6 +217,13 @@ class RingConfig:
             raise ConfigError(
                 f"v_init = 0 cannot be raised to q_init_min = {self.q_init_min}; "
                 "give v_init > 0 or set q_init_min = 0."
+            )
+        if self.gravity_precision != "float64" and (self.gravity, self.integrator) != (
+                "direct", "sei"):
+            raise ConfigError(
+                f"gravity_precision = {self.gravity_precision} is implemented for gravity = "
+                f"direct with integrator = sei only (got gravity = {self.gravity}, integrator = "
+                f"{self.integrator}); use float64."
             )
         diameter = 2.0 * self.r_p
         if min(self.lx, self.ly) < MIN_BOX_DIAMETERS * diameter:

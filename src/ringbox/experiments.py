@@ -515,8 +515,36 @@ EXPERIMENTS: dict[str, Callable[..., Experiment]] = {
 OPTIONS = {"table1": ("step_study",), "fig4": ("n",)}  # the keyword options each one takes
 
 
-def get(name: str, *, quick: bool = False, **options) -> Experiment:
-    """The experiment ``name`` (see ``EXPERIMENTS``); options None are left at their default."""
+METHODS = {"gravity": ("direct", "tree"), "integrator": ("hermite", "sei")}
+
+
+def with_method(exp: Experiment, gravity: str | None = None,
+                integrator: str | None = None) -> Experiment:
+    """Every run of ``exp`` with another gravity solver and/or integrator (None: as defined).
+    The run names stay; the method is part of each pinned config (a file made with another
+    method is refused), of the note and of the command."""
+    chosen = {k: v for k, v in (("gravity", gravity), ("integrator", integrator)) if v}
+    for key, value in chosen.items():
+        if value not in METHODS[key]:
+            raise ConfigError(f"--{key} must be one of {', '.join(METHODS[key])}, got {value!r}.")
+    if not chosen:
+        return exp
+    runs = tuple(replace(r, inputs=dict(r.inputs, **chosen)) for r in exp.runs)
+    said = ", ".join(f"{k} = {v}" for k, v in chosen.items())
+    flags = " ".join(f"--{k} {v}" for k, v in chosen.items())
+    return replace(exp, runs=runs, command=" ".join(x for x in (exp.command, flags) if x),
+                   notes=exp.notes + (f"Method: every run with {said} (`{flags}`) instead of "
+                                      "the defaults of RingConfig.",))
+
+
+def get(name: str, *, quick: bool = False, gravity: str | None = None,
+        integrator: str | None = None, **options) -> Experiment:
+    """The experiment ``name`` (see ``EXPERIMENTS``); options None are left at their default.
+    ``gravity`` and ``integrator`` apply to every experiment (``with_method``)."""
+    return with_method(_get(name, quick=quick, **options), gravity, integrator)
+
+
+def _get(name: str, *, quick: bool = False, **options) -> Experiment:
     if name not in EXPERIMENTS:
         raise ConfigError(f"Unknown experiment {name!r}; the experiments are "
                           f"{', '.join(EXPERIMENTS)}.")

@@ -52,7 +52,11 @@ def _scaled(s, key, v, dv):
 
 
 def default_out(exp: Experiment) -> Path:
-    return Path("runs") / "reproduction" / (exp.name + ("-quick" if exp.quick else ""))
+    method = "-".join(dict.fromkeys(r.config.gravity + "-" + r.config.integrator
+                                    for r in exp.runs if r.config.gravity != "direct"
+                                    or r.config.integrator != "hermite"))
+    return Path("runs") / "reproduction" / "-".join(
+        x for x in (exp.name, method, "quick" if exp.quick else "") if x)
 
 
 def tasks(exp: Experiment, out: Path) -> list[Task]:

@@ -45,7 +45,8 @@ from .initial import initial_conditions
 from .integrators.hermite import hermite_step
 from .integrators.sei import sei_step
 from .kernels.collisions import resolve_collisions
-from .kernels.gravity import gravity_delta, gravity_direct, gravity_direct_acc
+from .kernels.gravity import (gravity_delta, gravity_direct, gravity_direct_acc,
+                              gravity_direct_acc32)
 from .kernels.hill import total_acc, total_jerk
 from .kernels.tree import gravity_tree
 from .runfile import RunWriter, default_output_path, open_run
@@ -138,10 +139,12 @@ class Simulation:
             return None
         if cfg.gravity == "direct":
             lx, ly, offset = self.box.lx, self.box.ly, self.box.offset(t)
+            kernel = (gravity_direct_acc32 if cfg.gravity_precision == "float32"
+                      else gravity_direct_acc)
 
             def acc(x, v):
                 g = np.empty_like(x)
-                gravity_direct_acc(x, lx, ly, offset, units.G * units.MASS, g)
+                kernel(x, lx, ly, offset, units.G * units.MASS, g)
                 return g
 
             return acc

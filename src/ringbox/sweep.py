@@ -44,7 +44,7 @@ import os
 import time
 import uuid
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 from .config import ConfigError, RingConfig
@@ -52,9 +52,9 @@ from .units import T_ORBIT
 
 # The stored config must equal the asked one on these (floats to REL_TOL) to reuse a file.
 PINNED = ("n", "lx", "ly", "epsilon", "rh_ratio", "seed", "gravity", "collisions",
-          "integrator", "alpha", "dt_max", "eta_coll", "collision_sweeps", "slab_thickness",
-          "max_filling", "v_init", "q_init_min", "orbits", "sample_every", "snapshot_every",
-          "checkpoint_every")
+          "integrator", "alpha", "dt_max", "dt_sei", "eta_coll", "collision_sweeps",
+          "tree_theta", "gravity_precision", "slab_thickness", "max_filling", "v_init",
+          "q_init_min", "orbits", "sample_every", "snapshot_every", "checkpoint_every")
 REL_TOL = 1e-9
 END_SLACK = 1e-9  # relative: the slack Simulation.run allows its own end
 POLL_S = 0.5  # seconds between two looks at the futures for the progress display
@@ -94,9 +94,11 @@ def _target_end(config: dict) -> float:
 def mismatches(stored: dict, cfg: RingConfig) -> list[str]:
     """The PINNED keys on which a stored config differs from cfg, as 'key stored != asked'."""
     want = cfg.to_dict()
+    defaults = {f.name: f.default for f in fields(RingConfig)}
     out = []
     for key in PINNED:
-        a, b = stored.get(key), want[key]
+        # a key the file lacks was made before ringbox had it: the file used its default
+        a, b = stored.get(key, defaults[key]), want[key]
         same = (isinstance(a, int | float) and not isinstance(a, bool) and isinstance(b, float)
                 and math.isclose(a, b, rel_tol=REL_TOL)) or a == b
         if not same:
@@ -207,6 +209,12 @@ def _client(scheduler: str | None, n_workers: int | None):
     return Client(cluster), cluster
 
 
+def _cost_rank(task: Task) -> float:
+    """dask priority of a task: higher runs first."""
+    cfg = RingConfig(**task.inputs)
+    return float(cfg.n) ** 2 * cfg.orbits
+
+
 def sweep(tasks: Iterable[Task], *, scheduler: str | None = None, n_workers: int | None = None,
           progress: bool = True) -> dict[str, dict]:
     """Bring every task's run file to its end, in parallel; returns {name: task result}.
@@ -230,9 +238,13 @@ def sweep(tasks: Iterable[Task], *, scheduler: str | None = None, n_workers: int
     try:
         for task in todo:
             task.path.parent.mkdir(parents=True, exist_ok=True)
+        # the costliest first (N^2 x orbits, a proxy for either gravity solver), so that the
+        # longest run does not start last and leave the other workers idle at the end; submitted
+        # in that order too, as idle workers take the first tasks before priorities compare
         futures = {client.submit(run_task, str(t.path.absolute()), t.inputs, pure=False,
-                                 key=f"{KEY_PREFIX}-{t.name}-{uuid.uuid4().hex[:8]}"): t.name
-                   for t in todo}
+                                 key=f"{KEY_PREFIX}-{t.name}-{uuid.uuid4().hex[:8]}",
+                                 priority=_cost_rank(t)): t.name
+                   for t in sorted(todo, key=_cost_rank, reverse=True)}
         failed = _wait(client, futures, results, len(tasks) - len(todo), progress,
                        {t.name: t.path for t in todo})
     finally:

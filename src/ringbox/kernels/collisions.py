@@ -49,7 +49,54 @@ def _cell_grid(pos, lx, ly, cell_min):
     return ncx, ncy, cell, start, order
 
 
-@nb.njit(cache=True)
+# find_pairs splits the particles into this many consecutive ranges of i, scanned in parallel
+# and concatenated in order: the result is the serial scan's, pair for pair, whatever the thread
+# count. 64 ranges keep 2-16 threads busy; each range's buffer holds PAIRS_PER_PARTICLE pairs a
+# particle (an overlapping pair within one diameter: a few at most), doubled on overflow.
+FIND_CHUNKS = 64
+PAIRS_PER_PARTICLE = 16
+
+
+@nb.njit(inline="always")
+def _scan_particle(i, pos, lx, ly, offset, reach2, ncx, ncy, cell, start, order, pairs, dist,
+                   m, cap):
+    """Append the pairs (i, j > i) closer than sqrt(reach2) to pairs/dist from row m; rows at
+    or past cap are counted but not written. Returns the new m."""
+    hy = 0.5 * ly
+    cx = cell[i] // ncy
+    for ddx in range(-1, 2):
+        qx = cx + ddx
+        yq = pos[i, 1]
+        if qx < 0:
+            qx += ncx
+            yq -= offset
+        elif qx >= ncx:
+            qx -= ncx
+            yq += offset
+        yq -= ly * math.floor((yq + hy) / ly)
+        cy = min(max(int(math.floor((yq / ly + 0.5) * ncy)), 0), ncy - 1)
+        for ddy in range(-1, 2):
+            qy = (cy + ddy) % ncy
+            c = qx * ncy + qy
+            for s in range(start[c], start[c + 1]):
+                j = order[s]
+                if j <= i:
+                    continue
+                dx, dy, _dvy, _k = nearest_image(pos[j, 0] - pos[i, 0],
+                                                 pos[j, 1] - pos[i, 1], 0.0, lx, ly,
+                                                 1.0 / lx, 1.0 / ly, offset)
+                dz = pos[j, 2] - pos[i, 2]
+                r2 = dx * dx + dy * dy + dz * dz
+                if r2 < reach2:
+                    if m < cap:
+                        pairs[m, 0] = i
+                        pairs[m, 1] = j
+                        dist[m] = math.sqrt(r2)
+                    m += 1
+    return m
+
+
+@nb.njit(parallel=True, cache=True)
 def find_pairs(pos, lx, ly, offset, reach):
     """All pairs (i < j) whose nearest images lie closer than ``reach`` (<= a cell width).
 
@@ -59,51 +106,38 @@ def find_pairs(pos, lx, ly, offset, reach):
     """
     ncx, ncy, cell, start, order = _cell_grid(pos, lx, ly, reach)
     n = pos.shape[0]
-    cap = 16 * n + 16
-    pairs = np.empty((cap, 2), dtype=np.int64)
-    dist = np.empty(cap, dtype=np.float64)
-    m = 0
     reach2 = reach * reach
-    hy = 0.5 * ly
-    for i in range(n):
-        cx = cell[i] // ncy
-        for ddx in range(-1, 2):
-            qx = cx + ddx
-            yq = pos[i, 1]
-            if qx < 0:
-                qx += ncx
-                yq -= offset
-            elif qx >= ncx:
-                qx -= ncx
-                yq += offset
-            yq -= ly * math.floor((yq + hy) / ly)
-            cy = min(max(int(math.floor((yq / ly + 0.5) * ncy)), 0), ncy - 1)
-            for ddy in range(-1, 2):
-                qy = (cy + ddy) % ncy
-                c = qx * ncy + qy
-                for s in range(start[c], start[c + 1]):
-                    j = order[s]
-                    if j <= i:
-                        continue
-                    dx, dy, _dvy, _k = nearest_image(pos[j, 0] - pos[i, 0],
-                                                     pos[j, 1] - pos[i, 1], 0.0, lx, ly,
-                                                     1.0 / lx, 1.0 / ly, offset)
-                    dz = pos[j, 2] - pos[i, 2]
-                    r2 = dx * dx + dy * dy + dz * dz
-                    if r2 < reach2:
-                        if m == cap:
-                            cap *= 2
-                            p2 = np.empty((cap, 2), dtype=np.int64)
-                            d2 = np.empty(cap, dtype=np.float64)
-                            p2[:m] = pairs[:m]
-                            d2[:m] = dist[:m]
-                            pairs = p2
-                            dist = d2
-                        pairs[m, 0] = i
-                        pairs[m, 1] = j
-                        dist[m] = math.sqrt(r2)
-                        m += 1
-    return pairs[:m], dist[:m]
+    n_chunks = max(1, min(FIND_CHUNKS, n))
+    per = PAIRS_PER_PARTICLE
+    while True:
+        cap = per * ((n + n_chunks - 1) // n_chunks) + 16  # rows of one range's buffer
+        pairs = np.empty((n_chunks * cap, 2), dtype=np.int64)
+        dist = np.empty(n_chunks * cap, dtype=np.float64)
+        counts = np.zeros(n_chunks, dtype=np.int64)
+        for c in nb.prange(n_chunks):
+            i0 = c * n // n_chunks
+            i1 = (c + 1) * n // n_chunks
+            base = c * cap
+            m = 0
+            for i in range(i0, i1):
+                m = _scan_particle(i, pos, lx, ly, offset, reach2, ncx, ncy, cell, start,
+                                   order, pairs[base:], dist[base:], m, cap)
+            counts[c] = m
+        if counts.max() <= cap:
+            break
+        per *= 2
+    total = counts.sum()
+    out_pairs = np.empty((total, 2), dtype=np.int64)
+    out_dist = np.empty(total, dtype=np.float64)
+    k = 0
+    for c in range(n_chunks):
+        base = c * cap
+        for m in range(counts[c]):
+            out_pairs[k, 0] = pairs[base + m, 0]
+            out_pairs[k, 1] = pairs[base + m, 1]
+            out_dist[k] = dist[base + m]
+            k += 1
+    return out_pairs, out_dist
 
 
 @nb.njit(cache=True)
