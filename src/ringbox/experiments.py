@@ -532,9 +532,12 @@ def with_method(exp: Experiment, gravity: str | None = None,
     runs = tuple(replace(r, inputs=dict(r.inputs, **chosen)) for r in exp.runs)
     said = ", ".join(f"{k} = {v}" for k, v in chosen.items())
     flags = " ".join(f"--{k} {v}" for k, v in chosen.items())
+    direct_costs = set(_cost_notes(exp))  # the O(N^2) Hermite cost model no longer applies
+    notes = tuple(n for n in exp.notes if n not in direct_costs)
     return replace(exp, runs=runs, command=" ".join(x for x in (exp.command, flags) if x),
-                   notes=exp.notes + (f"Method: every run with {said} (`{flags}`) instead of "
-                                      "the defaults of RingConfig.",))
+                   notes=notes + (f"Method: every run with {said} (`{flags}`) instead of the "
+                                  "defaults of RingConfig; the run table gives each run's "
+                                  "measured cost.",))
 
 
 def get(name: str, *, quick: bool = False, gravity: str | None = None,
