@@ -10,12 +10,11 @@ import math
 
 import numpy as np
 import pytest
+from conftest import on_one_and_two_threads
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ringbox.box import ShearingBox
-from conftest import on_one_and_two_threads
-
 from ringbox.kernels.collisions import PAIRS_PER_PARTICLE, find_pairs, resolve_collisions
 
 SHEAR = 1.5

@@ -15,8 +15,12 @@ import pytest
 from conftest import on_one_and_two_threads
 
 from ringbox.box import ShearingBox
-from ringbox.kernels.gravity import (gravity_delta, gravity_direct, gravity_direct_acc,
-                                    gravity_direct_acc32)
+from ringbox.kernels.gravity import (
+    gravity_delta,
+    gravity_direct,
+    gravity_direct_acc,
+    gravity_direct_acc32,
+)
 
 SHEAR = 1.5
 GM = 1.5  # G = 1, m = 1.5 (DESIGN.md section 1)

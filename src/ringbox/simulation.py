@@ -45,8 +45,7 @@ from .initial import initial_conditions
 from .integrators.hermite import hermite_step
 from .integrators.sei import sei_step
 from .kernels.collisions import resolve_collisions
-from .kernels.gravity import (gravity_delta, gravity_direct, gravity_direct_acc,
-                              gravity_direct_acc32)
+from .kernels.gravity import gravity_delta, gravity_direct, gravity_direct_acc, gravity_direct_acc32
 from .kernels.hill import total_acc, total_jerk
 from .kernels.tree import gravity_tree
 from .runfile import RunWriter, default_output_path, open_run
