@@ -16,6 +16,7 @@ from conftest import on_one_and_two_threads
 
 from ringbox.box import ShearingBox
 from ringbox.kernels.gravity import (
+    ACC32_PARTICLES_PER_RANGE,
     gravity_delta,
     gravity_direct,
     gravity_direct_acc,
@@ -274,4 +275,27 @@ def test_float32_acceleration_within_its_stated_error(t):
     err = np.linalg.norm(out[0] - acc_bf, axis=1) / np.linalg.norm(acc_bf, axis=1)
     assert err.max() < 3e-4
     assert 1e-9 < np.median(err) < 1e-5
+    assert np.array_equal(out[0], out[1])
+
+
+def test_float32_pairs_taken_once_over_several_ranges():
+    """With N above ACC32_PARTICLES_PER_RANGE the float32 kernel splits the rows into ranges
+    with their own buffers (each pair once, added to i, subtracted from j): every pair must
+    still be counted, once, at its nearest image. Against the float64 kernel (itself equal to
+    the brute-force sum above): float32-sized errors, and no bit changed by the thread count."""
+    n = 4 * ACC32_PARTICLES_PER_RANGE + 77
+    lx, ly = 62.0, 55.0
+    pos, _ = particles(n, seed=5, lx=lx, ly=ly, min_sep=0.8)
+    offset = ShearingBox(lx, ly).offset(T)
+    ref = np.empty_like(pos)
+    gravity_direct_acc(pos, lx, ly, offset, GM, ref)
+
+    def run():
+        acc = np.full_like(pos, np.nan)
+        gravity_direct_acc32(pos, lx, ly, offset, GM, acc)
+        return acc
+
+    out = on_one_and_two_threads(run)
+    err = np.linalg.norm(out[0] - ref, axis=1) / np.linalg.norm(ref, axis=1)
+    assert err.max() < 1e-3 and np.median(err) < 1e-5
     assert np.array_equal(out[0], out[1])

@@ -189,13 +189,50 @@ def _pair_acc32(xi, yi, zi, xj, yj, zj, lx, ly, inv_lx, inv_ly, offset):
     return dx * rinv3, dy * rinv3, dz * rinv3
 
 
+# gravity_direct_acc32 takes each pair once (Newton's third law: half the pair terms, 1.3-1.7x
+# faster than a full row sum, measured at N 1600-21290). The rows are cut into ranges of about
+# equal pair counts, one accumulation buffer each, summed in a fixed order at the end: the
+# number of ranges depends on N only (ACC32_PARTICLES_PER_RANGE particles a range, at most
+# ACC32_MAX_RANGES), so the result does not depend on the thread count.
+ACC32_PARTICLES_PER_RANGE = 256
+ACC32_MAX_RANGES = 32
+
+
+@nb.njit(fastmath=True, cache=True, boundscheck=False)
+def _row32(xi, yi, zi, x, y, z, bx, by, bz, lx, ly, inv_lx, inv_ly, offset):
+    """Sum of the pair terms of (x, y, z) on i, each also subtracted from b (its partners'
+    rows): one branch-free loop that vectorises (contiguous slices, no aliasing with x)."""
+    ax = ay = az = _F32(0.0)
+    for j in range(x.shape[0]):
+        px, py, pz = _pair_acc32(xi, yi, zi, x[j], y[j], z[j], lx, ly, inv_lx, inv_ly, offset)
+        ax += px
+        ay += py
+        az += pz
+        bx[j] -= px
+        by[j] -= py
+        bz[j] -= pz
+    return ax, ay, az
+
+
+@nb.njit(fastmath=True, cache=True)
+def _range32(i0, i1, x, y, z, bx, by, bz, lx, ly, inv_lx, inv_ly, offset):
+    for i in range(i0, i1):
+        ax, ay, az = _row32(x[i], y[i], z[i], x[i + 1:], y[i + 1:], z[i + 1:], bx[i + 1:],
+                            by[i + 1:], bz[i + 1:], lx, ly, inv_lx, inv_ly, offset)
+        bx[i] += ax
+        by[i] += ay
+        bz[i] += az
+
+
 @nb.njit(parallel=True, fastmath=True, cache=True)
 def gravity_direct_acc32(pos, lx, ly, offset, gm, acc):
     """``gravity_direct_acc`` in float32 pair arithmetic (RingConfig.gravity_precision =
-    "float32"): positions, box and offset rounded to float32, each row summed in float32, the
-    result stored in float64. Twice the SIMD width and a single-precision square root: 3.5-4.5x
-    the pairs per second. Its error (about 1e-6 of |a|; positions carry 2^-24 of the box) is
-    measured in validation/accuracy.py. Same race-free prange over rows as the float64 one."""
+    "float32"): positions, box and offset rounded to float32, sums in float32, the result
+    stored in float64. Twice the SIMD width, a single-precision square root and each pair taken
+    once: about 3x (N 1600) to 5x (N >= 5052) the float64 kernel. The pair (j, i) is the exact
+    negative of (i, j) (the nearest-image rule is odd in the separation), so taking it once
+    changes nothing but the order of the sums. Its error (about 1e-6 of |a|; positions carry
+    2^-24 of the box) is measured in validation/accuracy.py."""
     n = pos.shape[0]
     x = np.empty(n, dtype=np.float32)
     y = np.empty(n, dtype=np.float32)
@@ -206,15 +243,26 @@ def gravity_direct_acc32(pos, lx, ly, offset, gm, acc):
         z[i] = pos[i, 2]
     lx32, ly32, off32 = _F32(lx), _F32(ly), _F32(offset)
     inv_lx, inv_ly = _F32(1.0 / lx), _F32(1.0 / ly)
+    n_ranges = max(1, min(ACC32_MAX_RANGES, n // ACC32_PARTICLES_PER_RANGE))
+    # range r starts at the row before which r / n_ranges of the n (n - 1) / 2 pairs lie
+    bounds = np.empty(n_ranges + 1, dtype=np.int64)
+    half = n - 0.5
+    for r in range(n_ranges + 1):
+        before = 0.5 * n * (n - 1) * r / n_ranges
+        bounds[r] = min(n, max(0, round(half - math.sqrt(max(half * half - 2.0 * before,
+                                                                   0.0)))))
+    bounds[0] = 0
+    bounds[n_ranges] = n
+    buf = np.zeros((n_ranges, 3, n), dtype=np.float32)
+    for r in nb.prange(n_ranges):
+        _range32(bounds[r], bounds[r + 1], x, y, z, buf[r, 0], buf[r, 1], buf[r, 2], lx32,
+                 ly32, inv_lx, inv_ly, off32)
     for i in nb.prange(n):
-        xi, yi, zi = x[i], y[i], z[i]
-        ax = ay = az = _F32(0.0)
-        for j in range(n):
-            px, py, pz = _pair_acc32(xi, yi, zi, x[j], y[j], z[j], lx32, ly32, inv_lx, inv_ly,
-                                     off32)
-            ax += px
-            ay += py
-            az += pz
-        acc[i, 0] = gm * np.float64(ax)
-        acc[i, 1] = gm * np.float64(ay)
-        acc[i, 2] = gm * np.float64(az)
+        sx = sy = sz = _F32(0.0)
+        for r in range(n_ranges):
+            sx += buf[r, 0, i]
+            sy += buf[r, 1, i]
+            sz += buf[r, 2, i]
+        acc[i, 0] = gm * np.float64(sx)
+        acc[i, 1] = gm * np.float64(sy)
+        acc[i, 2] = gm * np.float64(sz)
