@@ -378,3 +378,41 @@ def test_a_shorter_run_of_the_same_inputs_is_partial_and_resumes_to_the_asked_ru
     _finished_alike(tmp_path, exp)
     with pytest.raises(E.ConfigError, match="orbits 0.04 != 0.02"):  # a longer file: no
         status(tmp_path / "a.h5", cfg.replace(orbits=0.02))
+
+
+_LATE_ENV = """
+import os, sys
+import numba                      # imported before the environment says one thread
+os.environ["NUMBA_NUM_THREADS"] = "1"   # what dask's nanny does, later
+if sys.argv[1] == "fix":
+    from ringbox.sweep import one_numba_thread
+    one_numba_thread()
+else:
+    numba.set_num_threads(1)
+try:
+    numba.njit(lambda x: x + 1)(1)  # any compilation re-reads the environment
+    print("compiled")
+except RuntimeError as e:
+    print("failed:", e)
+"""
+
+
+def test_a_worker_whose_environment_changed_after_numba_still_compiles(tmp_path):
+    """A dask worker imports numba (spawn re-imports the main script) before the nanny sets
+    NUMBA_NUM_THREADS=1: numba's pool has os.cpu_count() threads, and every later compilation
+    raised "Cannot set NUMBA_NUM_THREADS", failing every task after a source change. The task's
+    ``one_numba_thread`` keeps the two consistent; without it the same script fails."""
+    import numba
+
+    if numba.config.NUMBA_NUM_THREADS == 1:
+        pytest.skip("one core: the environment and the pool agree anyway")
+    script = tmp_path / "late_env.py"
+    script.write_text(_LATE_ENV)
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_NUM_THREADS"}
+
+    def run(mode):
+        return subprocess.run([sys.executable, str(script), mode], capture_output=True,
+                              text=True, env=env, timeout=120).stdout.strip()
+
+    assert run("plain").startswith("failed: Cannot set NUMBA_NUM_THREADS")
+    assert run("fix") == "compiled"

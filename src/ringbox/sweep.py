@@ -167,15 +167,26 @@ def _locked(path: Path):
             fcntl.flock(fh, fcntl.LOCK_UN)
 
 
+def one_numba_thread() -> None:
+    """Run numba kernels on one thread here, and keep the environment consistent with the
+    thread pool. numba re-reads the environment at every compilation and refuses a
+    NUMBA_NUM_THREADS that differs from the pool it launched; a dask worker whose numba was
+    imported before the nanny set NUMBA_NUM_THREADS=1 (spawn re-imports the main script:
+    validation/accuracy.py) launched a pool of os.cpu_count() threads, and then failed every
+    task that had to compile a kernel (after any source change)."""
+    import numba
+
+    numba.set_num_threads(1)  # one run per core; NUMBA_NUM_THREADS=1 saves the pool's start
+    os.environ["NUMBA_NUM_THREADS"] = str(numba.config.NUMBA_NUM_THREADS)
+
+
 def run_task(path: str, inputs: dict) -> dict:
     """The task a worker runs: bring the run file at ``path`` to its end (create, resume, or
     nothing). Returns {status before, wall seconds of this call}."""
-    import numba
-
     from .runfile import open_run
     from .simulation import Simulation
 
-    numba.set_num_threads(1)  # one run per core; NUMBA_NUM_THREADS=1 saves the pool's start
+    one_numba_thread()
     path = Path(path)
     cfg = RingConfig(**inputs)
     wall0 = time.perf_counter()
