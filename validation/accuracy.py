@@ -17,7 +17,7 @@ run, and for speed "at matched accuracy" with REBOUND. Two measurements:
 2. Whole runs, one per method and seed, same everything else:
    - Table 1 tau 0.4 (N 1600, 68.3 r_h, epsilon 0.5, r_h/2r_p 0.82), 20 orbits, seeds 1-3;
    - Table 3's first row (N 2460, 60 x 60 r_h, tau 1.2, epsilon 0.4, r_h/2r_p 0.675),
-     10 orbits, seeds 1-2.
+     10 orbits, seeds 1-4.
    For each: vx_rms (mean after the MSER relaxation time, as Table 1; from 3 orbits at
    tau 1.2, as Table 3), its fluctuation, the deepest overlap and the mean of the per-sample
    deepest overlap after one orbit. The runs are chaotic, so two methods' runs from one start
@@ -63,7 +63,7 @@ CASES = {
     "table1_tau0.4": (dict(n=1600, lx=68.3, ly=68.3, epsilon=0.5, rh_ratio=0.82, orbits=20.0),
                       (1, 2, 3), None),
     "table3_n2460": (dict(n=2460, lx=60.0, ly=60.0, epsilon=0.4, rh_ratio=0.675, orbits=10.0),
-                     (1, 2), 3.0),
+                     (1, 2, 3, 4), 3.0),
 }
 METHODS = {"float64": dict(gravity="direct", gravity_precision="float64"),
            "float32": dict(gravity="direct", gravity_precision="float32"),
