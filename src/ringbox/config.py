@@ -41,11 +41,11 @@ DEFAULT_ETA_COLL = 0.05
 DEFAULT_COLLISION_SWEEPS = 1
 DEFAULT_TREE_THETA = 0.5  # kernels.tree.TREE_THETA; docs/performance/tree_accuracy.md
 # Precision of the pair arithmetic of gravity="direct" under integrator="sei" (the kick's
-# acceleration-only kernel). float32 pair maths (positions rounded to float32, sums in float32)
-# is about 3x faster (2.9-3.3x kernel alone, docs/validation/accuracy.md); its force error,
-# median 2e-7-8e-7 and 99th percentile 1e-6-1e-5 of |a|, is a thousand times below the tree's
-# at theta 0.5, and over 2-3 seeds it moves the mean vx_rms of whole runs by -0.04 +- 0.09
-# (Table 1 tau 0.4) and +0.07 +- 0.4 (tau 1.2, N 2460), overlaps unchanged
+# acceleration-only kernel). float32 pair maths (positions rounded to float32, sums in float32,
+# each pair once) is 3.4-5x faster than float64 (kernel alone, docs/validation/accuracy.md); its
+# force error, median 2e-7-8e-7 and 99th percentile 1e-6-1e-5 of |a|, is a thousand times below
+# the tree's at theta 0.5, and over 3-4 seeds it moves the mean vx_rms of whole runs by
+# -0.04 +- 0.06 (Table 1 tau 0.4) and +0.05 +- 0.31 (tau 1.2, N 2460), overlaps unchanged
 # (validation/accuracy.py). The default stays float64: the exact reference, and what every
 # committed run used.
 DEFAULT_GRAVITY_PRECISION = "float64"
