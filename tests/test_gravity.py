@@ -236,6 +236,17 @@ def test_thread_count_does_not_change_result():
         assert np.array_equal(x, y)
 
 
+def acceleration_on_1_and_2_threads(kernel, pos, lx, ly, offset):
+    """[acc on 1 thread, acc on 2] of an acceleration-only kernel."""
+
+    def run():
+        acc = np.full_like(pos, np.nan)
+        kernel(pos, lx, ly, offset, GM, acc)
+        return acc
+
+    return on_one_and_two_threads(run)
+
+
 @pytest.mark.parametrize(("t", "tol"), [(T, 1e-12), (1234.5678, 1e-10)])
 def test_acceleration_only_equals_brute_force(t, tol):
     """gravity_direct_acc (the SEI kick's kernel): the brute-force acceleration, as for
@@ -244,12 +255,7 @@ def test_acceleration_only_equals_brute_force(t, tol):
     acc_bf, _ = brute_force(pos, vel, LX, LY, t)
     offset = ShearingBox(LX, LY).offset(t)
 
-    def run():
-        acc = np.full_like(pos, np.nan)
-        gravity_direct_acc(pos, LX, LY, offset, GM, acc)
-        return acc
-
-    out = on_one_and_two_threads(run)
+    out = acceleration_on_1_and_2_threads(gravity_direct_acc, pos, LX, LY, offset)
     assert rel_err(out[0], acc_bf) < tol
     assert np.array_equal(out[0], out[1])
 
@@ -266,12 +272,7 @@ def test_float32_acceleration_within_its_stated_error(t):
     acc_bf, _ = brute_force(pos, vel, LX, LY, t)
     offset = ShearingBox(LX, LY).offset(t)
 
-    def run():
-        acc = np.full_like(pos, np.nan)
-        gravity_direct_acc32(pos, LX, LY, offset, GM, acc)
-        return acc
-
-    out = on_one_and_two_threads(run)
+    out = acceleration_on_1_and_2_threads(gravity_direct_acc32, pos, LX, LY, offset)
     err = np.linalg.norm(out[0] - acc_bf, axis=1) / np.linalg.norm(acc_bf, axis=1)
     assert err.max() < 3e-4
     assert 1e-9 < np.median(err) < 1e-5
@@ -290,12 +291,7 @@ def test_float32_pairs_taken_once_over_several_ranges():
     ref = np.empty_like(pos)
     gravity_direct_acc(pos, lx, ly, offset, GM, ref)
 
-    def run():
-        acc = np.full_like(pos, np.nan)
-        gravity_direct_acc32(pos, lx, ly, offset, GM, acc)
-        return acc
-
-    out = on_one_and_two_threads(run)
+    out = acceleration_on_1_and_2_threads(gravity_direct_acc32, pos, lx, ly, offset)
     err = np.linalg.norm(out[0] - ref, axis=1) / np.linalg.norm(ref, axis=1)
     assert err.max() < 1e-3 and np.median(err) < 1e-5
     assert np.array_equal(out[0], out[1])
