@@ -205,6 +205,13 @@ def test_flags_can_make_a_config_file_over_determined(in_tmp):
     assert [p.name for p in in_tmp.iterdir()] == ["cfg.toml"]
 
 
+def test_float32_gravity_flag_reaches_the_config_and_is_refused_with_hermite(in_tmp):
+    _assert_one_error_line(invoke("run", "--n", 60, "--lx", 25.0, "--ly", 25.0,
+                                  "--gravity-precision", "float32"),
+                           "gravity_precision = float32", "integrator = hermite")
+    assert list(in_tmp.iterdir()) == []
+
+
 def test_under_determined_is_a_config_error():
     # An explicit None ("derive this") is what makes a set under-determined, and neither TOML
     # (which has no null) nor the command line (a flag not given is simply left out) can say

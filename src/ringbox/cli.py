@@ -234,6 +234,10 @@ is the same name with .png. Times are in orbits.
               help="Self-gravity solver.")
 @click.option("--collisions/--no-collisions", default=None, help="Inelastic collisions (on).")
 @click.option("--integrator", type=click.Choice(["hermite", "sei"]), help="Integrator.")
+@click.option("--gravity-precision", "gravity_precision",
+              type=click.Choice(["float64", "float32"]),
+              help="Pair arithmetic of direct gravity under SEI (float64; float32 is 3-5x "
+                   "faster, docs/validation/accuracy.md).")
 @click.option("--snapshot-every", "snapshot_every", type=float,
               help="Snapshot cadence [orbits].")
 @click.option("--checkpoint-every", "checkpoint_every", type=float,
