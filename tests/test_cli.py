@@ -210,6 +210,11 @@ def test_float32_gravity_flag_reaches_the_config_and_is_refused_with_hermite(in_
                                   "--gravity-precision", "float32"),
                            "gravity_precision = float32", "integrator = hermite")
     assert list(in_tmp.iterdir()) == []
+    out = in_tmp / "f32.h5"
+    result = invoke("run", "--n", 60, "--lx", 25.0, "--ly", 25.0, "--orbits", 0.01,
+                    "--integrator", "sei", "--gravity-precision", "float32", "--output", out)
+    assert result.exit_code == 0
+    assert open_run(out).config["gravity_precision"] == "float32"
 
 
 def test_under_determined_is_a_config_error():
