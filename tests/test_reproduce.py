@@ -416,3 +416,48 @@ def test_a_worker_whose_environment_changed_after_numba_still_compiles(tmp_path)
 
     assert run("plain").startswith("failed: Cannot set NUMBA_NUM_THREADS")
     assert run("fix") == "compiled"
+
+
+def test_tasks_go_out_costliest_first_one_per_free_thread(monkeypatch):
+    """sweep hands tasks to the cluster in order of cost (N^2 x orbits), never more than its
+    worker threads at once: submitted all at once, dask queued runs behind the longest one on
+    the same worker while another idled. A stand-in client with one thread; the futures finish
+    one poll after they are submitted."""
+    from ringbox import sweep as S
+
+    monkeypatch.setattr(S, "POLL_S", 0.0)
+    in_flight, order, peak = [], [], [0]
+
+    class Future:
+        def __init__(self, name):
+            self.key, self.polls = name, 0
+
+        def done(self):
+            self.polls += 1
+            return self.polls > 1
+
+        def result(self):
+            in_flight.remove(self.key)
+            return {"status": "missing", "wall_s": 0.0}
+
+    class Client:
+        def nthreads(self):
+            return {"w": 1}
+
+        def processing(self):
+            return {"w": list(in_flight)}
+
+    def submit(task):
+        order.append(task.name)
+        in_flight.append(task.name)
+        peak[0] = max(peak[0], len(in_flight))
+        return Future(task.name)
+
+    tasks = [S.Task(name, Path(f"/nonexistent/{name}.h5"), dict(TINY, n=n, orbits=orbits))
+             for name, n, orbits in (("small", 100, 1.0), ("big", 400, 1.0),
+                                     ("long", 200, 5.0), ("mid", 200, 1.0))]
+    queue = sorted(tasks, key=S._cost_rank, reverse=True)
+    results: dict = {}
+    assert S._wait(Client(), queue, submit, results, 0, False) == {}
+    assert order == ["long", "big", "mid", "small"]  # 2e5, 1.6e5, 4e4, 1e4
+    assert peak[0] == 1 and set(results) == {t.name for t in tasks}

@@ -221,7 +221,7 @@ def _client(scheduler: str | None, n_workers: int | None):
 
 
 def _cost_rank(task: Task) -> float:
-    """dask priority of a task: higher runs first."""
+    """The order tasks are handed to the workers: higher first."""
     cfg = RingConfig(**task.inputs)
     return float(cfg.n) ** 2 * cfg.orbits
 
@@ -250,13 +250,17 @@ def sweep(tasks: Iterable[Task], *, scheduler: str | None = None, n_workers: int
         for task in todo:
             task.path.parent.mkdir(parents=True, exist_ok=True)
         # the costliest first (N^2 x orbits, a proxy for either gravity solver), so that the
-        # longest run does not start last and leave the other workers idle at the end; submitted
-        # in that order too, as idle workers take the first tasks before priorities compare
-        futures = {client.submit(run_task, str(t.path.absolute()), t.inputs, pure=False,
-                                 key=f"{KEY_PREFIX}-{t.name}-{uuid.uuid4().hex[:8]}",
-                                 priority=_cost_rank(t)): t.name
-                   for t in sorted(todo, key=_cost_rank, reverse=True)}
-        failed = _wait(client, futures, results, len(tasks) - len(todo), progress,
+        # longest run does not start last and leave the other workers idle at the end. Tasks
+        # are handed over one per free worker thread: submitted all at once, each with its own
+        # key group, dask assigns them to workers' own queues at once, and a run queued behind
+        # the longest one waits for it while another worker idles (seen: Table 3's N 10696).
+        queue = sorted(todo, key=_cost_rank, reverse=True)
+
+        def submit(t: Task):
+            return client.submit(run_task, str(t.path.absolute()), t.inputs, pure=False,
+                                 key=f"{KEY_PREFIX}-{t.name}-{uuid.uuid4().hex[:8]}")
+
+        failed = _wait(client, queue, submit, results, len(tasks) - len(todo), progress,
                        {t.name: t.path for t in todo})
     finally:
         client.close()
@@ -277,30 +281,43 @@ def _how_far(path: Path) -> str:
         return ""
 
 
-def _wait(client, futures: dict, results: dict, n_skipped: int, progress: bool,
+def _slots(client) -> int:
+    """Worker threads of the cluster now (at least 1)."""
+    try:
+        return max(1, sum(client.nthreads().values()))
+    except Exception:  # noqa: BLE001 - a scheduler that cannot say: one at a time
+        return 1
+
+
+def _wait(client, queue: list, submit, results: dict, n_skipped: int, progress: bool,
           paths: dict | None = None) -> dict:
-    """Collect the futures as they finish, with a rich display of done / running / waiting
-    runs on stderr; returns {name: error} of the failed ones."""
+    """Submit the queued tasks, in order, as worker threads free up, and collect them as they
+    finish, with a rich display of done / running / waiting runs on stderr; returns
+    {name: error} of the failed ones."""
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
     failed: dict[str, str] = {}
-    total = len(futures) + n_skipped
+    queue = list(queue)
+    total = len(queue) + n_skipped
     bar = Progress(TextColumn("[bold]ringbox reproduce[/]"), BarColumn(), MofNCompleteColumn(),
                    TextColumn("{task.fields[text]}"), console=Console(stderr=True),
                    disable=not progress)
     with bar:
         job = bar.add_task("runs", total=total, completed=n_skipped, text="")
-        pending = dict(futures)
+        pending: dict = {}
         far: dict[str, str] = {}
         last_read = -math.inf
-        while pending:
+        while pending or queue:
             for fut in [f for f in pending if f.done()]:
                 name = pending.pop(fut)
                 try:
                     results[name] = fut.result()
                 except Exception as e:  # noqa: BLE001 - reported per run; the others go on
                     failed[name] = f"{type(e).__name__}: {e}"
+            if queue and len(pending) < _slots(client):
+                task = queue.pop(0)
+                pending[submit(task)] = task.name
             try:
                 busy = {key for keys in client.processing().values() for key in keys}
             except Exception:  # noqa: BLE001 - the display is a courtesy
@@ -310,12 +327,12 @@ def _wait(client, futures: dict, results: dict, n_skipped: int, progress: bool,
                 far = {name: _how_far(paths[name]) for name in running}  # orbits done/asked
                 last_read = time.monotonic()
             shown = ", ".join(name + far.get(name, "") for name in running)
-            done = total - len(pending)
+            done = total - len(pending) - len(queue)
             text = (f"{done - len(failed)} done ({n_skipped} already finished), "
                     f"{len(running)} running{': ' + shown if running else ''}, "
-                    f"{len(pending) - len(running)} waiting"
+                    f"{len(pending) + len(queue) - len(running)} waiting"
                     + (f", {len(failed)} failed" if failed else ""))
             bar.update(job, completed=done, text=text)
-            if pending:
+            if pending and not (queue and len(pending) < _slots(client)):
                 time.sleep(POLL_S)
     return failed
