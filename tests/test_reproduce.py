@@ -376,6 +376,13 @@ def test_a_shorter_run_of_the_same_inputs_is_partial_and_resumes_to_the_asked_ru
     assert run_task(str(tmp_path / "a.h5"), exp.runs[0].inputs)["status"] == "partial"
     Simulation(cfg).run(output=tmp_path / "b.h5")  # the same run, never stopped
     _finished_alike(tmp_path, exp)
+    # the call's wall time is recorded with the orbits it made: 0.02 -> 0.04
+    start, end, seconds = map(float, (tmp_path / "a.wall").read_text().split())
+    assert (start, end) == (pytest.approx(0.02), 0.04) and seconds >= 0
+    from ringbox.sweep import wall_record
+    assert wall_record(tmp_path / "a.h5") == (seconds, pytest.approx(0.02))
+    (tmp_path / "a.wall").write_text("0.04 12.5\n")  # an older file's line: orbits unknown
+    assert wall_record(tmp_path / "a.h5") == (12.5, None)
     with pytest.raises(E.ConfigError, match="orbits 0.04 != 0.02"):  # a longer file: no
         status(tmp_path / "a.h5", cfg.replace(orbits=0.02))
 

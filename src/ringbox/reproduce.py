@@ -25,7 +25,7 @@ from pathlib import Path
 from . import __version__, units
 from .config import RingConfig
 from .experiments import PAPER, Check, Experiment
-from .sweep import Task, sweep, wall_seconds
+from .sweep import Task, sweep, wall_record
 
 # summary key of each compared quantity's fluctuation (or a function of the summary)
 FLUCT = {
@@ -193,15 +193,22 @@ def _run_table(exp: Experiment, out: Path, summaries: dict, ends: dict) -> list[
         overlap = float(ts.max_overlap.max()) if ts.n_rows and "max_overlap" in ts else None
         steps = (float(ts.n_steps[-1]) / (ts.t[-1] / units.T_ORBIT)
                  if ts.n_rows and "n_steps" in ts and ts.t[-1] > 0 else None)
-        wall = wall_seconds(out / f"{r.name}.h5")
+        record = wall_record(out / f"{r.name}.h5")
         done = ends.get(r.name, cfg.orbits)
         orbits = f"{cfg.orbits:g}" if r.name not in ends else f"{done:.4g} of {cfg.orbits:g}"
+        wall, per_orbit = "—", "—"
+        if record is not None:
+            seconds, made = record
+            wall = _fmt(seconds)
+            if made is not None and made < done * (1 - 1e-6):  # killed calls left no line
+                wall += f" ({made:.3g} of {done:.4g} orbits)"
+            covered = made if made is not None else done
+            per_orbit = f"{seconds / covered:.3g}" if covered else "—"
         lines.append(
             f"| {r.name} | {cfg.n} | {cfg.tau:.4g} | {cfg.epsilon:g} | {cfg.rh_ratio:g} | "
             f"{cfg.lx:.4g} x {cfg.ly:.4g} | {orbits} | {_fmt(s.get('t_min'), 3)} | "
             f"{'—' if overlap is None else f'{overlap:.2%}'} | "
-            f"{'—' if steps is None else f'{steps:.0f}'} | {_fmt(wall)} | "
-            f"{'—' if wall is None or not done else f'{wall / done:.3g}'} |")
+            f"{'—' if steps is None else f'{steps:.0f}'} | {wall} | {per_orbit} |")
     return lines
 
 
@@ -260,7 +267,9 @@ def _markdown(exp, out, where, summaries, rows, checks: list[Check], figures, st
     lines += ["", "## Runs", "", *_run_table(exp, Path(out), summaries, ends), "",
               "Wall times are those spent on each run file as recorded in `<run>.wall` "
               "(all calls added, as made: one numba thread per run beside other work), — "
-              "where none was recorded."]
+              "where none was recorded. A call that was killed records nothing: where the "
+              "recorded calls made only part of a run, the wall column says which part, and "
+              "s/orbit is over that part."]
     if exp.notes:
         lines += ["", "## Notes", ""] + [n if n.startswith("- ") else f"{n}\n" for n in
                                          exp.notes]

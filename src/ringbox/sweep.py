@@ -16,7 +16,7 @@ within a sweep, dask gives a lost worker's task to another worker, which resumes
   ``PATH.lock`` while it runs (released by the OS when the process dies, so a killed worker
   leaves no stale lock); a second task on a locked file fails at once with ``RunBusyError``.
   (The lock binds ringbox sweeps only: a file written by some other script is not protected.)
-- Wall seconds spent on a run are recorded in ``PATH.wall``, one line 'ORBITS SECONDS' per
+- Wall seconds spent on a run are recorded in ``PATH.wall``, one line 'FROM TO SECONDS' per
   call (the end it ran to, the seconds it took), for the cost figures of the reports.
 - A finished run file may be a symbolic link to a file made elsewhere (reuse without a copy):
   it is only read. Paths are made absolute, never resolved, so the lock and ``.wall`` of an
@@ -140,16 +140,35 @@ def reached(run) -> float:
 
 
 def wall_seconds(path: Path) -> float | None:
-    """Wall seconds recorded beside a run file (``PATH.wall``): the sum of its lines' last
-    numbers (a line is 'SECONDS' or 'ORBITS SECONDS'), None when there is no such file."""
+    """Wall seconds recorded beside a run file (``PATH.wall``): the sum over its lines (see
+    ``wall_record``), None when there is no such file."""
+    record = wall_record(path)
+    return None if record is None else record[0]
+
+
+def wall_record(path: Path) -> tuple[float, float | None] | None:
+    """(seconds, orbits those seconds made) from ``PATH.wall``, None without the file. A line
+    is 'FROM TO SECONDS' (a call of run_task that took the run from orbit FROM to TO), or, as
+    older files have it, 'ORBITS SECONDS' or 'SECONDS'; the orbits are None when a line does
+    not say where its call started. A call that was killed writes no line, so the seconds
+    may cover only part of a run: the orbits say which part."""
     wall_file = Path(path).with_suffix(".wall")
     if not wall_file.exists():
         return None
+    seconds, orbits = 0.0, 0.0
     try:
-        return sum(float(line.split()[-1]) for line in wall_file.read_text().splitlines()
-                   if line.strip())
+        for line in wall_file.read_text().splitlines():
+            fields = [float(x) for x in line.split()]
+            if not fields:
+                continue
+            seconds += fields[-1]
+            if len(fields) == 3 and orbits is not None:
+                orbits += fields[1] - fields[0]
+            else:
+                orbits = None
     except ValueError:
         return None
+    return seconds, orbits
 
 
 @contextlib.contextmanager
@@ -192,8 +211,11 @@ def run_task(path: str, inputs: dict) -> dict:
     wall0 = time.perf_counter()
     with _locked(path):
         before = status(path, cfg)
+        start = 0.0
         if before == "partial" and not open_run(path).checkpoint:
             before = "missing"  # killed before its first checkpoint: nothing to resume
+        elif before == "partial":
+            start = reached(open_run(path)) / T_ORBIT
         if before == "missing":
             Simulation(cfg).run(output=path, force=True)
         elif before == "partial":
@@ -201,7 +223,7 @@ def run_task(path: str, inputs: dict) -> dict:
         wall = time.perf_counter() - wall0
         if before != "finished":
             with open(path.with_suffix(".wall"), "a") as fh:
-                fh.write(f"{cfg.orbits:g} {wall:.1f}\n")
+                fh.write(f"{start:g} {cfg.orbits:g} {wall:.1f}\n")
     return {"status": before, "wall_s": wall}
 
 
