@@ -36,6 +36,8 @@ DEFAULT_DT_MAX = 0.02
 # and vx_rms over 20 orbits, 3.03 (seeds 1-3; 2.96 at 2000 steps), agrees with Hermite's 3.08
 # (seeds 1-2) and REBOUND's 3.13, fluctuation 0.3 (validation/sei_table1.py). 1000 also divides
 # the default sample cadence (0.016 orbit = 16 steps), so no step is shortened between samples.
+# Caveat at tau 1.2 in large boxes: Table 3's N 21290 row gave vx_rms 5.16 at this step and 5.80
+# at t_K / 2000 (one seed each, 2.7 statistical errors apart; docs/reproduction/README.md).
 DEFAULT_DT_SEI = units.T_ORBIT / 1000
 DEFAULT_ETA_COLL = 0.05
 DEFAULT_COLLISION_SWEEPS = 1
