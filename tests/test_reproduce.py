@@ -412,7 +412,8 @@ def test_a_worker_whose_environment_changed_after_numba_still_compiles(tmp_path)
     import numba
 
     if numba.config.NUMBA_NUM_THREADS == 1:
-        pytest.skip("one core: the environment and the pool agree anyway")
+        pytest.skip("numba defaults to 1 thread here, so the late NUMBA_NUM_THREADS=1 matches "
+                    "the pool and the failure cannot occur")
     script = tmp_path / "late_env.py"
     script.write_text(_LATE_ENV)
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_NUM_THREADS"}

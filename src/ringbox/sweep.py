@@ -337,7 +337,8 @@ def _wait(client, queue: list, submit, results: dict, n_skipped: int, progress: 
                     results[name] = fut.result()
                 except Exception as e:  # noqa: BLE001 - reported per run; the others go on
                     failed[name] = f"{type(e).__name__}: {e}"
-            if queue and len(pending) < _slots(client):
+            free = _slots(client) - len(pending) if queue else 0
+            for _ in range(min(free, len(queue))):
                 task = queue.pop(0)
                 pending[submit(task)] = task.name
             try:
@@ -355,6 +356,6 @@ def _wait(client, queue: list, submit, results: dict, n_skipped: int, progress: 
                     f"{len(pending) + len(queue) - len(running)} waiting"
                     + (f", {len(failed)} failed" if failed else ""))
             bar.update(job, completed=done, text=text)
-            if pending and not (queue and len(pending) < _slots(client)):
+            if pending:
                 time.sleep(POLL_S)
     return failed
