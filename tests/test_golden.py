@@ -1,0 +1,98 @@
+"""Bit-for-bit regression: short runs of every integrator x gravity solver x collisions on/off,
+and the default run's first 0.2 orbit, against hashes recorded before the core was refactored.
+
+The hashes cover every timeseries column and the final snapshot (pos, vel, id) and the
+checkpoint's carried gravity (g, jg). They are exact on the CPU they were recorded on (numba
+compiles for the host, and fastmath sums may round differently on another instruction set);
+elsewhere the test falls back to comparing the recorded sums to 1e-9 relative and says so.
+
+Regenerate (only when a change is meant to alter results, and say so in the commit):
+    RINGBOX_REGEN_GOLDEN=1 python -m pytest tests/test_golden.py
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ringbox import RingConfig, Simulation, open_run
+
+GOLDEN = Path(__file__).with_name("golden") / "runs.json"
+SMALL = dict(n=200, tau=0.4, epsilon=0.5, rh_ratio=0.82, seed=3)
+SMALL_ORBITS = 0.1
+# (integrator, gravity, gravity_precision): every solver each integrator accepts
+METHODS = [("hermite", "direct", "float64"), ("hermite", "tree", "float64"),
+           ("hermite", "none", "float64"), ("sei", "direct", "float64"),
+           ("sei", "direct", "float32"), ("sei", "tree", "float64"), ("sei", "none", "float64")]
+CASES = {f"{i}-{g}{'32' if p == 'float32' else ''}-{'coll' if c else 'nocoll'}":
+         dict(SMALL, integrator=i, gravity=g, gravity_precision=p, collisions=c)
+         for i, g, p in METHODS for c in (True, False)}
+# the CLI's default run (DEFAULT_RUN in cli.py), its first 0.2 orbit
+CASES["default-run-0.2"] = dict(n=2460, lx=60.0, ly=60.0, epsilon=0.4, rh_ratio=0.675)
+ORBITS = {"default-run-0.2": 0.2}
+
+
+def _host_cpu() -> str:
+    import llvmlite.binding as llvm
+
+    return llvm.get_host_cpu_name()
+
+
+def _digest(arrays) -> str:
+    h = hashlib.sha256()
+    for a in arrays:
+        a = np.ascontiguousarray(a)
+        h.update(str(a.dtype).encode() + str(a.shape).encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def _record(path: Path) -> dict:
+    run = open_run(path)
+    ts = run.timeseries
+    last = run.snapshot(-1)
+    ck = run.checkpoint
+    return {
+        "timeseries": _digest([ts[k] for k in sorted(ts)]),
+        "snapshot": _digest([np.array(last.t), last.pos, last.vel, last.id]),
+        "carried": _digest([ck["g"], ck["jg"]]),
+        "rows": int(ts.n_rows),
+        "sums": [float(np.sum(last.pos)), float(np.sum(np.abs(last.vel))),
+                 float(np.sum(ts["vx_rms"])), float(np.sum(np.abs(ck["g"])))],
+    }
+
+
+def _run(name: str, tmp_path: Path) -> dict:
+    cfg = RingConfig(**CASES[name])
+    out = tmp_path / f"{name}.h5"
+    Simulation(cfg).run(orbits=ORBITS.get(name, SMALL_ORBITS), output=out)
+    return _record(out)
+
+
+def _golden() -> dict:
+    return json.loads(GOLDEN.read_text()) if GOLDEN.is_file() else {}
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_bit_for_bit(name, tmp_path):
+    got = _run(name, tmp_path)
+    if os.environ.get("RINGBOX_REGEN_GOLDEN"):
+        data = _golden()
+        data.setdefault("cpu", _host_cpu())
+        data.setdefault("runs", {})[name] = got
+        GOLDEN.parent.mkdir(exist_ok=True)
+        GOLDEN.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
+        return
+    data = _golden()
+    want = data["runs"][name]
+    assert got["rows"] == want["rows"]
+    if data["cpu"] == _host_cpu():
+        assert {k: got[k] for k in ("timeseries", "snapshot", "carried")} == \
+               {k: want[k] for k in ("timeseries", "snapshot", "carried")}
+    else:  # another instruction set: the same physics to rounding, not the same bits
+        np.testing.assert_allclose(got["sums"], want["sums"], rtol=1e-9, atol=1e-12)
