@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import math
 
-import numpy as np
 import pytest
 from click.testing import CliRunner
 
@@ -65,21 +64,26 @@ def test_time_ringbox_sei_and_hermite_tiny():
     assert her["profile_s_per_step"]["gravity"] > 0
 
 
-def test_profile_leaves_the_simulation_as_it_was():
+def test_profile_comes_from_the_simulations_own_timers():
+    """The bench profiles with the categories the simulation keeps (no wrapped methods): they
+    are exclusive, so over a few steps they add up to the wall time of those steps."""
+    import time
+
     from ringbox.simulation import Simulation
 
     _, cfg = bench.case_config(60, integrator="hermite")
-    a, b = Simulation(cfg), Simulation(cfg)
-    prof = bench._Profile()
-    with prof.attach(b):
-        for _ in range(3):
-            prof.calls_this_step = 0
-            bench._advance(b)
+    sim = Simulation(cfg)
+    sim.timers.reset()
+    t0 = time.perf_counter()
     for _ in range(3):
-        bench._advance(a)
-    np.testing.assert_array_equal(a.pos, b.pos)  # timing wrappers change no physics
-    assert "_gravity" not in b.__dict__ and "_boundaries_and_collisions" not in b.__dict__
-    assert bench._simulation.gravity_delta.__name__ == "gravity_delta"
+        bench._advance(sim)
+    wall = time.perf_counter() - t0
+    seconds = sim.timers.seconds
+    assert seconds["gravity"] > 0 and seconds["integrator"] > 0 and seconds["boundaries"] > 0
+    assert sum(seconds.values()) == pytest.approx(wall, rel=0.05, abs=2e-3)
+    parts = bench.profile(seconds, 3, wall)
+    assert set(parts) == {"gravity", "collisions", "update", "integrator"}
+    assert sum(parts.values()) == pytest.approx(wall / 3)
 
 
 def test_missing_harness_skips_the_rebound_column(tmp_path, monkeypatch):

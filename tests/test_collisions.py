@@ -15,6 +15,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ringbox.box import ShearingBox
+from ringbox.collision_laws import ConstantRestitution
 from ringbox.kernels.collisions import PAIRS_PER_PARTICLE, find_pairs, resolve_collisions
 
 SHEAR = 1.5
@@ -39,7 +40,8 @@ def expected_collision(ri, rj, vi, vj, epsilon, d=D):
 def collide(pos, vel, epsilon, offset=0.0, lx=LX, ly=LY, sweeps=1):
     pos = np.array(pos, dtype=float)
     vel = np.array(vel, dtype=float)
-    out = resolve_collisions(pos, vel, lx, ly, offset, D, epsilon, sweeps)
+    out = resolve_collisions(pos, vel, lx, ly, offset, D,
+                             ConstantRestitution(epsilon).kernel_args(), sweeps)
     return pos, vel, out
 
 

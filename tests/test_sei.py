@@ -23,7 +23,7 @@ from test_hermite import PAIR_BOX, pair_state
 from ringbox import RingConfig, Simulation
 from ringbox.box import peculiar
 from ringbox.config import ConfigError
-from ringbox.integrators.sei import drift
+from ringbox.kernels.epicycle import drift
 
 GM = 1.5
 

@@ -15,7 +15,6 @@ import argparse
 import numpy as np
 
 from ringbox.config import RingConfig
-from ringbox.integrators.sei import sei_step
 from ringbox.kernels.collisions import find_pairs
 from ringbox.runfile import open_run
 from ringbox.simulation import Simulation
@@ -25,12 +24,11 @@ from ringbox.units import T_ORBIT
 def count(run, snapshot: int, k: int, orbits: float = 0.1) -> dict:
     snap = run.snapshot(snapshot)
     cfg = RingConfig.from_dict(run.config).replace(integrator="sei", dt_sei=T_ORBIT / k)
-    sim = Simulation(cfg, pos=snap.pos, vel=snap.vel)
-    sim.t = snap.t
+    sim = Simulation(cfg, pos=snap.pos, vel=snap.vel, t=snap.t)
     seen, total = set(), 0
     for _ in range(round(orbits * k)):
         h, t1 = cfg.dt_sei, sim.t + cfg.dt_sei
-        x1, v1, _ = sei_step(sim.pos, sim.vel, h, sim._kick_gravity(sim.t + 0.5 * h))
+        x1, v1, _, _ = sim.integrator.advance(sim.state, h, None)
         sim.box.wrap(x1, v1, t1)
         pairs, _ = find_pairs(x1, cfg.lx, cfg.ly, sim.box.offset(t1), 2 * cfg.r_p)
         dr, dv, _ = sim.box.displacement(x1[pairs[:, 0]], x1[pairs[:, 1]], v1[pairs[:, 0]],
@@ -42,7 +40,7 @@ def count(run, snapshot: int, k: int, orbits: float = 0.1) -> dict:
         # earlier resolution changes a later pair's approach)
         n_coll, _, _, _, _ = sim._boundaries_and_collisions(x1, v1, t1)
         total += n_coll
-        sim.pos, sim.vel, sim.t = x1, v1, t1
+        sim.state.pos, sim.state.vel, sim.state.t = x1, v1, t1
     per = cfg.n * orbits
     return {"k": k, "collisions": total, "distinct_pairs": len(seen),
             "collisions_per_particle_orbit": total / per,

@@ -24,7 +24,6 @@ integrator's own work, boundaries + collisions, the gravity update after collisi
 
 from __future__ import annotations
 
-import contextlib
 import importlib.util
 import json
 import math
@@ -38,7 +37,6 @@ from pathlib import Path
 import numba
 import numpy as np
 
-from . import simulation as _simulation
 from . import units
 from .box import ShearingBox
 from .config import RingConfig
@@ -155,64 +153,27 @@ def kernel_table(ns=QUICK_NS, repeats: int = 9, steps: int = 10) -> tuple[list[d
 # --- ringbox timings with a per-part profile ------------------------------------------------
 
 
-class _Profile:
-    """Wall seconds per part of the step, by wrapping the Simulation's own calls (the step
-    itself is not re-implemented): gravity, boundaries + collisions, the update after
-    collisions (gravity_delta, or the fresh evaluation that replaces it); the integrator's
-    own work (drift / predict-correct, the step criterion) is the rest of the step."""
+# The profile's parts (the JSON's profile_s_per_step keys) from the simulation's own timer
+# categories (timers.py); the integrator's own work (drift / predict-correct, the step
+# criterion) is what is left of the step.
+PROFILE_PARTS = {"gravity": ("gravity",), "collisions": ("boundaries", "collisions"),
+                 "update": ("gravity_update",)}
 
-    PARTS = ("gravity", "collisions", "update")
 
-    def __init__(self):
-        self.t = dict.fromkeys(self.PARTS, 0.0)
-        self.calls_this_step = 0
-
-    def timed(self, part, fn):
-        def wrapper(*args, **kwargs):
-            t0 = time.perf_counter()
-            try:
-                return fn(*args, **kwargs)
-            finally:
-                self.t[part] += time.perf_counter() - t0
-        return wrapper
-
-    @contextlib.contextmanager
-    def attach(self, sim: Simulation):
-        if sim.config.integrator == "sei":
-            kick = sim._kick_gravity
-
-            def kick_gravity(t):
-                acc = kick(t)
-                return None if acc is None else self.timed("gravity", acc)
-            sim._kick_gravity = kick_gravity
-        else:
-            gravity = sim._gravity
-
-            def counted(*args):  # Hermite: the first evaluation of a step is the predictor's
-                part = "gravity" if self.calls_this_step == 0 else "update"
-                self.calls_this_step += 1
-                return self.timed(part, gravity)(*args)
-            sim._gravity = counted
-        sim._boundaries_and_collisions = self.timed("collisions", sim._boundaries_and_collisions)
-        delta = _simulation.gravity_delta
-        _simulation.gravity_delta = self.timed("update", delta)
-        try:
-            yield self
-        finally:
-            _simulation.gravity_delta = delta
-            for name in ("_kick_gravity", "_gravity", "_boundaries_and_collisions"):
-                sim.__dict__.pop(name, None)
+def profile(seconds: dict, steps: int, wall: float) -> dict:
+    """Seconds per step of each part, from a Simulation's ``timers.seconds`` over ``steps``
+    steps of ``wall`` seconds."""
+    parts = {part: sum(seconds.get(c, 0.0) for c in cats) / steps
+             for part, cats in PROFILE_PARTS.items()}
+    parts["integrator"] = wall / steps - sum(parts.values())
+    return parts
 
 
 def _advance(sim: Simulation) -> float:
     """One step as ``Simulation.run`` takes it (criterion, then step); returns h."""
-    if sim.config.integrator == "sei":
-        h = sim.config.dt_sei
-        sim.step(h)
-        return h
-    acc, jerk = sim.derivatives()
-    h = sim.timestep(acc, jerk)
-    sim.step(h, acc, jerk)
+    prep = sim.prepare()
+    h = sim.timestep(prep)
+    sim.step(h, prep)
     return h
 
 
@@ -227,9 +188,8 @@ def warm_up_kernels(combos=COMBOS) -> None:
         sim = Simulation(cfg)
         _advance(sim)
         changed = np.array([0], dtype=np.int64)
-        _simulation.gravity_delta(sim.pos, sim.vel, sim.pos + 0.01, sim.vel, changed,
-                                  cfg.lx, cfg.ly, 0.0, units.G * units.MASS, sim.g.copy(),
-                                  sim.jg.copy())
+        sim.gravity.update(sim.pos, sim.vel, sim.pos[:1] + 0.01, sim.vel[:1], changed, sim.t,
+                           sim.g.copy(), sim.jg.copy())
 
 
 def time_ringbox(cfg: RingConfig, steps: int, warmup: int, pos=None, vel=None) -> dict:
@@ -238,18 +198,15 @@ def time_ringbox(cfg: RingConfig, steps: int, warmup: int, pos=None, vel=None) -
                      vel=None if vel is None else vel.copy())
     for _ in range(warmup):
         _advance(sim)
-    prof = _Profile()
+    sim.timers.reset()
     h_sum = 0.0
-    with prof.attach(sim):
-        t0, c0 = time.perf_counter(), time.process_time()
-        for _ in range(steps):
-            prof.calls_this_step = 0
-            h_sum += _advance(sim)
-        wall = time.perf_counter() - t0
-        cpu = time.process_time() - c0
+    t0, c0 = time.perf_counter(), time.process_time()
+    for _ in range(steps):
+        h_sum += _advance(sim)
+    wall = time.perf_counter() - t0
+    cpu = time.process_time() - c0
     steps_per_orbit = units.T_ORBIT * steps / h_sum
-    parts = {k: v / steps for k, v in prof.t.items()}
-    parts["integrator"] = wall / steps - sum(parts.values())
+    parts = profile(sim.timers.seconds, steps, wall)
     return {"code": "ringbox", "integrator": cfg.integrator, "gravity": method_label(cfg),
             "n": cfg.n, "steps": steps, "wall_s": wall, "cpu_s": cpu,
             "threads": numba.get_num_threads(), "steps_per_orbit": steps_per_orbit,

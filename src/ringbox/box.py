@@ -5,16 +5,18 @@ The box is [-lx/2, lx/2) x [-ly/2, ly/2), open in z. The image of the box at rad
 Like JAX-MD's ``space.py``, the box offers two operations: ``displacement`` (the nearest-image
 separation and relative velocity of a pair) and ``wrap`` (put particles back into the box).
 The numba versions used inside kernels live in :mod:`ringbox.kernels.images`; this module is the
-readable array-level interface built on them.
+readable array-level interface built on them, and every kernel takes the box from
+``ShearingBox.kernel_args``. (It imports the compiled helpers on first use, so that the
+registries and the config, which use the box, stay importable without numba.)
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from .kernels.images import shear_offset, wrap_inplace
 from .units import SHEAR
 
 
@@ -32,7 +34,13 @@ class ShearingBox:
 
     def offset(self, t: float) -> float:
         """The y shift of the image at +lx at time t, reduced mod ly."""
-        return shear_offset(self.lx, self.ly, t)
+        s = math.fmod(SHEAR * self.lx * t, self.ly)
+        return s + self.ly if s < 0.0 else s
+
+    def kernel_args(self, t: float) -> tuple[float, float, float]:
+        """(lx, ly, offset(t)): the box as every compiled kernel takes it (kernels/images.py
+        holds the rule they apply to it), from this one place."""
+        return self.lx, self.ly, self.offset(t)
 
     def wrap(self, pos: np.ndarray, vel: np.ndarray, t: float) -> int:
         """Wrap particles into the box in place; returns how many crossed the radial boundary.
@@ -40,7 +48,9 @@ class ShearingBox:
         A particle leaving through x = +lx/2 re-enters at x - lx with y shifted by +SHEAR lx t and
         vy raised by SHEAR lx, so its peculiar velocity is unchanged.
         """
-        return wrap_inplace(pos, vel, self.lx, self.ly, self.offset(t))
+        from .kernels.images import wrap_inplace
+
+        return wrap_inplace(pos, vel, *self.kernel_args(t))
 
     def displacement(self, ri, rj, vi, vj, t):
         """Nearest-image separation r_j - r_i and relative velocity v_j - v_i, for arrays of pairs.

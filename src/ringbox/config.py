@@ -17,6 +17,9 @@ except ImportError:  # Python 3.10
     import tomli as tomllib
 
 from . import units
+from .collision_laws import COLLISION_LAWS
+from .gravity import GRAVITY_SOLVERS, gravity_choices, precision_choices, solver_class
+from .integrators import INTEGRATORS
 
 # Defaults of the user-facing parameters; the numerics are provisional until the convergence
 # study fixes them.
@@ -60,9 +63,13 @@ DEFAULT_SAMPLE_EVERY = 0.016  # the paper's cadence (Fig. 6)
 DEFAULT_SNAPSHOT_EVERY = 1.0
 DEFAULT_CHECKPOINT_EVERY = 0.5
 
-GRAVITY_CHOICES = ("direct", "tree", "none")
-INTEGRATOR_CHOICES = ("hermite", "sei")
-GRAVITY_PRECISION_CHOICES = ("float64", "float32")
+# the names come from the registries: a new integrator, solver or law is accepted here by
+# being registered there
+GRAVITY_CHOICES = gravity_choices()
+INTEGRATOR_CHOICES = tuple(INTEGRATORS)
+GRAVITY_PRECISION_CHOICES = precision_choices()
+RESTITUTION_CHOICES = tuple(COLLISION_LAWS)
+DEFAULT_RESTITUTION = "constant"
 DERIVED_CHOICES = ("n", "tau", "lx", "ly", "box")
 MIN_BOX_DIAMETERS = 3  # cell lists need at least 3 cells of one diameter per side
 
@@ -129,6 +136,7 @@ _RULES = {
     "collisions": (_boolean, None, None),
     "integrator": (_choice(INTEGRATOR_CHOICES), None, None),
     "gravity_precision": (_choice(GRAVITY_PRECISION_CHOICES), None, None),
+    "restitution": (_choice(RESTITUTION_CHOICES), None, None),
     "alpha": (_real, "> 0", lambda x: x > 0),
     "dt_max": (_real, "> 0", lambda x: x > 0),
     "dt_sei": (_real, "in (0, pi) (half an orbit)", lambda x: 0 < x < math.pi),
@@ -198,6 +206,7 @@ class RingConfig:
     collision_sweeps: int = DEFAULT_COLLISION_SWEEPS
     tree_theta: float = DEFAULT_TREE_THETA  # opening angle of gravity="tree" (0: exact)
     gravity_precision: str = DEFAULT_GRAVITY_PRECISION  # float32: direct + sei only
+    restitution: str = DEFAULT_RESTITUTION  # the collision law (collision_laws.py): epsilon
     slab_thickness: float = DEFAULT_SLAB_THICKNESS  # full thickness of the initial slab, in r_p
     max_filling: float = DEFAULT_MAX_FILLING  # largest volume filling factor of that slab
     v_init: float = DEFAULT_V_INIT  # initial peculiar components uniform in [-v_init, v_init]
@@ -220,13 +229,7 @@ class RingConfig:
                 f"v_init = 0 cannot be raised to q_init_min = {self.q_init_min}; "
                 "give v_init > 0 or set q_init_min = 0."
             )
-        if self.gravity_precision != "float64" and (self.gravity, self.integrator) != (
-                "direct", "sei"):
-            raise ConfigError(
-                f"gravity_precision = {self.gravity_precision} is implemented for gravity = "
-                f"direct with integrator = sei only (got gravity = {self.gravity}, integrator = "
-                f"{self.integrator}); use float64."
-            )
+        _check_method(self.gravity, self.gravity_precision, self.integrator)
         diameter = 2.0 * self.r_p
         if min(self.lx, self.ly) < MIN_BOX_DIAMETERS * diameter:
             raise ConfigError(
@@ -392,6 +395,23 @@ class RingConfig:
             for name in drop:
                 d.pop(name)
         return RingConfig(**d)
+
+
+def _compatible(solver, integrator) -> bool:
+    return solver is not None and (solver.jerk_in_precision or not integrator.uses_jerk)
+
+
+def _check_method(gravity: str, precision: str, integrator: str) -> None:
+    """ConfigError unless a registered solver does (gravity, precision) for this integrator."""
+    if _compatible(solver_class(gravity, precision), INTEGRATORS[integrator]):
+        return
+    ok = [f"gravity = {s.gravity} with integrator = {i.name}"
+          for s in GRAVITY_SOLVERS.values() if s.precision == precision
+          for i in INTEGRATORS.values() if _compatible(s, i)]
+    raise ConfigError(
+        f"gravity_precision = {precision} is implemented for {' or '.join(ok) or 'nothing'} "
+        f"only (got gravity = {gravity}, integrator = {integrator}); use float64."
+    )
 
 
 def _reject_unknown(d, valid):

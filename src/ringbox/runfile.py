@@ -374,6 +374,25 @@ class Run:
             has_checkpoint = g is not None and (len(g) or len(g.attrs))
             self.checkpoint: dict | None = _read_checkpoint(g) if has_checkpoint else None
 
+    def ring_config(self):
+        """The run's configuration as a ``RingConfig`` (ConfigError if it is not one)."""
+        from .config import ConfigError, RingConfig
+
+        if not isinstance(self.config, dict):
+            raise ConfigError(f"{self.path}'s config attribute is not an object.")
+        return RingConfig.from_dict(self.config)
+
+    def simulation(self, i: int = -1):
+        """A new ``Simulation`` that starts from snapshot i (its particles, at its time), with
+        the run's configuration; it writes a run file of its own when run. To continue this
+        run bit for bit from its checkpoint, use ``Simulation.resume(path)`` instead."""
+        from .simulation import Simulation
+
+        snap = self.snapshot(i)
+        sim = Simulation(self.ring_config(), pos=snap.pos, vel=snap.vel, t=snap.t)
+        sim.state.ids = np.array(snap.id, dtype=np.int64)
+        return sim
+
     @property
     def n_snapshots(self) -> int:
         return len(self._snapshot_names)

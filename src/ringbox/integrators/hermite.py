@@ -14,13 +14,31 @@ for every particle, which is solved exactly each step instead of iterated: the H
 treated implicitly and exactly, gravity explicitly at the predicted state as in the standard
 scheme. For free particles (no gravity) the step is then the (2,2) Pade approximant of the exact
 epicyclic propagator, which keeps the epicycle's amplitude and errs only in phase, O(h^4).
+
+Step size (Eq. 10 and two bounds, all named in RingConfig):
+    h = min( alpha min_i |a_i|/|da_i/dt|,  dt_max,  eta_coll 2 r_p / (2 max_i |u_i|) )
+with a the full acceleration of Eq. (2) and u the peculiar velocity. The last bound keeps the
+approach of any pair in one step below eta_coll of a diameter (2 max |u| bounds every relative
+speed), hence overlaps shallow.
+
+Collisions change velocities (and overlap removal positions) after the corrector, so the
+gravity and jerk computed at the predicted state are stale for the particles involved (the jerk
+above all: it depends on relative velocities, which a collision reverses). ``after_collisions``
+brings them up to date through the solver's ``update``: for direct summation, rows of the
+changed particles are recomputed at the post-collision state, every other row swaps the old
+pair term of each changed particle for the new one (cost O(N k) for k changed particles,
+against O(N^2) for a fresh evaluation). What remains is the scheme's own O(h^4) difference
+between the predicted and the corrected state, as in any Hermite code. The Hill terms are
+recomputed from the state whenever they are needed, so they are never stale.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..kernels.hill import CORIOLIS, TIDAL
+from ..box import peculiar
+from ..kernels.hill import CORIOLIS, TIDAL, derivatives
+from .base import Integrator
 
 _I = np.eye(3)
 
@@ -69,3 +87,46 @@ def hermite_step(pos, vel, a0, j0, h, gravity):
     g1, jg1 = gravity(xp, vp)
     x1, v1 = correct(pos, vel, a0, j0, g1, jg1, h, corrector_matrices(h))
     return x1, v1, g1, jg1
+
+
+class Hermite(Integrator):
+    """The paper's integrator: Eq. (10)'s step, gravity and jerk carried from step to step."""
+
+    name = "hermite"
+    uses_jerk = True
+
+    def prepare(self, state):
+        return derivatives(state.pos, state.vel, state.g, state.jg)
+
+    def timestep(self, state, prep) -> float:
+        cfg = self.config
+        acc, jerk = prep
+        amag = np.sqrt(np.einsum("ij,ij->i", acc, acc))
+        jmag = np.sqrt(np.einsum("ij,ij->i", jerk, jerk))
+        moving = jmag > 0.0
+        h = cfg.dt_max
+        if moving.any():
+            h = min(h, cfg.alpha * float(np.min(amag[moving] / jmag[moving])))
+        if cfg.collisions:
+            u = peculiar(state.pos, state.vel)
+            umax = float(np.sqrt(np.max(np.einsum("ij,ij->i", u, u))))
+            if umax > 0.0:
+                h = min(h, cfg.eta_coll * 2.0 * cfg.r_p / (2.0 * umax))
+        return h
+
+    def advance(self, state, h, prep):
+        acc, jerk = prep
+        t1 = state.t + h
+
+        def gravity(xp, vp):
+            with self.timers("gravity"):
+                return self.gravity.acc_jerk(xp, vp, t1)
+
+        with self.timers("integrator"):
+            return hermite_step(state.pos, state.vel, acc, jerk, h, gravity)
+
+    def after_collisions(self, x1, v1, t1, g1, jg1, changed, old_pos, old_vel):
+        if not len(changed) or not self.gravity.active:
+            return g1, jg1
+        with self.timers("gravity_update"):
+            return self.gravity.update(x1, v1, old_pos, old_vel, changed, t1, g1, jg1)

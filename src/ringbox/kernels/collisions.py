@@ -1,10 +1,10 @@
 """Inelastic hard-sphere collisions: cell-list detection across the shearing boundaries,
-restitution (Eq. 7) and overlap removal (Eqs. 8-9).
+restitution (Eq. 7, by the law of ``collision_laws``) and overlap removal (Eqs. 8-9).
 
 A pair collides when it overlaps (r <= 2 r_p) and approaches (r . v < 0): its normal relative
-velocity becomes -epsilon times itself, the tangential part is kept, momentum is conserved, and
-both spheres move apart along the line of centres, half the overlap each. Overlapping pairs that
-recede are left alone.
+velocity becomes -epsilon times itself (epsilon from the restitution law), the tangential part
+is kept, momentum is conserved, and both spheres move apart along the line of centres, half the
+overlap each. Overlapping pairs that recede are left alone.
 
 Detection finds every overlapping pair once, from 2-D cells (x, y; the ring is thin, so z is not
 binned) no smaller than a diameter. Resolution is serial, in a fixed order (pairs sorted by
@@ -21,6 +21,7 @@ import numba as nb
 import numpy as np
 
 from .images import nearest_image
+from .restitution import coefficient
 
 
 @nb.njit(cache=True)
@@ -141,8 +142,53 @@ def find_pairs(pos, lx, ly, offset, reach):
 
 
 @nb.njit(cache=True)
-def resolve_collisions(pos, vel, lx, ly, offset, diameter, epsilon, sweeps):
-    """Detect and resolve collisions in place.
+def _max_overlap(dist, diameter):
+    """The deepest overlap among the pairs found, as a fraction of the diameter."""
+    deepest = 0.0
+    for p in range(dist.shape[0]):
+        ov = 1.0 - dist[p] / diameter
+        if ov > deepest:
+            deepest = ov
+    return deepest
+
+
+@nb.njit(inline="always")
+def _remember(q, pos, vel, slot, changed, old_pos, old_vel, n_changed):
+    """Record particle q's state before its first change of this call; returns n_changed."""
+    if slot[q] < 0:
+        slot[q] = n_changed
+        changed[n_changed] = q
+        for d in range(3):
+            old_pos[n_changed, d] = pos[q, d]
+            old_vel[n_changed, d] = vel[q, d]
+        n_changed += 1
+    return n_changed
+
+
+@nb.njit(inline="always")
+def _bounce(pos, vel, i, j, nx, ny, nz, vn, epsilon, overlap):
+    """Eqs. 7-9 for equal masses: each takes half of the normal impulse (1 + epsilon) vn, and
+    each moves half the overlap along the line of centres."""
+    dvn = 0.5 * (1.0 + epsilon) * vn
+    vel[i, 0] += dvn * nx
+    vel[i, 1] += dvn * ny
+    vel[i, 2] += dvn * nz
+    vel[j, 0] -= dvn * nx
+    vel[j, 1] -= dvn * ny
+    vel[j, 2] -= dvn * nz
+    half = 0.5 * overlap
+    pos[i, 0] -= half * nx
+    pos[i, 1] -= half * ny
+    pos[i, 2] -= half * nz
+    pos[j, 0] += half * nx
+    pos[j, 1] += half * ny
+    pos[j, 2] += half * nz
+
+
+@nb.njit(cache=True)
+def resolve_collisions(pos, vel, lx, ly, offset, diameter, law, sweeps):
+    """Detect and resolve collisions in place; ``law`` is a restitution law packed for the
+    kernel (``collision_laws.RestitutionLaw.kernel_args``).
 
     Returns (n_collisions, max_overlap (fraction of the diameter, over all overlapping pairs
     found, approaching or not, before any correction), changed (indices of the particles whose
@@ -150,11 +196,7 @@ def resolve_collisions(pos, vel, lx, ly, offset, diameter, epsilon, sweeps):
     """
     pairs, dist = find_pairs(pos, lx, ly, offset, diameter)
     n = pos.shape[0]
-    max_overlap = 0.0
-    for p in range(dist.shape[0]):
-        ov = 1.0 - dist[p] / diameter
-        if ov > max_overlap:
-            max_overlap = ov
+    max_overlap = _max_overlap(dist, diameter)
     slot = np.full(n, -1, dtype=np.int64)
     changed = np.empty(2 * pairs.shape[0], dtype=np.int64)
     old_pos = np.empty((2 * pairs.shape[0], 3))
@@ -180,29 +222,9 @@ def resolve_collisions(pos, vel, lx, ly, offset, diameter, epsilon, sweeps):
             vn = dvx * nx + dvy * ny + dvz * nz
             if vn >= 0.0:
                 continue
-            for q in (i, j):
-                if slot[q] < 0:
-                    slot[q] = n_changed
-                    changed[n_changed] = q
-                    for d in range(3):
-                        old_pos[n_changed, d] = pos[q, d]
-                        old_vel[n_changed, d] = vel[q, d]
-                    n_changed += 1
-            # equal masses: each takes half of the normal impulse (1 + epsilon) vn
-            dvn = 0.5 * (1.0 + epsilon) * vn
-            vel[i, 0] += dvn * nx
-            vel[i, 1] += dvn * ny
-            vel[i, 2] += dvn * nz
-            vel[j, 0] -= dvn * nx
-            vel[j, 1] -= dvn * ny
-            vel[j, 2] -= dvn * nz
-            half = 0.5 * (diameter - r)
-            pos[i, 0] -= half * nx
-            pos[i, 1] -= half * ny
-            pos[i, 2] -= half * nz
-            pos[j, 0] += half * nx
-            pos[j, 1] += half * ny
-            pos[j, 2] += half * nz
+            n_changed = _remember(i, pos, vel, slot, changed, old_pos, old_vel, n_changed)
+            n_changed = _remember(j, pos, vel, slot, changed, old_pos, old_vel, n_changed)
+            _bounce(pos, vel, i, j, nx, ny, nz, vn, coefficient(law, vn), diameter - r)
             n_coll += 1
     return (n_coll, max_overlap, changed[:n_changed].copy(), old_pos[:n_changed].copy(),
             old_vel[:n_changed].copy())

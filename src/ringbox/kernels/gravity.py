@@ -13,7 +13,7 @@ import math
 import numba as nb
 import numpy as np
 
-from .images import SHEAR, nearest_image
+from .images import SHEAR, nearest_image, nearest_image_xy
 
 _TINY = 1e-300
 
@@ -173,13 +173,8 @@ _TINY32 = np.float32(1e-30)  # the float32 self-pair guard (r2 of a real pair is
 
 @nb.njit(inline="always", fastmath=True)
 def _pair_acc32(xi, yi, zi, xj, yj, zj, lx, ly, inv_lx, inv_ly, offset):
-    """``_pair_acc`` with every operand float32 (the same nearest-image rule, in float32)."""
-    dx = xj - xi
-    dy = yj - yi
-    k = -np.rint(dx * inv_lx)
-    dx += k * lx
-    dy -= k * offset
-    dy -= ly * np.rint(dy * inv_ly)
+    """``_pair_acc`` with every operand float32 (the one nearest-image rule, in float32)."""
+    dx, dy, _k = nearest_image_xy(xj - xi, yj - yi, lx, ly, inv_lx, inv_ly, offset)
     dz = zj - zi
     r2 = max(dx * dx + dy * dy + dz * dz, _TINY32)
     rinv = _F32(1.0) / np.sqrt(r2)

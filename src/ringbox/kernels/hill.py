@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from .images import SHEAR
+from ..units import SHEAR
 
 # tidal term diag(2 q, 0, -1) with q = SHEAR, so 3 x for Kepler; Coriolis -2 Omega x v
 TIDAL = np.diag([2.0 * SHEAR, 0.0, -1.0])
@@ -25,3 +25,9 @@ def total_jerk(vel, acc, jg):
     j[:, 1] -= 2.0 * acc[:, 0]
     j[:, 2] -= vel[:, 2]
     return j
+
+
+def derivatives(pos, vel, g, jg):
+    """Full acceleration and jerk of Eq. (2) at a state whose self-gravity is g, jg."""
+    a = total_acc(pos, vel, g)
+    return a, total_jerk(vel, a, jg)

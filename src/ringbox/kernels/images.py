@@ -1,19 +1,12 @@
-"""Shearing-periodic image arithmetic shared by every kernel."""
+"""Shearing-periodic image arithmetic shared by every kernel (the compiled half of box.py:
+``ShearingBox.offset`` gives the offset these take, ``kernel_args`` the whole box)."""
 
 import math
 
 import numba as nb
 import numpy as np
 
-SHEAR = 1.5  # units.SHEAR, repeated here so kernels stay free of Python-level imports
-
-
-def shear_offset(lx, ly, t):
-    """y shift of the image at +lx, SHEAR lx t reduced into [0, ly)."""
-    s = math.fmod(SHEAR * lx * t, ly)
-    if s < 0.0:
-        s += ly
-    return s
+from ..units import SHEAR
 
 
 @nb.njit(cache=True)
@@ -56,13 +49,21 @@ def wrap_inplace(pos, vel, lx, ly, offset):
 
 
 @nb.njit(inline="always")
-def nearest_image(dx, dy, dvy, lx, ly, inv_lx, inv_ly, offset):
-    """Map the raw separation r_j - r_i (and vy_j - vy_i) to j's image in the box-sized window
-    centred on i (the paper's nine-subregion rule); returns (dx, dy, dvy, k), k the image's
-    radial index. Every kernel uses this one rule (ties round to even, as np.rint does)."""
+def nearest_image_xy(dx, dy, lx, ly, inv_lx, inv_ly, offset):
+    """The positional half of ``nearest_image``: (dx, dy, k), in the arguments' own precision
+    (the float32 kernel takes it so that no float64 enters its vectorised loop)."""
     k = -np.rint(dx * inv_lx)  # inv_lx = 1 / lx: a multiply keeps the gravity loop fast
     dx += k * lx
     dy -= k * offset
     dy -= ly * np.rint(dy * inv_ly)
+    return dx, dy, k
+
+
+@nb.njit(inline="always")
+def nearest_image(dx, dy, dvy, lx, ly, inv_lx, inv_ly, offset):
+    """Map the raw separation r_j - r_i (and vy_j - vy_i) to j's image in the box-sized window
+    centred on i (the paper's nine-subregion rule); returns (dx, dy, dvy, k), k the image's
+    radial index. Every kernel uses this one rule (ties round to even, as np.rint does)."""
+    dx, dy, k = nearest_image_xy(dx, dy, lx, ly, inv_lx, inv_ly, offset)
     dvy -= k * SHEAR * lx
     return dx, dy, dvy, k

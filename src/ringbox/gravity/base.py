@@ -1,0 +1,61 @@
+"""The interface every self-gravity solver implements.
+
+A solver is bound to the box once; each call takes a state (positions, full rotating-frame
+velocities) and the time, which fixes the shearing images' offset. Integrators ask for
+- ``acc_jerk``: the acceleration and its time derivative (Hermite, and every start);
+- ``acc``: the acceleration alone (SEI's kick), None when there is no self-gravity;
+- ``update``: acc and jerk brought up to date after collisions changed a few particles.
+The kernels' box arguments come from ``ShearingBox.kernel_args``.
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import numpy as np
+
+from .. import units
+
+# Above this fraction of particles changed by collisions in one step, a fresh O(N^2) sum is
+# cheaper than the O(N k) update (measured at N = 2460: the update costs 0.31 of a fresh sum
+# at k/N = 0.12, 0.57 at 0.24, 0.76 at 0.37; benchmarks/bench_delta.py).
+DELTA_MAX_FRACTION = 0.5
+
+
+class GravitySolver:
+    """Base class: ``name`` (the registry key), and the RingConfig values that select it."""
+
+    name: ClassVar[str]
+    gravity: ClassVar[str]  # RingConfig.gravity
+    precision: ClassVar[str] = "float64"  # RingConfig.gravity_precision
+    # whether acc_jerk is computed in ``precision`` (False: only ``acc`` is, acc_jerk is the
+    # float64 sum, so an integrator that steps with the jerk cannot use this solver)
+    jerk_in_precision: ClassVar[bool] = True
+    active: ClassVar[bool] = True  # False: no self-gravity (nothing to kick, nothing to update)
+
+    def __init__(self, config, box):
+        self.config = config
+        self.box = box
+        self.gm = units.G * units.MASS
+
+    def acc_jerk(self, pos, vel, t) -> tuple[np.ndarray, np.ndarray]:
+        raise NotImplementedError
+
+    def acc(self, pos, vel, t) -> np.ndarray | None:
+        return self.acc_jerk(pos, vel, t)[0]
+
+    def update_is_cheaper(self, k: int, n: int) -> bool:
+        """Whether the O(N k) update beats a fresh evaluation for k changed of n particles."""
+        return k <= DELTA_MAX_FRACTION * n
+
+    def update(self, pos, vel, old_pos, old_vel, changed, t, g, jg):
+        """(g, jg) at (pos, vel) after the particles ``changed`` moved from old_pos, old_vel:
+        g, jg updated in place by exact pair terms when that is cheaper, else a fresh
+        evaluation."""
+        if self.update_is_cheaper(len(changed), len(pos)):
+            from ..kernels.gravity import gravity_delta
+
+            gravity_delta(pos, vel, old_pos, old_vel, changed, *self.box.kernel_args(t),
+                          self.gm, g, jg)
+            return g, jg
+        return self.acc_jerk(pos, vel, t)

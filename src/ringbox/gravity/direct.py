@@ -1,0 +1,49 @@
+"""Direct summation over nearest images (kernels/gravity.py): the exact reference, and its
+float32 variant for SEI's kick."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .base import GravitySolver
+
+
+class DirectGravity(GravitySolver):
+    """Every pair once, through the image nearest to the particle it acts on."""
+
+    name = "direct"
+    gravity = "direct"
+
+    def __init__(self, config, box):
+        super().__init__(config, box)
+        from ..kernels import gravity as kernels
+
+        self._kernels = kernels
+
+    def acc_jerk(self, pos, vel, t):
+        g = np.zeros_like(pos)
+        jg = np.zeros_like(pos)
+        self._kernels.gravity_direct(pos, vel, *self.box.kernel_args(t), self.gm, g, jg)
+        return g, jg
+
+    def acc(self, pos, vel, t):
+        # the acceleration-only kernel: 1.1-1.2x faster than acc + jerk at N = 1600-5052, one
+        # thread (benchmarks/bench_sei.py)
+        g = np.empty_like(pos)
+        self._kernels.gravity_direct_acc(pos, *self.box.kernel_args(t), self.gm, g)
+        return g
+
+
+class DirectGravity32(DirectGravity):
+    """``acc`` in float32 pair arithmetic, each pair once (3.4-5x the float64 kernel;
+    accuracy: docs/validation/accuracy.md). Only the acceleration: acc_jerk stays float64, so
+    only integrators that kick with the acceleration alone (SEI) take it."""
+
+    name = "direct32"
+    precision = "float32"
+    jerk_in_precision = False
+
+    def acc(self, pos, vel, t):
+        g = np.empty_like(pos)
+        self._kernels.gravity_direct_acc32(pos, *self.box.kernel_args(t), self.gm, g)
+        return g

@@ -1,0 +1,36 @@
+"""Barnes-Hut tree over nearest images (kernels/tree.py), opening angle ``tree_theta``."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .base import GravitySolver
+
+# The update after collisions (the changed rows recomputed in full, the others corrected by
+# exact pair terms: consistent with the tree's field to its own error) wins below this many
+# changed particles, whatever N: measured crossing at k = 1500 (N 21290) and 1640 (N 1e5) with
+# the group-walk tree (benchmarks/tree_delta.py; docs/performance/tree_accuracy.md).
+TREE_DELTA_MAX_CHANGED = 1500
+
+
+class TreeGravity(GravitySolver):
+    name = "tree"
+    gravity = "tree"
+
+    def __init__(self, config, box):
+        super().__init__(config, box)
+        from ..kernels.tree import gravity_tree
+
+        self._gravity_tree = gravity_tree
+        self.theta = config.tree_theta
+
+    def acc_jerk(self, pos, vel, t):
+        g = np.zeros_like(pos)
+        jg = np.zeros_like(pos)
+        self._gravity_tree(pos, vel, *self.box.kernel_args(t), self.gm, g, jg, self.theta)
+        return g, jg
+
+    def update_is_cheaper(self, k: int, n: int) -> bool:
+        # the update costs about 3 N k pair terms; a fresh tree about N times a per-particle
+        # cost that grows only like log N: a number of changed particles, not a fraction
+        return super().update_is_cheaper(k, n) and k <= TREE_DELTA_MAX_CHANGED

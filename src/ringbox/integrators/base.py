@@ -1,0 +1,46 @@
+"""The interface every integrator implements; ``Simulation`` drives it.
+
+One step of the run loop, as ``Simulation.step`` takes it::
+
+    prep = integrator.prepare(state)             # work shared by the next two (Hermite: Eq. 2)
+    h = integrator.timestep(state, prep)         # the integrator's own step rule
+    x1, v1, g1, jg1 = integrator.advance(state, h, prep)   # new arrays; gravity is asked here
+    ... the simulation wraps the boundaries and resolves collisions in x1, v1 ...
+    g1, jg1 = integrator.after_collisions(x1, v1, t + h, g1, jg1, changed, old_pos, old_vel)
+
+``g1, jg1`` is what the integrator carries to the next step (``State.g``, ``State.jg``).
+An integrator holds the config, the bound gravity solver and the simulation's timers; it
+charges its own arithmetic to "integrator" and its gravity calls to "gravity" (and
+"gravity_update" after collisions).
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+
+class Integrator:
+    name: ClassVar[str]
+    # steps with the self-gravity's jerk: needs a solver whose jerk is in its own precision
+    uses_jerk: ClassVar[bool]
+
+    def __init__(self, config, gravity, timers):
+        self.config = config
+        self.gravity = gravity
+        self.timers = timers
+
+    def prepare(self, state):
+        """Whatever ``timestep`` and ``advance`` both need at this state (None: nothing)."""
+        return None
+
+    def timestep(self, state, prep) -> float:
+        raise NotImplementedError
+
+    def advance(self, state, h, prep):
+        """(x1, v1, g1, jg1) a step h later, before boundaries and collisions."""
+        raise NotImplementedError
+
+    def after_collisions(self, x1, v1, t1, g1, jg1, changed, old_pos, old_vel):
+        """The carried forces once collisions changed the particles ``changed`` (old_pos,
+        old_vel: their states before); by default nothing carried goes stale."""
+        return g1, jg1

@@ -1,0 +1,78 @@
+"""The state of a simulation: particles, the forces carried from step to step, the time, and
+the counters of the run loop. One object, written to and read from the run file's checkpoint
+by ``to_checkpoint`` / ``from_checkpoint``: construction, checkpoint and resume all go through
+it, so a field is added in one place.
+
+``g`` and ``jg`` are what the integrator carries: Hermite the self-gravity and its jerk at the
+current state (from the predicted state, updated after collisions); SEI the last kick's
+gravity (for inspection) and zeros.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .config import ConfigError
+
+# the checkpoint's arrays, each (N, 3) float64 but ``id`` (N,) int64
+_ARRAYS = ("pos", "vel", "g", "jg")
+
+
+@dataclass
+class State:
+    pos: np.ndarray
+    vel: np.ndarray
+    g: np.ndarray
+    jg: np.ndarray
+    ids: np.ndarray
+    t: float = 0.0
+    n_steps: int = 0
+    # cadence bookkeeping: index of the next event of each kind (Simulation.run)
+    i_sample: int = 0
+    i_snapshot: int = 0
+    i_checkpoint: int = 0
+    # what the next timeseries sample reports about the steps since the last
+    coll_since_sample: int = 0
+    overlap_since_sample: float = 0.0
+    last_dt: float = 0.0
+    rng_state: str | None = field(default=None)  # the initial conditions' generator (JSON)
+
+    @property
+    def n(self) -> int:
+        return len(self.pos)
+
+    def to_checkpoint(self) -> dict:
+        """Everything needed to continue bit for bit (the run file's /checkpoint group)."""
+        return {"pos": self.pos, "vel": self.vel, "g": self.g, "jg": self.jg, "id": self.ids,
+                "t": float(self.t), "n_steps": int(self.n_steps),
+                "i_sample": self.i_sample, "i_snapshot": self.i_snapshot,
+                "i_checkpoint": self.i_checkpoint,
+                "coll_since_sample": int(self.coll_since_sample),
+                "overlap_since_sample": float(self.overlap_since_sample),
+                "last_dt": float(self.last_dt),
+                "rng_state": self.rng_state or ""}
+
+    @classmethod
+    def from_checkpoint(cls, ck: dict, source="the checkpoint") -> State:
+        """The state a ``to_checkpoint`` dict describes; ConfigError naming what is missing or
+        malformed."""
+        missing = [k for k in (*_ARRAYS, "id", "t", "n_steps", "i_sample", "i_snapshot",
+                               "i_checkpoint", "coll_since_sample", "overlap_since_sample",
+                               "last_dt") if k not in ck]
+        if missing:
+            raise ConfigError(f"{source} lacks {', '.join(missing)}; it cannot be resumed.")
+        arrays = {k: np.ascontiguousarray(ck[k], dtype=np.float64) for k in _ARRAYS}
+        ids = np.asarray(ck["id"])
+        n = len(ids)
+        bad = [k for k, a in arrays.items() if a.shape != (n, 3)]
+        if ids.ndim != 1 or bad:
+            raise ConfigError(f"{source} holds arrays of the wrong shape ({', '.join(bad) or 'id'}"
+                              f"; expected ({n}, 3) for {n} ids); it cannot be resumed.")
+        return cls(**arrays, ids=ids, t=float(ck["t"]), n_steps=int(ck["n_steps"]),
+                   i_sample=int(ck["i_sample"]), i_snapshot=int(ck["i_snapshot"]),
+                   i_checkpoint=int(ck["i_checkpoint"]),
+                   coll_since_sample=int(ck["coll_since_sample"]),
+                   overlap_since_sample=float(ck["overlap_since_sample"]),
+                   last_dt=float(ck["last_dt"]), rng_state=ck.get("rng_state") or None)
