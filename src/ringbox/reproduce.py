@@ -23,7 +23,7 @@ import textwrap
 from pathlib import Path
 
 from . import __version__, units
-from .config import RingConfig
+from .config import DEFAULT_GRAVITY, DEFAULT_INTEGRATOR, RingConfig
 from .experiments import PAPER, Check, Experiment
 from .sweep import Task, sweep, wall_record
 
@@ -52,9 +52,11 @@ def _scaled(s, key, v, dv):
 
 
 def default_out(exp: Experiment) -> Path:
+    # runs with another method than the default one go to a directory named after it
+    default = (DEFAULT_GRAVITY, DEFAULT_INTEGRATOR)
     method = "-".join(dict.fromkeys(r.config.gravity + "-" + r.config.integrator
-                                    for r in exp.runs if r.config.gravity != "direct"
-                                    or r.config.integrator != "hermite"))
+                                    for r in exp.runs
+                                    if (r.config.gravity, r.config.integrator) != default))
     return Path("runs") / "reproduction" / "-".join(
         x for x in (exp.name, method, "quick" if exp.quick else "") if x)
 
