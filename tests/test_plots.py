@@ -41,3 +41,48 @@ def test_edge_images_follow_the_shearing_box():
     }
     # without t the sheared radial images are unknown, so only the periodic y images are drawn
     assert len(_images_face_on(pos, lx, ly, r_p, None)) == 3
+
+
+def test_edge_images_use_the_box_offset_reduced_mod_ly():
+    # 1.5 lx t is several box lengths here: the images are those of the unreduced shear rule
+    from ringbox.box import ShearingBox
+
+    lx, ly, r_p, t = 10.0, 20.0, 0.5, 7.3
+    rng = np.random.default_rng(1)
+    pos = np.column_stack([rng.uniform(-lx / 2, lx / 2, 200), rng.uniform(-ly / 2, ly / 2, 200),
+                           np.zeros(200)])
+    xy = _images_face_on(pos, lx, ly, r_p, t)
+    x, y = pos[:, 0], pos[:, 1]
+    expected = [(a, b) for a, b in zip(x, y, strict=True)]
+    for side in (1, -1):
+        near = side * x > lx / 2 - r_p
+        expected += [(a - side * lx, b + side * 1.5 * lx * t) for a, b in zip(x[near], y[near],
+                                                                             strict=True)]
+    wrapped = {(round(a, 6), round((b + ly / 2) % ly - ly / 2, 6)) for a, b in expected}
+    drawn = {(round(a, 6), round(b, 6)) for a, b in xy if -ly / 2 <= b < ly / 2}
+    assert drawn == wrapped
+    assert 1.5 * lx * t > 2 * ly > ShearingBox(lx, ly).offset(t)
+
+
+def test_draw_functions_return_figures_and_plot_functions_save_them(tmp_path):
+    from matplotlib.figure import Figure
+
+    from ringbox.plots import draw_snapshot, draw_timeseries, save
+
+    pos = np.array([[0.0, 0.0, 0.0], [4.9, 9.9, 0.5]])
+    fig = draw_snapshot(pos, 10.0, 20.0, 0.5, t=1.0)
+    assert isinstance(fig, Figure)
+    t = np.linspace(0, 20 * np.pi, 50)
+    assert isinstance(draw_timeseries(t, 2 + np.sin(t)), Figure)
+    _assert_png_with_content(save(fig, tmp_path / "s.png"))
+
+
+def test_regions_are_periodic_in_y_only():
+    from ringbox.plots import region_members
+
+    lx, ly = 40.0, 40.0
+    # a centre at (0.25 lx, 0.45 ly) = (10, 18): ly further in y is the same place, but the
+    # regions are not continued across the radial edges (x = -29 is 1 from 10 - lx)
+    pos = np.array([[10.0, 18.0 + 3.0 - ly, 0.0], [10.0, 18.0 - 6.0, 0.0], [-29.0, 18.0, 0.0]])
+    (mask,) = region_members(pos, lx, ly, centres=((0.25, 0.45),), radius=5.0)
+    assert mask.tolist() == [True, False, False]

@@ -90,3 +90,69 @@ def test_a_kind_the_run_cannot_give(tmp_path):
     assert "skipped the spectrum figure" in result.stderr
     assert "picture:" in result.stdout and not (tmp_path / "short-spectrum.png").exists()
     assert (tmp_path / "short-correlation.png").exists()
+
+
+# --- the same figures from Python: ringbox.plots.FIGURES ---------------------------------------
+
+
+def test_plot_kinds_are_the_figure_registry_and_the_movie():
+    from ringbox import plots
+
+    assert PLOT_KINDS == (*plots.FIGURES, "movie")
+
+
+@pytest.mark.parametrize("kind", [k for k in PLOT_KINDS if k != "movie"])
+def test_each_registered_kind_returns_a_figure(tmp_path, run_file, kind):
+    from matplotlib.figure import Figure
+
+    from ringbox import open_run, plots
+
+    run = open_run(run_file)
+    fig = plots.FIGURES[kind](run, index=-1, ids=None, t_min=None)
+    assert isinstance(fig, Figure) and fig.axes
+    assert isinstance(plots.FIGURES[kind](run), Figure)  # the options have defaults
+    _assert_png_with_content(plots.save(fig, tmp_path / f"{kind}.png"))
+
+
+def test_figure_functions_take_their_own_options(run_file):
+    from matplotlib.figure import Figure
+
+    from ringbox import open_run, plots
+
+    run = open_run(run_file)
+    assert isinstance(plots.figure_timeseries(run, t_min=2.0), Figure)
+    assert isinstance(plots.figure_snapshot(run, 0), Figure)
+    assert isinstance(plots.figure_tracks(run, ids=[3, 7]), Figure)
+
+
+def test_figures_say_why_they_cannot_be_made(tmp_path, run_file):
+    from ringbox import open_run, plots
+
+    short = open_run(write_run(tmp_path / "short.h5", orbits=0.1, snapshot_times=[0.0, 0.1],
+                               n=100))
+    with pytest.raises(plots.CannotPlot, match="no spectrum"):
+        plots.figure_spectrum(short)
+    empty = open_run(write_run(tmp_path / "empty.h5", orbits=1.0, snapshot_times=[], n=50))
+    for kind in ("snapshot", "velocity", "ks", "bulk", "regions", "correlation"):
+        with pytest.raises(plots.CannotPlot, match="no snapshots"):
+            plots.FIGURES[kind](empty)
+    with pytest.raises(plots.CannotPlot, match="no snapshots"):
+        plots.write_movie(empty, tmp_path / "m.gif")
+
+    run = open_run(run_file)
+    with pytest.raises(plots.PlotOptionError, match=r"\[-20, 19\]") as e:
+        plots.figure_velocity(run, index=20)
+    assert e.value.option == "index"
+    with pytest.raises(plots.PlotOptionError, match="999") as e:
+        plots.figure_tracks(run, ids=[3, 999])
+    assert e.value.option == "ids"
+
+
+def test_the_command_reads_the_registry_without_matplotlib():
+    import subprocess
+    import sys
+
+    code = ("import sys, ringbox.cli; "
+            "print(sorted(m for m in ('matplotlib', 'scipy', 'h5py') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import click
 
-from . import __version__
+from . import __version__, plots
 from .units import T_ORBIT
 
 try:
@@ -138,23 +138,6 @@ def _open(path: Path):
         raise RingboxError(f"Cannot read '{path}' as a ringbox run file ({e}).") from None
 
 
-def _r_p(config: dict) -> float:
-    from .units import particle_radius
-
-    return float(particle_radius(config["rh_ratio"]))
-
-
-def _plot_snapshot(run, index: int, png: Path) -> Path:
-    from . import plots
-
-    snap = run.snapshot(index)
-    cfg = run.config
-    title = (f"tau = {cfg['tau']:.3g}, epsilon = {cfg['epsilon']:.3g}, "
-             f"r_h/2r_p = {cfg['rh_ratio']:.3g}")
-    return plots.plot_snapshot(snap.pos, cfg["lx"], cfg["ly"], _r_p(cfg), png, t=snap.t,
-                               title=title)
-
-
 def _summary(run, wall: float) -> str:
     import numpy as np
 
@@ -175,7 +158,7 @@ def _finish(path: Path, wall: float) -> None:
     from .runfile import open_run
 
     run = open_run(path)
-    png = _plot_snapshot(run, -1, _png_path(path))
+    png = plots.save(plots.figure_snapshot(run), _png_path(path))
     click.echo(f"run file: {path}")
     click.echo(f"picture:  {png}")
     click.echo(_summary(run, wall))
@@ -433,36 +416,16 @@ def analyze_cmd(run_file, as_json, t_min):
 
 # --- plot -----------------------------------------------------------------------------------
 
-PLOT_KINDS = ("snapshot", "timeseries", "spectrum", "velocity", "ks", "tracks", "bulk",
-              "regions", "correlation", "movie")
-MAX_TRACK_SNAPSHOTS = 1000  # tracks use at most the last this many snapshots
-TRACK_MAX_SPACING = T_ORBIT / 8  # coarser snapshots are unwrapped without the vx prediction
-MAX_BULK_SNAPSHOTS = 200  # the bulk figure thins the snapshots to at most this many
-MAX_MOVIE_FRAMES = 300  # and the movie to at most this many frames
+PLOT_KINDS = (*plots.FIGURES, "movie")
 
 
-class _CannotPlot(Exception):
-    """This kind of figure cannot be made from this run (the reason is the message)."""
-
-
-def _title(run) -> str:
-    cfg = run.config
-    return (f"N = {cfg['n']:,}, tau = {cfg['tau']:.3g}, epsilon = {cfg['epsilon']:.3g}, "
-            f"r_h/2r_p = {cfg['rh_ratio']:.3g}")
-
-
-def _snapshot_index(run, path: Path, index: int) -> int:
-    k = run.n_snapshots
-    if k == 0:
-        raise _CannotPlot(f"'{path}' has no snapshots")
-    if not -k <= index < k:
-        raise RingboxError(f"'{path}' has {k} snapshots; --snapshot must be in "
-                           f"[{-k}, {k - 1}], got {index}.")
-    return index % k
-
-
-def _thinned(n: int, most: int) -> range:
-    return range(0, n, max(1, math.ceil(n / most)))
+def _option_error(e, run, path: Path, index: int) -> RingboxError:
+    """A plots.PlotOptionError in the words of the command line."""
+    if e.option == "index":
+        k = run.n_snapshots
+        return RingboxError(f"'{path}' has {k} snapshots; --snapshot must be in "
+                            f"[{-k}, {k - 1}], got {index}.")
+    return RingboxError(str(e))
 
 
 def _parse_ids(text: str | None) -> list[int] | None:
@@ -477,184 +440,17 @@ def _parse_ids(text: str | None) -> list[int] | None:
     return ids
 
 
-def _kind_timeseries(run, path, png, opts):
-    import numpy as np
-
-    from . import analysis, plots, summary
-
-    ts = run.timeseries
-    if ts.n_rows == 0:
-        raise _CannotPlot(f"'{path}' has no timeseries rows yet")
-    t_min = summary.equilibrium_start(run, opts["t_min"])
-    mean = None
-    if t_min is not None and np.any(ts.t >= t_min):
-        mean = analysis.equilibrium(ts.t, ts.vx_rms, t_min).mean
-    return plots.plot_timeseries(ts.t, ts.vx_rms, png, vy_rms=ts.get("vy_rms"),
-                                 vz_rms=ts.get("vz_rms"), t_min=t_min, vx_mean=mean)
-
-
-def _kind_spectrum(run, path, png, opts):
-    from . import plots, summary
-
-    t_min = summary.equilibrium_start(run, opts["t_min"])
-    try:
-        period, power, peak = summary.spectrum(run, t_min)
-    except summary.AnalysisError as e:
-        raise _CannotPlot(str(e)) from None
-    to = summary.T_ORBIT
-    title = f"{_title(run)}\nvx_rms after t = {(t_min or 0.0) / to:.3g} orbits"
-    return plots.plot_spectrum(
-        period, power, png, peak=None if peak.period is None else peak.period / to,
-        peak_err=None if peak.uncertainty is None else peak.uncertainty / to,
-        candidate=peak.candidate / to, significance=peak.significance,
-        power_fraction=peak.power_fraction, title=title)
-
-
-def _kind_velocity(run, path, png, opts):
-    from . import analysis, plots
-    from .box import peculiar
-
-    snap = run.snapshot(_snapshot_index(run, path, opts["index"]))
-    u = peculiar(snap.pos, snap.vel)
-    e = analysis.velocity_ellipse(u[:, 0], u[:, 1])
-    return plots.plot_velocity(u[:, 0], u[:, 1], png, angle=e.angle, axis_ratio=e.axis_ratio,
-                               t=snap.t, title=_title(run))
-
-
-def _kind_ks(run, path, png, opts):
-    import numpy as np
-
-    from . import analysis, plots
-    from .box import peculiar
-
-    last = _snapshot_index(run, path, opts["index"])
-    samples = []
-    for i in range(max(0, last - 2), last + 1):
-        snap = run.snapshot(i)
-        vx = peculiar(snap.pos, snap.vel)[:, 0]
-        if len(vx) < 2 or not np.any(vx):
-            continue
-        rms = np.sqrt(np.mean(vx * vx))
-        samples.append((snap.t, vx / rms, analysis.ks_gaussian(vx)))
-    if not samples:
-        raise _CannotPlot("no snapshot with moving particles")
-    return plots.plot_ks(samples, png, title=_title(run))
-
-
-def _kind_tracks(run, path, png, opts):
-    import numpy as np
-
-    from . import analysis, plots
-    from .box import peculiar
-
-    if run.n_snapshots < 2:
-        raise _CannotPlot(f"'{path}' has fewer than 2 snapshots")
-    first = max(0, run.n_snapshots - MAX_TRACK_SNAPSHOTS)
-    snaps = [run.snapshot(i) for i in range(first, run.n_snapshots)]
-    ids = opts["ids"]
-    if ids is None:
-        pool = np.sort(snaps[0].id)
-        ids = [int(pool[int(q * (len(pool) - 1))]) for q in (1 / 6, 1 / 2, 5 / 6)]
-        ids = list(dict.fromkeys(ids))
-    times, xs, vxs = [], [], []
-    for s in snaps:
-        order = np.argsort(s.id)
-        where = np.searchsorted(s.id, ids, sorter=order)
-        where = np.minimum(where, len(order) - 1)
-        rows = order[where]
-        missing = [i for i, r in zip(ids, rows, strict=True) if s.id[r] != i]
-        if missing:
-            raise RingboxError(f"Particle id {missing[0]} is not in the snapshot at "
-                               f"t = {s.t / T_ORBIT:.4g} orbits of '{path}'.")
-        times.append(s.t)
-        xs.append(s.pos[rows, 0])
-        vxs.append(peculiar(s.pos[rows], s.vel[rows])[:, 0])
-    times, vxs = np.array(times), np.array(vxs)
-    lx = float(run.config["lx"])
-    spacing = float(np.max(np.diff(times)))
-    note = None
-    if spacing <= TRACK_MAX_SPACING:
-        x = analysis.unwrap_tracks(times, np.array(xs), vxs, lx)
-    else:
-        # unwrap_tracks tells a crossing from motion by the trapezoidal step 0.5 (vx + vx') dt,
-        # which is worse than no prediction once dt is a sizeable part of an epicycle (a whole
-        # orbit brings x back to where it was): with zero velocities it takes the shortest jump.
-        x = analysis.unwrap_tracks(times, np.array(xs), np.zeros_like(vxs), lx)
-        note = (f"snapshots {spacing / T_ORBIT:.3g} t_K apart: epicycles not resolved;\n"
-                "each boundary crossing taken as the shortest jump")
-    return plots.plot_tracks(times, x, vxs, ids, lx, png, title=_title(run), note=note)
-
-
-def _kind_bulk(run, path, png, opts):
-    import numpy as np
-
-    from . import analysis, plots
-
-    if run.n_snapshots == 0:
-        raise _CannotPlot(f"'{path}' has no snapshots")
-    cfg = run.config
-    rows = []
-    for i in _thinned(run.n_snapshots, MAX_BULK_SNAPSHOTS):
-        s = run.snapshot(i)
+def _write_kind(run, path: Path, kind: str, output: Path | None, opts: dict) -> Path:
+    """One kind's file: output, or RUN-<kind>.png (RUN-snapshot-NNNNNN.png, RUN-movie.gif)."""
+    if kind == "movie":
         try:
-            d = analysis.bulk_local_dispersions(s.pos, s.vel, cfg["lx"], cfg["ly"], s.t)
-        except ValueError:
-            continue
-        rows.append((s.t, d["vx_rms"], d["vx_bulk_rms"], d["vx_local_rms"]))
-    if not rows:
-        raise _CannotPlot("the 10 nearest neighbours reach beyond half the box")
-    t, total, bulk, local = (np.array(c) for c in zip(*rows, strict=True))
-    ts = run.timeseries
-    return plots.plot_bulk(t, total, bulk, local, png, series_t=ts.get("t"),
-                           series_vx=ts.get("vx_rms"), title=_title(run))
+            return plots.write_movie(run, output or path.with_name(f"{path.stem}-movie.gif"))
+        except RuntimeError as e:  # .mp4 without ffmpeg
+            raise RingboxError(f"{e}.") from None
+    fig = plots.FIGURES[kind](run, **opts)
+    name = f"snapshot-{opts['index'] % run.n_snapshots:06d}" if kind == "snapshot" else kind
+    return plots.save(fig, output or path.with_name(f"{path.stem}-{name}.png"))
 
-
-def _kind_regions(run, path, png, opts):
-    from . import analysis, plots
-    from .box import peculiar
-
-    snap = run.snapshot(_snapshot_index(run, path, opts["index"]))
-    cfg = run.config
-    u = peculiar(snap.pos, snap.vel)
-    try:
-        bulk = analysis.bulk_velocity(snap.pos, snap.vel, cfg["lx"], cfg["ly"], snap.t)
-    except ValueError as e:
-        raise _CannotPlot(str(e)) from None
-    return plots.plot_regions(snap.pos, u, bulk, u - bulk, cfg["lx"], cfg["ly"], png, t=snap.t,
-                              title=_title(run))
-
-
-def _kind_correlation(run, path, png, opts):
-    from . import analysis, plots
-
-    snap = run.snapshot(_snapshot_index(run, path, opts["index"]))
-    cfg = run.config
-    if len(snap.pos) < 2:
-        raise _CannotPlot("fewer than 2 particles")
-    r_edges, s_edges, corr = analysis.autocorrelation_map(snap.pos, cfg["lx"], cfg["ly"], snap.t)
-    lam, pitch = analysis.wake_wavelength(r_edges, s_edges, corr)
-    return plots.plot_correlation(r_edges, s_edges, corr, png, lambda_ob=lam, pitch=pitch,
-                                  t=snap.t, title=_title(run))
-
-
-def _kind_movie(run, path, out, opts):
-    from . import plots
-
-    if run.n_snapshots == 0:
-        raise _CannotPlot(f"'{path}' has no snapshots")
-    frames = ((s.t, s.pos) for s in (run.snapshot(i)
-                                     for i in _thinned(run.n_snapshots, MAX_MOVIE_FRAMES)))
-    try:
-        return plots.plot_movie(frames, run.config["lx"], run.config["ly"], _r_p(run.config),
-                                out, title=f"tau = {run.config['tau']:.3g}")
-    except RuntimeError as e:  # .mp4 without ffmpeg
-        raise RingboxError(f"{e}.") from None
-
-
-_KINDS = {"timeseries": _kind_timeseries, "spectrum": _kind_spectrum,
-          "velocity": _kind_velocity, "ks": _kind_ks, "tracks": _kind_tracks,
-          "bulk": _kind_bulk, "regions": _kind_regions, "correlation": _kind_correlation,
-          "movie": _kind_movie}
 
 PLOT_HELP = """PNG figures of a run (the movie: an animated GIF).
 
@@ -701,23 +497,15 @@ def plot_cmd(run_file, kind, index, ids, t_min, with_movie, output):
     run = _open(path)
     from .summary import AnalysisError
 
-    if kind == "all":
-        kinds = [k for k in PLOT_KINDS if k != "movie" or with_movie]
-    else:
-        kinds = [kind]
+    kinds = [k for k in PLOT_KINDS if k != "movie" or with_movie] if kind == "all" else [kind]
     for k in kinds:
         try:
-            if k == "snapshot":
-                i = _snapshot_index(run, path, index)
-                png = output or path.with_name(f"{path.stem}-snapshot-{i:06d}.png")
-                written = _plot_snapshot(run, i, png)
-            else:
-                suffix = ".gif" if k == "movie" else ".png"
-                png = output or path.with_name(f"{path.stem}-{k}{suffix}")
-                written = _KINDS[k](run, path, png, opts)
+            written = _write_kind(run, path, k, output, opts)
         except AnalysisError as e:
             raise RingboxError(str(e)) from None
-        except _CannotPlot as e:
+        except plots.PlotOptionError as e:
+            raise _option_error(e, run, path, index) from None
+        except plots.CannotPlot as e:
             if kind != "all":
                 raise RingboxError(f"No {k} figure of '{path}': {e}.") from None
             click.echo(f"ringbox: note: skipped the {k} figure: {e}.", err=True)

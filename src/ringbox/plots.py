@@ -1,36 +1,90 @@
-"""Figures of ring simulations, as PNG files.
+"""Figures of ring simulations.
+
+Two layers, both returning a ``matplotlib.figure.Figure`` that the caller saves (``save``):
+
+* ``figure_*(run, ...)`` take a run file opened with ``ringbox.open_run``, read and analyse what
+  they need and draw one of the figures of ``ringbox plot``; ``FIGURES`` maps each kind to its
+  function, all called alike: ``FIGURES[kind](run, index=-1, ids=None, t_min=None)``.
+  ``write_movie`` writes the movie (an animated GIF) of a run.
+* ``draw_*(arrays, ...)`` draw a figure from arrays already computed; the older ``plot_*(...,
+  path)`` draw and save one as a PNG and return the path.
 
 Figures are built on ``matplotlib.figure.Figure`` directly, never through pyplot, so they need no
-display, leave the global backend alone and are safe to make from worker threads.
+display, leave the global backend alone and are safe to make from worker threads. matplotlib (and
+the analysis) are imported on first use, so that the ``ringbox`` command can read ``FIGURES``
+without them.
 """
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-from matplotlib.collections import EllipseCollection
-from matplotlib.figure import Figure
 
-from .units import SHEAR, T_ORBIT
+from .units import T_ORBIT, particle_radius
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+    from .runfile import Run
 
 DPI = 150
 _PARTICLE_COLOR = "#1b2a41"
+
+MAX_TRACK_SNAPSHOTS = 1000  # tracks use at most the last this many snapshots
+TRACK_MAX_SPACING = T_ORBIT / 8  # coarser snapshots are unwrapped without the vx prediction
+MAX_BULK_SNAPSHOTS = 200  # the bulk figure thins the snapshots to at most this many
+MAX_MOVIE_FRAMES = 300  # and the movie to at most this many frames
+
+
+class CannotPlot(Exception):
+    """This figure cannot be made from this run (it has no snapshots, too short a timeseries for
+    a spectrum, ...); the message says why. ``ringbox plot --kind all`` skips such a figure."""
+
+
+class PlotOptionError(ValueError):
+    """An option asks for what the run does not hold: a snapshot index out of range, a particle
+    id that is not in its snapshots. The message is a whole sentence; ``option`` names the
+    parameter at fault ("index", "ids")."""
+
+    def __init__(self, message: str, option: str):
+        super().__init__(message)
+        self.option = option
+
+
+def _new_figure(**kwargs) -> Figure:
+    from matplotlib.figure import Figure
+
+    return Figure(**kwargs)
+
+
+def save(fig: Figure, path) -> Path:
+    """Write ``fig`` to ``path`` (a PNG at ``DPI`` dots per inch for a .png name); returns it."""
+    path = Path(path)
+    fig.savefig(path, dpi=DPI)
+    return path
 
 
 def _images_face_on(pos, lx, ly, r_p, t):
     """x, y of the particles plus the images that complete circles cut by the box's edges.
 
-    Across the radial edges an image is sheared by 1.5 lx t in y, so those are drawn only when
-    t is known; the azimuthal edges are plainly periodic.
+    Across the radial edges the images are the shearing box's (``ringbox.box.ShearingBox``: the
+    image at radial index k sits at x + k lx, y - k offset(t)), so those are drawn only when t is
+    known; the azimuthal edges are plainly periodic.
     """
+    from .box import ShearingBox
+
     x, y = pos[:, 0], pos[:, 1]
     xs, ys = [x], [y]
     if t is not None:
-        for side in (1, -1):
-            near = side * x > lx / 2 - r_p
-            xs.append(x[near] - side * lx)
-            ys.append(y[near] + side * SHEAR * lx * t)
+        offset = ShearingBox(lx, ly).offset(t)
+        for k in (-1, 1):  # a circle cut by +lx/2 is completed from the image at -lx, and back
+            near = -k * x > lx / 2 - r_p
+            xs.append(x[near] + k * lx)
+            ys.append(y[near] - k * offset)
     x, y = np.concatenate(xs), np.concatenate(ys)
     y = (y + ly / 2) % ly - ly / 2
     near_top, near_bottom = y > ly / 2 - r_p, y < -ly / 2 + r_p
@@ -41,6 +95,8 @@ def _images_face_on(pos, lx, ly, r_p, t):
 
 def _circles(ax, offsets, r_p, **style):
     """Circles of true radius r_p in data units (a scatter's marker size ignores the zoom)."""
+    from matplotlib.collections import EllipseCollection
+
     circles = EllipseCollection(
         2 * r_p, 2 * r_p, 0.0, units="xy", offsets=offsets, offset_transform=ax.transData,
         edgecolors="none", **style,
@@ -48,13 +104,12 @@ def _circles(ax, offsets, r_p, **style):
     ax.add_collection(circles, autolim=False)
 
 
-def plot_snapshot(pos, lx, ly, r_p, path, *, t=None, title=None) -> Path:
+def draw_snapshot(pos, lx, ly, r_p, *, t=None, title=None) -> Figure:
     """Face-on (x radial, y azimuthal) and edge-on (x, z) views of one state, like Fig. 2.
 
     Every particle is a disc of its true radius; t is in 1/Omega and shown in orbits.
     """
     pos = np.asarray(pos, dtype=float)
-    path = Path(path)
     z = pos[:, 2]
     z_half = max(10 * r_p, float(np.abs(z).max(initial=0.0)) + r_p)
 
@@ -65,7 +120,7 @@ def plot_snapshot(pos, lx, ly, r_p, path, *, t=None, title=None) -> Path:
     left, right, bottom, gap = 0.75, 0.2, 0.55, 0.12
     top = 0.45 if title is None else 0.7
     fig_w, fig_h = left + width + right, bottom + edge_h + gap + face_h + top
-    fig = Figure(figsize=(fig_w, fig_h))
+    fig = _new_figure(figsize=(fig_w, fig_h))
     edge = fig.add_axes((left / fig_w, bottom / fig_h, width / fig_w, edge_h / fig_h))
     face = fig.add_axes(
         (left / fig_w, (bottom + edge_h + gap) / fig_h, width / fig_w, face_h / fig_h),
@@ -89,20 +144,18 @@ def plot_snapshot(pos, lx, ly, r_p, path, *, t=None, title=None) -> Path:
     if t is not None:
         heading = f"t = {t / T_ORBIT:.2f} orbits,  " + heading
     face.set_title(heading if title is None else f"{title}\n{heading}", fontsize="medium")
-    fig.savefig(path, dpi=DPI)
-    return path
+    return fig
 
 
-def plot_timeseries(t, vx_rms, path, *, vy_rms=None, vz_rms=None, t_min=None,
-                    vx_mean=None) -> Path:
+def draw_timeseries(t, vx_rms, *, vy_rms=None, vz_rms=None, t_min=None,
+                    vx_mean=None) -> Figure:
     """Velocity dispersions against time in orbits, like Fig. 4 (t in 1/Omega).
 
     ``t_min`` (1/Omega), when given, marks the start of the equilibrium average, and
     ``vx_mean`` the equilibrium vx_rms drawn from there on.
     """
-    path = Path(path)
     orbits = np.asarray(t, dtype=float) / T_ORBIT
-    fig = Figure(figsize=(6.0, 3.6), layout="constrained")
+    fig = _new_figure(figsize=(6.0, 3.6), layout="constrained")
     ax = fig.subplots()
     for series, axis in ((vx_rms, "x"), (vy_rms, "y"), (vz_rms, "z")):
         if series is not None:
@@ -118,32 +171,28 @@ def plot_timeseries(t, vx_rms, path, *, vy_rms=None, vz_rms=None, t_min=None,
     ax.set_ylim(bottom=0)
     ax.tick_params(direction="in", top=True, right=True)
     ax.legend(frameon=False)
-    fig.savefig(path, dpi=DPI)
-    return path
+    return fig
 
 
 # --- the paper's analysis figures (Figs. 6, 8, 11, 13, 14) -----------------------------------
-# Each function takes arrays (computed by ringbox.analysis, see ringbox.summary and the
-# ``ringbox plot`` command), draws one figure and writes it to ``path``, which it returns.
+# Each function takes arrays (computed by ringbox.analysis, as the figure_* functions below and
+# ringbox.summary do) and draws one figure, which it returns.
 
 _LINE_STYLES = ("-", "--", "-.", ":")
 _MARKERS = ("o", "^", "x", "s", "d")
 
 
-def _finish(fig, ax_or_axes, path) -> Path:
-    path = Path(path)
+def _ticks_in(ax_or_axes) -> None:
     for ax in np.atleast_1d(ax_or_axes):
         ax.tick_params(direction="in", top=True, right=True)
-    fig.savefig(path, dpi=DPI)
-    return path
 
 
 def _orbits_label(t) -> str:
     return f"t = {t / T_ORBIT:.2f} orbits"
 
 
-def plot_spectrum(period, power, path, *, peak=None, peak_err=None, candidate=None,
-                  significance=None, power_fraction=None, title=None) -> Path:
+def draw_spectrum(period, power, *, peak=None, peak_err=None, candidate=None,
+                  significance=None, power_fraction=None, title=None) -> Figure:
     """Power spectrum of vx_rms(t) against period in orbits, like Fig. 6, the peak marked.
 
     ``period`` (t_K) and ``power`` as ``analysis.power_spectrum(..., return_period=True)``
@@ -157,7 +206,7 @@ def plot_spectrum(period, power, path, *, peak=None, peak_err=None, candidate=No
     period = np.asarray(period, dtype=float)
     power = np.asarray(power, dtype=float)
     keep = (power > 0) & np.isfinite(period)
-    fig = Figure(figsize=(6.0, 3.8), layout="constrained")
+    fig = _new_figure(figsize=(6.0, 3.8), layout="constrained")
     ax = fig.subplots()
     ax.loglog(period[keep], power[keep], lw=1.0, color=_PARTICLE_COLOR)
     stats = []
@@ -191,16 +240,17 @@ def plot_spectrum(period, power, path, *, peak=None, peak_err=None, candidate=No
            r"$[(r_h\Omega)^2/\Omega]$")
     if title:
         ax.set_title(title, fontsize="medium")
-    return _finish(fig, ax, path)
+    _ticks_in(ax)
+    return fig
 
 
-def plot_velocity(u_x, u_y, path, *, angle=None, axis_ratio=None, t=None, title=None) -> Path:
+def draw_velocity(u_x, u_y, *, angle=None, axis_ratio=None, t=None, title=None) -> Figure:
     """Scatter of the peculiar velocities (vx, vy + 1.5 x) of one snapshot, like Fig. 8b, with
     the major axis of the distribution (``angle`` in degrees from +vx towards +vy, as
     ``analysis.velocity_ellipse`` gives it) drawn through the mean."""
     u_x = np.asarray(u_x, dtype=float)
     u_y = np.asarray(u_y, dtype=float)
-    fig = Figure(figsize=(5.2, 5.0), layout="constrained")
+    fig = _new_figure(figsize=(5.2, 5.0), layout="constrained")
     ax = fig.subplots()
     alpha = float(np.clip(1000.0 / max(len(u_x), 1), 0.15, 0.8))
     ax.scatter(u_x, u_y, s=4, color=_PARTICLE_COLOR, alpha=alpha, lw=0)
@@ -224,7 +274,8 @@ def plot_velocity(u_x, u_y, path, *, angle=None, axis_ratio=None, t=None, title=
     ax.axvline(0, color="0.7", lw=0.5, zorder=0)
     heading = f"N = {len(u_x):,}" if t is None else f"{_orbits_label(t)},  N = {len(u_x):,}"
     ax.set_title(heading if title is None else f"{title}\n{heading}", fontsize="medium")
-    return _finish(fig, ax, path)
+    _ticks_in(ax)
+    return fig
 
 
 # the paper's three marked regions (Fig. 10: radius 5 r_h at (-34, 11), (10, 30), (23, 3) r_h
@@ -236,24 +287,34 @@ _REGION_STYLE = (("^", "C0"), ("o", "C3"), ("s", "C2"))
 
 def region_members(pos, lx, ly, centres=REGION_CENTRES, radius=REGION_RADIUS):
     """Boolean masks of the particles within ``radius`` (in x, y, periodic in y) of each centre
-    (given as fractions of lx, ly), as marked in the paper's Fig. 10."""
+    (given as fractions of lx, ly), as marked in the paper's Fig. 10.
+
+    The y separation is the shearing box's nearest image (``ShearingBox.displacement`` of the
+    points' y alone, which picks no radial image); across the radial edges a region is not
+    continued, as the paper's regions lie inside its box.
+    """
+    from .box import ShearingBox
+
     pos = np.asarray(pos, dtype=float)
+    box = ShearingBox(lx, ly)
+    along_y = np.zeros((len(pos), 3))
+    along_y[:, 1] = pos[:, 1]
+    still = np.zeros_like(along_y)
     masks = []
     for fx, fy in centres:
         dx = pos[:, 0] - fx * lx
-        dy = pos[:, 1] - fy * ly
-        dy -= ly * np.rint(dy / ly)
+        dy = box.displacement(np.array([0.0, fy * ly, 0.0]), along_y, still, still, 0.0)[0][:, 1]
         masks.append(dx * dx + dy * dy <= radius * radius)
     return masks
 
 
-def plot_regions(pos, u, u_bulk, u_local, lx, ly, path, *, t=None, title=None) -> Path:
+def draw_regions(pos, u, u_bulk, u_local, lx, ly, *, t=None, title=None) -> Figure:
     """Figs. 10 and 12: particles of three small regions of space marked in real space and in the
     (vx, vy + 1.5 x) velocity space, total, local and bulk. Neighbours that move coherently (the
     structured case) gather in the total and bulk velocity spaces and not in the local one."""
     pos = np.asarray(pos, dtype=float)
     masks = region_members(pos, lx, ly)
-    fig = Figure(figsize=(13.0, 3.6), layout="constrained")
+    fig = _new_figure(figsize=(13.0, 3.6), layout="constrained")
     axes = fig.subplots(1, 4)
     panels = [(pos[:, 0], pos[:, 1], "face-on", r"$x\ [r_h]$", r"$y\ [r_h]$")]
     for name, v in (("total", u), ("local", u_local), ("bulk", u_bulk)):
@@ -273,10 +334,11 @@ def plot_regions(pos, u, u_bulk, u_local, lx, ly, path, *, t=None, title=None) -
     heading = "marked regions (Figs. 10, 12)" if t is None else \
         f"marked regions (Figs. 10, 12), {_orbits_label(t)}"
     fig.suptitle(heading if title is None else f"{title}: {heading}", fontsize="medium")
-    return _finish(fig, axes, path)
+    _ticks_in(axes)
+    return fig
 
 
-def plot_ks(samples, path, *, title=None) -> Path:
+def draw_ks(samples, *, title=None) -> Figure:
     """Cumulative distributions of vx / <vx^2>^(1/2) against the Gaussian's, like Fig. 8c.
 
     ``samples`` is a list of ``(t, scaled_vx, probability)``: t in 1/Omega, the peculiar vx
@@ -284,7 +346,7 @@ def plot_ks(samples, path, *, title=None) -> Path:
     """
     from scipy.special import ndtr
 
-    fig = Figure(figsize=(6.0, 4.2), layout="constrained")
+    fig = _new_figure(figsize=(6.0, 4.2), layout="constrained")
     ax = fig.subplots()
     s = np.linspace(-4, 4, 400)
     ax.plot(s, ndtr(s), color="k", lw=1.5, label=r"Gaussian $(1 + \mathrm{erf}(s/\sqrt{2}))/2$")
@@ -298,10 +360,11 @@ def plot_ks(samples, path, *, title=None) -> Path:
     ax.legend(frameon=False, loc="upper left", fontsize="small")
     if title:
         ax.set_title(title, fontsize="medium")
-    return _finish(fig, ax, path)
+    _ticks_in(ax)
+    return fig
 
 
-def plot_tracks(t, x, vx, ids, lx, path, *, title=None, note=None) -> Path:
+def draw_tracks(t, x, vx, ids, lx, *, title=None, note=None) -> Figure:
     """x(t) and vx(t) of a few particles, like Figs. 8d and 8e.
 
     ``t`` (T,) in 1/Omega, ``x`` and ``vx`` (T, k) with x already made continuous across the
@@ -311,7 +374,7 @@ def plot_tracks(t, x, vx, ids, lx, path, *, title=None, note=None) -> Path:
     orbits = np.asarray(t, dtype=float) / T_ORBIT
     x = np.asarray(x, dtype=float).reshape(len(orbits), -1)
     vx = np.asarray(vx, dtype=float).reshape(len(orbits), -1)
-    fig = Figure(figsize=(6.4, 6.4), layout="constrained")
+    fig = _new_figure(figsize=(6.4, 6.4), layout="constrained")
     ax_x, ax_v = fig.subplots(2, 1, sharex=True)
     marker = "o" if len(orbits) <= 60 else None
     for edge in (-lx / 2, lx / 2):
@@ -332,11 +395,12 @@ def plot_tracks(t, x, vx, ids, lx, path, *, title=None, note=None) -> Path:
         heading = f"{heading}\n{note}" if heading else note
     if heading:
         ax_x.set_title(heading, fontsize="medium")
-    return _finish(fig, (ax_x, ax_v), path)
+    _ticks_in((ax_x, ax_v))
+    return fig
 
 
-def plot_bulk(t, total, bulk, local, path, *, series_t=None, series_vx=None,
-              title=None) -> Path:
+def draw_bulk(t, total, bulk, local, *, series_t=None, series_vx=None,
+              title=None) -> Figure:
     """Bulk and local vx dispersions over the snapshots against the total, like Fig. 11.
 
     ``t`` (1/Omega) are the snapshots' times and ``total``, ``bulk``, ``local`` their
@@ -344,7 +408,7 @@ def plot_bulk(t, total, bulk, local, path, *, series_t=None, series_vx=None,
     ``series_t``, ``series_vx`` the timeseries' vx_rms, drawn thin behind them.
     """
     orbits = np.asarray(t, dtype=float) / T_ORBIT
-    fig = Figure(figsize=(6.0, 4.4), layout="constrained")
+    fig = _new_figure(figsize=(6.0, 4.4), layout="constrained")
     ax = fig.subplots()
     if series_t is not None and series_vx is not None:
         ax.plot(np.asarray(series_t) / T_ORBIT, series_vx, color="0.75", lw=0.8,
@@ -361,7 +425,8 @@ def plot_bulk(t, total, bulk, local, path, *, series_t=None, series_vx=None,
     fig.legend(loc="outside lower center", ncols=2, frameon=False, fontsize="small")
     if title:
         ax.set_title(title, fontsize="medium")
-    return _finish(fig, ax, path)
+    _ticks_in(ax)
+    return fig
 
 
 def _central_peak(r, profile, half_width):
@@ -369,8 +434,8 @@ def _central_peak(r, profile, half_width):
     return float(r[near][np.argmax(profile[near])]) if np.any(near) else 0.0
 
 
-def plot_correlation(r_edges, s_edges, corr, path, *, lambda_ob=None, pitch=None, t=None,
-                     title=None) -> Path:
+def draw_correlation(r_edges, s_edges, corr, *, lambda_ob=None, pitch=None, t=None,
+                     title=None) -> Figure:
     """The autocorrelation map Corr(r, s) as an image with contours (Fig. 13), and its cross
     sections at constant s, each shifted in r so its central crest is at r = 0 (Fig. 14),
     with +-lambda_ob marked. Arrays as ``analysis.autocorrelation_map`` returns them."""
@@ -383,7 +448,7 @@ def plot_correlation(r_edges, s_edges, corr, path, *, lambda_ob=None, pitch=None
     sc = 0.5 * (s_edges[1:] + s_edges[:-1])
     lx, ly = r_edges[-1] - r_edges[0], s_edges[-1] - s_edges[0]
     width = 5.0 * min(1.6, lx / ly)
-    fig = Figure(figsize=(width + 5.6, 5.4), layout="constrained")
+    fig = _new_figure(figsize=(width + 5.6, 5.4), layout="constrained")
     ax_map, ax_cut = fig.subplots(1, 2, width_ratios=(width, 5.0))
     # the pair-binding spike at the origin would swamp the colour scale: clip to percentiles
     lo, hi = np.percentile(corr, [1.0, 99.5])
@@ -433,7 +498,8 @@ def plot_correlation(r_edges, s_edges, corr, path, *, lambda_ob=None, pitch=None
     ax_cut.set_ylim(prof_lo - pad, prof_hi + 2.5 * pad)  # room for the note at the top
     ax_cut.legend(frameon=False, fontsize="x-small", loc="lower center")
     ax_cut.set_title("cross sections at constant s (Fig. 14)", fontsize="medium")
-    return _finish(fig, (ax_map, ax_cut), path)
+    _ticks_in((ax_map, ax_cut))
+    return fig
 
 
 def plot_movie(frames, lx, ly, r_p, path, *, fps: float = 5.0, title=None) -> Path:
@@ -449,7 +515,7 @@ def plot_movie(frames, lx, ly, r_p, path, *, fps: float = 5.0, title=None) -> Pa
     else:
         writer = animation.PillowWriter(fps=fps)
     width = min(5.0, 7.5 * lx / ly)
-    fig = Figure(figsize=(width + 0.9, width * ly / lx + 0.9))
+    fig = _new_figure(figsize=(width + 0.9, width * ly / lx + 0.9))
     ax = fig.add_axes((0.7 / (width + 0.9), 0.55 / (width * ly / lx + 0.9),
                        width / (width + 0.9), width * ly / lx / (width * ly / lx + 0.9)))
     with writer.saving(fig, str(path), dpi=100):
@@ -471,14 +537,14 @@ def plot_movie(frames, lx, ly, r_p, path, *, fps: float = 5.0, title=None) -> Pa
 # --- reproduction reports (ringbox reproduce) --------------------------------------------------
 
 
-def plot_comparison(points, path, *, xlabel, ylabel, title=None, xticks=None, lines=()) -> Path:
+def draw_comparison(points, *, xlabel, ylabel, title=None, xticks=None, lines=()) -> Figure:
     """A quantity against a parameter, with error bars, like Fig. 3 (paper, Salo, ringbox).
 
     ``points`` is a list of ``(label, x, y, yerr)`` with equal-length sequences (yerr may hold
     None); ``xticks`` optional ``(positions, labels)`` for a categorical axis; ``lines`` a list
     of ``(label, x, y)`` drawn as dashed curves (e.g. Q = 2).
     """
-    fig = Figure(figsize=(6.0, 4.2), layout="constrained")
+    fig = _new_figure(figsize=(6.0, 4.2), layout="constrained")
     ax = fig.subplots()
     xs = [v for _, x, _, _ in points for v in x]
     # the series side by side, so that error bars at one x do not hide each other
@@ -500,15 +566,16 @@ def plot_comparison(points, path, *, xlabel, ylabel, title=None, xticks=None, li
     ax.legend(frameon=False, fontsize="small")
     if title:
         ax.set_title(title, fontsize="medium")
-    return _finish(fig, ax, path)
+    _ticks_in(ax)
+    return fig
 
 
-def plot_series_overlay(series, path, *, ylabel=r"$\langle v_x^2\rangle^{1/2}\ [r_h\Omega]$",
-                        title=None) -> Path:
+def draw_series_overlay(series, *, ylabel=r"$\langle v_x^2\rangle^{1/2}\ [r_h\Omega]$",
+                        title=None) -> Figure:
     """Several runs' timeseries on one axis, like Fig. 4. ``series`` is a list of
     ``(label, t, y, t_min)``: t and t_min (the start of the average, dotted; may be None) in
     1/Omega."""
-    fig = Figure(figsize=(7.0, 4.4), layout="constrained")
+    fig = _new_figure(figsize=(7.0, 4.4), layout="constrained")
     ax = fig.subplots()
     for k, (label, t, y, t_min) in enumerate(series):
         color = f"C{k % 10}"
@@ -521,4 +588,323 @@ def plot_series_overlay(series, path, *, ylabel=r"$\langle v_x^2\rangle^{1/2}\ [
     ax.legend(frameon=False, fontsize="small", ncols=2 if len(series) > 6 else 1)
     if title:
         ax.set_title(title, fontsize="medium")
-    return _finish(fig, ax, path)
+    _ticks_in(ax)
+    return fig
+
+
+# --- the same figures as PNG files: plot_*(..., path) draws, saves and returns the path --------
+
+
+def plot_snapshot(pos, lx, ly, r_p, path, *, t=None, title=None) -> Path:
+    """``draw_snapshot`` written to ``path``."""
+    return save(draw_snapshot(pos, lx, ly, r_p, t=t, title=title), path)
+
+
+def plot_timeseries(t, vx_rms, path, *, vy_rms=None, vz_rms=None, t_min=None,
+                    vx_mean=None) -> Path:
+    """``draw_timeseries`` written to ``path``."""
+    return save(draw_timeseries(t, vx_rms, vy_rms=vy_rms, vz_rms=vz_rms, t_min=t_min,
+                                vx_mean=vx_mean), path)
+
+
+def plot_spectrum(period, power, path, *, peak=None, peak_err=None, candidate=None,
+                  significance=None, power_fraction=None, title=None) -> Path:
+    """``draw_spectrum`` written to ``path``."""
+    return save(draw_spectrum(period, power, peak=peak, peak_err=peak_err, candidate=candidate,
+                              significance=significance, power_fraction=power_fraction,
+                              title=title), path)
+
+
+def plot_velocity(u_x, u_y, path, *, angle=None, axis_ratio=None, t=None, title=None) -> Path:
+    """``draw_velocity`` written to ``path``."""
+    return save(draw_velocity(u_x, u_y, angle=angle, axis_ratio=axis_ratio, t=t, title=title),
+                path)
+
+
+def plot_regions(pos, u, u_bulk, u_local, lx, ly, path, *, t=None, title=None) -> Path:
+    """``draw_regions`` written to ``path``."""
+    return save(draw_regions(pos, u, u_bulk, u_local, lx, ly, t=t, title=title), path)
+
+
+def plot_ks(samples, path, *, title=None) -> Path:
+    """``draw_ks`` written to ``path``."""
+    return save(draw_ks(samples, title=title), path)
+
+
+def plot_tracks(t, x, vx, ids, lx, path, *, title=None, note=None) -> Path:
+    """``draw_tracks`` written to ``path``."""
+    return save(draw_tracks(t, x, vx, ids, lx, title=title, note=note), path)
+
+
+def plot_bulk(t, total, bulk, local, path, *, series_t=None, series_vx=None,
+              title=None) -> Path:
+    """``draw_bulk`` written to ``path``."""
+    return save(draw_bulk(t, total, bulk, local, series_t=series_t, series_vx=series_vx,
+                          title=title), path)
+
+
+def plot_correlation(r_edges, s_edges, corr, path, *, lambda_ob=None, pitch=None, t=None,
+                     title=None) -> Path:
+    """``draw_correlation`` written to ``path``."""
+    return save(draw_correlation(r_edges, s_edges, corr, lambda_ob=lambda_ob, pitch=pitch, t=t,
+                                 title=title), path)
+
+
+def plot_comparison(points, path, *, xlabel, ylabel, title=None, xticks=None, lines=()) -> Path:
+    """``draw_comparison`` written to ``path``."""
+    return save(draw_comparison(points, xlabel=xlabel, ylabel=ylabel, title=title,
+                                xticks=xticks, lines=lines), path)
+
+
+def plot_series_overlay(series, path, *, ylabel=r"$\langle v_x^2\rangle^{1/2}\ [r_h\Omega]$",
+                        title=None) -> Path:
+    """``draw_series_overlay`` written to ``path``."""
+    return save(draw_series_overlay(series, ylabel=ylabel, title=title), path)
+
+
+# --- the figures of a run (ringbox plot) ---------------------------------------------------------
+# Each figure_* function reads what it needs from a run (``ringbox.open_run``), computes what it
+# draws with ringbox.analysis and returns the Figure. Times given as options are in orbits, as
+# on the command line; CannotPlot says that the run cannot give the figure, PlotOptionError
+# that an option asks for what the run does not hold.
+
+
+def run_title(run: Run) -> str:
+    """The line that heads the analysis figures of a run: N, tau, epsilon, r_h / 2 r_p."""
+    cfg = run.config
+    return (f"N = {cfg['n']:,}, tau = {cfg['tau']:.3g}, epsilon = {cfg['epsilon']:.3g}, "
+            f"r_h/2r_p = {cfg['rh_ratio']:.3g}")
+
+
+def _snapshot_index(run: Run, index: int) -> int:
+    """``index`` (negative counts from the end) as 0 <= i < run.n_snapshots."""
+    k = run.n_snapshots
+    if k == 0:
+        raise CannotPlot(f"'{run.path}' has no snapshots")
+    if not -k <= index < k:
+        raise PlotOptionError(f"'{run.path}' has {k} snapshots; the snapshot index must be in "
+                              f"[{-k}, {k - 1}], got {index}.", "index")
+    return index % k
+
+
+def _thinned(n: int, most: int) -> range:
+    return range(0, n, max(1, math.ceil(n / most)))
+
+
+def figure_snapshot(run: Run, index: int = -1) -> Figure:
+    """Face-on and edge-on view of snapshot ``index`` of the run (Fig. 2)."""
+    snap = run.snapshot(_snapshot_index(run, index))
+    cfg = run.config
+    title = (f"tau = {cfg['tau']:.3g}, epsilon = {cfg['epsilon']:.3g}, "
+             f"r_h/2r_p = {cfg['rh_ratio']:.3g}")
+    return draw_snapshot(snap.pos, cfg["lx"], cfg["ly"], particle_radius(cfg["rh_ratio"]),
+                         t=snap.t, title=title)
+
+
+def figure_timeseries(run: Run, *, t_min: float | None = None) -> Figure:
+    """Velocity dispersions in time (Fig. 4), the start of the equilibrium and vx_rms's mean
+    after it marked; ``t_min`` in orbits (default: the relaxation time of vx_rms)."""
+    from . import analysis, summary
+
+    ts = run.timeseries
+    if ts.n_rows == 0:
+        raise CannotPlot(f"'{run.path}' has no timeseries rows yet")
+    start = summary.equilibrium_start(run, t_min)
+    mean = None
+    if start is not None and np.any(ts.t >= start):
+        mean = analysis.equilibrium(ts.t, ts.vx_rms, start).mean
+    return draw_timeseries(ts.t, ts.vx_rms, vy_rms=ts.get("vy_rms"), vz_rms=ts.get("vz_rms"),
+                           t_min=start, vx_mean=mean)
+
+
+def figure_spectrum(run: Run, *, t_min: float | None = None) -> Figure:
+    """Power spectrum of vx_rms(t) after ``t_min`` (orbits; default: the relaxation time), the
+    peak marked (Fig. 6)."""
+    from . import summary
+
+    start = summary.equilibrium_start(run, t_min)
+    try:
+        period, power, peak = summary.spectrum(run, start)
+    except summary.AnalysisError as e:
+        raise CannotPlot(str(e)) from None
+    title = f"{run_title(run)}\nvx_rms after t = {(start or 0.0) / T_ORBIT:.3g} orbits"
+    return draw_spectrum(
+        period, power, peak=None if peak.period is None else peak.period / T_ORBIT,
+        peak_err=None if peak.uncertainty is None else peak.uncertainty / T_ORBIT,
+        candidate=peak.candidate / T_ORBIT, significance=peak.significance,
+        power_fraction=peak.power_fraction, title=title)
+
+
+def figure_velocity(run: Run, index: int = -1) -> Figure:
+    """Peculiar velocities (vx, vy + 1.5 x) of snapshot ``index``, the major axis of their
+    ellipse drawn (Fig. 8b)."""
+    from . import analysis
+    from .box import peculiar
+
+    snap = run.snapshot(_snapshot_index(run, index))
+    u = peculiar(snap.pos, snap.vel)
+    e = analysis.velocity_ellipse(u[:, 0], u[:, 1])
+    return draw_velocity(u[:, 0], u[:, 1], angle=e.angle, axis_ratio=e.axis_ratio, t=snap.t,
+                         title=run_title(run))
+
+
+def figure_ks(run: Run, index: int = -1) -> Figure:
+    """Cumulative distribution of vx / vx_rms against the Gaussian's (Fig. 8c), for snapshot
+    ``index`` and the two before it."""
+    from . import analysis
+    from .box import peculiar
+
+    last = _snapshot_index(run, index)
+    samples = []
+    for i in range(max(0, last - 2), last + 1):
+        snap = run.snapshot(i)
+        vx = peculiar(snap.pos, snap.vel)[:, 0]
+        if len(vx) < 2 or not np.any(vx):
+            continue
+        rms = np.sqrt(np.mean(vx * vx))
+        samples.append((snap.t, vx / rms, analysis.ks_gaussian(vx)))
+    if not samples:
+        raise CannotPlot("no snapshot with moving particles")
+    return draw_ks(samples, title=run_title(run))
+
+
+def _tracks(snaps, ids, path):
+    """Times, x and peculiar vx of particles ``ids`` in snapshots ``snaps``, as (T,), (T, k)."""
+    from .box import peculiar
+
+    times, xs, vxs = [], [], []
+    for s in snaps:
+        order = np.argsort(s.id)
+        where = np.minimum(np.searchsorted(s.id, ids, sorter=order), len(order) - 1)
+        rows = order[where]
+        missing = [i for i, r in zip(ids, rows, strict=True) if s.id[r] != i]
+        if missing:
+            raise PlotOptionError(f"Particle id {missing[0]} is not in the snapshot at "
+                                  f"t = {s.t / T_ORBIT:.4g} orbits of '{path}'.", "ids")
+        times.append(s.t)
+        xs.append(s.pos[rows, 0])
+        vxs.append(peculiar(s.pos[rows], s.vel[rows])[:, 0])
+    return np.array(times), np.array(xs), np.array(vxs)
+
+
+def figure_tracks(run: Run, *, ids=None) -> Figure:
+    """x(t) and vx(t) of particles ``ids`` (default: three spread over the ids) over the last
+    ``MAX_TRACK_SNAPSHOTS`` snapshots, x continuous across the radial boundary (Figs. 8d, 8e)."""
+    from . import analysis
+
+    if run.n_snapshots < 2:
+        raise CannotPlot(f"'{run.path}' has fewer than 2 snapshots")
+    first = max(0, run.n_snapshots - MAX_TRACK_SNAPSHOTS)
+    snaps = [run.snapshot(i) for i in range(first, run.n_snapshots)]
+    if ids is None:
+        pool = np.sort(snaps[0].id)
+        ids = [int(pool[int(q * (len(pool) - 1))]) for q in (1 / 6, 1 / 2, 5 / 6)]
+        ids = list(dict.fromkeys(ids))
+    times, xs, vxs = _tracks(snaps, ids, run.path)
+    lx = float(run.config["lx"])
+    spacing = float(np.max(np.diff(times)))
+    note = None
+    if spacing <= TRACK_MAX_SPACING:
+        x = analysis.unwrap_tracks(times, xs, vxs, lx)
+    else:
+        # unwrap_tracks tells a crossing from motion by the trapezoidal step 0.5 (vx + vx') dt,
+        # which is worse than no prediction once dt is a sizeable part of an epicycle (a whole
+        # orbit brings x back to where it was): with zero velocities it takes the shortest jump.
+        x = analysis.unwrap_tracks(times, xs, np.zeros_like(vxs), lx)
+        note = (f"snapshots {spacing / T_ORBIT:.3g} t_K apart: epicycles not resolved;\n"
+                "each boundary crossing taken as the shortest jump")
+    return draw_tracks(times, x, vxs, ids, lx, title=run_title(run), note=note)
+
+
+def figure_bulk(run: Run) -> Figure:
+    """Bulk and local vx dispersions over (at most ``MAX_BULK_SNAPSHOTS`` of) the snapshots,
+    against the total and the timeseries (Fig. 11)."""
+    from . import analysis
+
+    if run.n_snapshots == 0:
+        raise CannotPlot(f"'{run.path}' has no snapshots")
+    cfg = run.config
+    rows = []
+    for i in _thinned(run.n_snapshots, MAX_BULK_SNAPSHOTS):
+        s = run.snapshot(i)
+        try:
+            d = analysis.bulk_local_dispersions(s.pos, s.vel, cfg["lx"], cfg["ly"], s.t)
+        except ValueError:
+            continue
+        rows.append((s.t, d["vx_rms"], d["vx_bulk_rms"], d["vx_local_rms"]))
+    if not rows:
+        raise CannotPlot("the 10 nearest neighbours reach beyond half the box")
+    t, total, bulk, local = (np.array(c) for c in zip(*rows, strict=True))
+    ts = run.timeseries
+    return draw_bulk(t, total, bulk, local, series_t=ts.get("t"), series_vx=ts.get("vx_rms"),
+                     title=run_title(run))
+
+
+def figure_regions(run: Run, index: int = -1) -> Figure:
+    """Three small regions of snapshot ``index`` marked in space and in the total, local and
+    bulk velocity spaces (Figs. 10, 12)."""
+    from . import analysis
+    from .box import peculiar
+
+    snap = run.snapshot(_snapshot_index(run, index))
+    cfg = run.config
+    u = peculiar(snap.pos, snap.vel)
+    try:
+        bulk = analysis.bulk_velocity(snap.pos, snap.vel, cfg["lx"], cfg["ly"], snap.t)
+    except ValueError as e:
+        raise CannotPlot(str(e)) from None
+    return draw_regions(snap.pos, u, bulk, u - bulk, cfg["lx"], cfg["ly"], t=snap.t,
+                        title=run_title(run))
+
+
+def figure_correlation(run: Run, index: int = -1) -> Figure:
+    """Autocorrelation map of the positions of snapshot ``index`` and its cross sections,
+    lambda_ob marked (Figs. 13, 14)."""
+    from . import analysis
+
+    snap = run.snapshot(_snapshot_index(run, index))
+    cfg = run.config
+    if len(snap.pos) < 2:
+        raise CannotPlot("fewer than 2 particles")
+    r_edges, s_edges, corr = analysis.autocorrelation_map(snap.pos, cfg["lx"], cfg["ly"], snap.t)
+    lam, pitch = analysis.wake_wavelength(r_edges, s_edges, corr)
+    return draw_correlation(r_edges, s_edges, corr, lambda_ob=lam, pitch=pitch, t=snap.t,
+                            title=run_title(run))
+
+
+def write_movie(run: Run, path, *, max_frames: int = MAX_MOVIE_FRAMES) -> Path:
+    """Face-on views over (at most ``max_frames`` of) the run's snapshots as an animated GIF,
+    or a video for a path ending in .mp4 (RuntimeError without ffmpeg); returns the path."""
+    if run.n_snapshots == 0:
+        raise CannotPlot(f"'{run.path}' has no snapshots")
+    cfg = run.config
+    frames = ((s.t, s.pos) for s in (run.snapshot(i)
+                                     for i in _thinned(run.n_snapshots, max_frames)))
+    return plot_movie(frames, cfg["lx"], cfg["ly"], particle_radius(cfg["rh_ratio"]), path,
+                      title=f"tau = {cfg['tau']:.3g}")
+
+
+def _kind(figure: Callable[..., Figure], *options: str) -> Callable[..., Figure]:
+    """``figure`` as an entry of FIGURES, called as (run, *, index, ids, t_min) and passing on
+    the options that ``figure`` takes."""
+    def entry(run: Run, *, index: int = -1, ids=None, t_min: float | None = None) -> Figure:
+        given = {"index": index, "ids": ids, "t_min": t_min}
+        return figure(run, **{name: given[name] for name in options})
+
+    entry.__name__, entry.__doc__ = figure.__name__, figure.__doc__
+    return entry
+
+
+# kind -> function(run, *, index=-1, ids=None, t_min=None) -> Figure, in the order of
+# ``ringbox plot --kind all``; the movie, a file of many frames, is write_movie
+FIGURES: dict[str, Callable[..., Figure]] = {
+    "snapshot": _kind(figure_snapshot, "index"),
+    "timeseries": _kind(figure_timeseries, "t_min"),
+    "spectrum": _kind(figure_spectrum, "t_min"),
+    "velocity": _kind(figure_velocity, "index"),
+    "ks": _kind(figure_ks, "index"),
+    "tracks": _kind(figure_tracks, "ids"),
+    "bulk": _kind(figure_bulk),
+    "regions": _kind(figure_regions, "index"),
+    "correlation": _kind(figure_correlation, "index"),
+}
