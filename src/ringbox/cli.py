@@ -18,6 +18,12 @@ from pathlib import Path
 import click
 
 from . import __version__, plots
+from .config import (
+    GRAVITY_CHOICES,
+    GRAVITY_PRECISION_CHOICES,
+    INTEGRATOR_CHOICES,
+    RESTITUTION_CHOICES,
+)
 from .units import T_ORBIT
 
 try:
@@ -213,12 +219,13 @@ is the same name with .png. Times are in orbits.
 @click.option("--n", type=int, help="Number of particles.")
 @click.option("--orbits", type=float, help="End of the run [orbits].")
 @click.option("--seed", type=int, help="Seed of the initial conditions.")
-@click.option("--gravity", type=click.Choice(["direct", "tree", "none"]),
-              help="Self-gravity solver.")
+@click.option("--gravity", type=click.Choice(GRAVITY_CHOICES), help="Self-gravity solver.")
 @click.option("--collisions/--no-collisions", default=None, help="Inelastic collisions (on).")
-@click.option("--integrator", type=click.Choice(["hermite", "sei"]), help="Integrator.")
+@click.option("--integrator", type=click.Choice(INTEGRATOR_CHOICES), help="Integrator.")
+@click.option("--restitution", type=click.Choice(RESTITUTION_CHOICES),
+              help="Collision law (constant: epsilon at every impact speed).")
 @click.option("--gravity-precision", "gravity_precision",
-              type=click.Choice(["float64", "float32"]),
+              type=click.Choice(GRAVITY_PRECISION_CHOICES),
               help="Pair arithmetic of direct gravity under SEI (float64; float32 is 3-5x "
                    "faster, docs/validation/accuracy.md).")
 @click.option("--snapshot-every", "snapshot_every", type=float,
@@ -627,7 +634,7 @@ class RunFailed(click.ClickException):
 @click.option("--n", "n", type=int, help="fig4: the number of particles (boxes keep tau).")
 @click.option("--gravity", type=click.Choice(["direct", "tree"]),
               help="Every run with this gravity solver (default: the experiment's, direct).")
-@click.option("--integrator", type=click.Choice(["hermite", "sei"]),
+@click.option("--integrator", type=click.Choice(INTEGRATOR_CHOICES),
               help="Every run with this integrator (default: the experiment's, hermite).")
 @click.option("--no-run", "no_run", is_flag=True,
               help="Run nothing: report on the run files as they are (unfinished ones measured "
