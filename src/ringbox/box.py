@@ -67,3 +67,14 @@ class ShearingBox:
         dr[..., 1] -= self.ly * np.rint(dr[..., 1] / self.ly)
         dv[..., 1] -= k * SHEAR * self.lx
         return dr, dv, k.astype(int)
+
+    def image(self, pos, k, t: float) -> np.ndarray:
+        """Positions of the particles' image at radial offset k lx at time t, as a new array:
+        x + k lx and y - k offset(t), the shift ``displacement`` gives an image, with y not
+        wrapped (a caller with another y range wraps it there); any further column (z) is
+        unchanged. ``k`` is an integer, or integers broadcasting against ``pos[..., 0]``.
+        """
+        img = np.array(pos, dtype=float)
+        img[..., 0] += k * self.lx
+        img[..., 1] -= k * self.offset(t)
+        return img

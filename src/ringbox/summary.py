@@ -245,6 +245,161 @@ def _mean(values) -> float | None:
     return float(np.mean(values)) if values else None
 
 
+# Each ``_..._block`` below measures one group of QUANTITIES and returns (values, notes): the
+# keys it could fill, and why the ones it could not are None. ``summarize`` merges them in
+# order, so the notes keep the order in which the blocks are met.
+Block = tuple[dict, dict[str, str]]
+
+
+def _merge(out: dict, block: Block) -> None:
+    values, notes = block
+    out.update(values)
+    out["notes"].update(notes)
+
+
+def _run_end(run: Run) -> float:
+    """Time (1/Omega) of the run's last sample or snapshot, 0 for an empty run."""
+    ts = run.timeseries
+    return max(float(ts.t[-1]) if ts.n_rows else 0.0,
+               float(run.snapshot_times[-1]) if run.n_snapshots else 0.0)
+
+
+def _parameters_block(run: Run, sigma: float) -> Block:
+    """The run's configuration, its end, and the quantities that follow from the configuration
+    alone (v_es, lambda_cr)."""
+    cfg = run.config
+    return dict(n=int(cfg["n"]), tau=_f(cfg["tau"]), epsilon=_f(cfg["epsilon"]),
+                rh_ratio=_f(cfg["rh_ratio"]), lx=float(cfg["lx"]), ly=float(cfg["ly"]),
+                t_end=_orbits(_run_end(run)), v_es=_f(units.escape_velocity(cfg["rh_ratio"])),
+                lambda_cr=_f(units.lambda_cr(sigma))), {}
+
+
+def _has_samples_after(run: Run, t_min: float | None) -> bool:
+    ts = run.timeseries
+    return bool(ts.n_rows and t_min is not None and np.any(ts.t >= t_min))
+
+
+def _equilibrium_block(run: Run, t_min: float, sigma: float) -> Block:
+    """Time averages after t_min of the timeseries' dispersions (Tables 1-3), and Q and
+    lambda_un of the mean vx_rms."""
+    ts = run.timeseries
+    eq = analysis.equilibrium(ts.t, ts.vx_rms, t_min)
+    values = dict(vx_rms=_f(eq.mean), vx_rms_fluct=_f(eq.fluct), vx_rms_err=_f(eq.err),
+                  Q=_f(units.toomre_q(eq.mean, sigma)),
+                  lambda_un=_f(units.lambda_un(eq.mean, sigma)))
+    for axis in ("vy_rms", "vz_rms"):
+        if axis in ts:
+            values[axis] = _f(analysis.equilibrium(ts.t, ts[axis], t_min).mean)
+    return values, {}
+
+
+def _spectrum_block(run: Run, t_min: float) -> Block:
+    """The peak of vx_rms(t)'s spectrum after t_min (Fig. 6); its period only when the peak is
+    a regular oscillation (significant and carrying enough of the variance)."""
+    try:
+        _, _, peak = spectrum(run, t_min)
+    except AnalysisError as e:
+        return {}, {"spectrum_peak_period": str(e)}
+    values = {"spectrum_significance": _f(peak.significance),
+              "spectrum_power_fraction": _f(peak.power_fraction),
+              "spectrum_candidate_period": _orbits(peak.candidate)}
+    if peak.period is not None:
+        values["spectrum_peak_period"] = _orbits(peak.period)
+        values["spectrum_peak_err"] = _orbits(peak.uncertainty)
+        return values, {}
+    return values, {"spectrum_peak_period": (
+        f"no regular oscillation: the strongest peak, at "
+        f"{peak.candidate / units.T_ORBIT:.3g} t_K, is {peak.significance:.3g} x the "
+        f"red-noise background ({analysis.SIGNIFICANCE_THRESHOLD:g} needed) and "
+        f"carries {100 * peak.power_fraction:.0f}% of the variance "
+        f"({100 * analysis.MIN_POWER_FRACTION:.0f}% needed)")}
+
+
+def _gaussianity_block(last: Snapshot) -> Block:
+    """KS test of the last snapshot's peculiar vx (Figs. 8c, 9); nothing when vx is all zero
+    or has a single value (a test of nothing)."""
+    vx = peculiar(last.pos, last.vel)[:, 0]
+    if len(vx) >= 2 and np.any(vx):
+        return {"ks_probability": _f(analysis.ks_gaussian(vx)), "ks_time": _orbits(last.t)}, {}
+    return {}, {}
+
+
+def _sampled_snapshot_stats(run: Run, t_min: float | None, max_snapshots: int,
+                            progress: Progress | None) -> tuple[list[dict], int]:
+    """``snapshot_stats`` of the snapshots after t_min, thinned to at most ``max_snapshots``
+    (``snapshots_after``); returns (stats, stride) and reports each one to ``progress``."""
+    lx, ly = float(run.config["lx"]), float(run.config["ly"])
+    idx, stride = snapshots_after(run, t_min, max_snapshots)
+    stats = []
+    for j, i in enumerate(idx):
+        stats.append(snapshot_stats(run.snapshot(int(i)), lx, ly))
+        if progress is not None:
+            progress(j + 1, len(idx))
+    return stats, stride
+
+
+def _dispersion_block(stats: list[dict], sigma: float) -> Block:
+    """Bulk and local vx dispersions averaged over the snapshots (Eq. 12, Fig. 11, Table 4), and
+    Q and lambda_un of the local one."""
+    values = {"bulk_vx_rms": _mean(s["vx_bulk_rms"] for s in stats)}
+    local = [s["vx_local_rms"] for s in stats if s["vx_local_rms"] is not None]
+    if not local:
+        return values, {"local_vx_rms": f"the {K_NEAREST} nearest neighbours reach beyond half "
+                                        "the box (too few particles)"}
+    v_l = float(np.mean(local))
+    values.update(local_vx_rms=v_l, local_vx_rms_fluct=_f(np.std(local)),
+                  Q_local=_f(units.toomre_q(v_l, sigma)),
+                  lambda_un_local=_f(units.lambda_un(v_l, sigma)))
+    return values, {}
+
+
+def _wake_block(stats: list[dict]) -> Block:
+    """lambda_ob and the pitch angle averaged over the snapshots (Figs. 13, 14, Table 4), when a
+    wake crest is found in at least ``MIN_WAKE_PERSISTENCE`` of them."""
+    n_wake = sum(s["lambda_ob"] is not None for s in stats)
+    values = {"n_wake_snapshots": n_wake}
+    if stats and n_wake >= MIN_WAKE_PERSISTENCE * len(stats):
+        values["lambda_ob"] = _mean(s["lambda_ob"] for s in stats)
+        values["pitch_angle_deg"] = _mean(s["pitch"] for s in stats)
+        return values, {}
+    if n_wake:
+        why = (f"a wake crest was found in only {n_wake} of the {len(stats)} snapshots after "
+               f"t_min ({100 * MIN_WAKE_PERSISTENCE:.0f}% needed): faint or passing structure, "
+               "or the box holds barely two wavelengths radially")
+    else:
+        why = (f"no wake crest in the autocorrelation of any of the {len(stats)} snapshots "
+               "after t_min (no wakes, or the box holds fewer than two wavelengths radially)")
+    return values, {"lambda_ob": why}
+
+
+def _ellipse_block(run: Run, t_min: float | None, stats: list[dict]) -> Block:
+    """The velocity ellipse (Fig. 8b): its mean axis ratio over ``stats``, and the period and
+    sense of its revolution over the consecutive snapshots of ``ellipse_indices``."""
+    values = {"ellipse_axis_ratio": _mean(r for r in (s["ellipse_axis_ratio"] for s in stats)
+                                          if math.isfinite(r))}
+    ellipse_idx = ellipse_indices(run, t_min)
+    times, angles, _ = ellipse_series(run, ellipse_idx)
+    period = ellipse_period(times, angles)
+    if period is None:
+        return values, {"ellipse_period": _no_ellipse_period(run, t_min, ellipse_idx, times)}
+    values["ellipse_period"] = _orbits(abs(period))
+    values["ellipse_sense"] = "clockwise" if period < 0 else "counterclockwise"
+    return values, {}
+
+
+def _no_ellipse_period(run: Run, t_min: float | None, ellipse_idx, times) -> str:
+    """Why ``ellipse_period`` found no period on the snapshots ``ellipse_idx`` (at ``times``)."""
+    m = ELLIPSE_SAMPLES_PER_PERIOD
+    if len(ellipse_idx) == 0:
+        all_idx, _ = snapshots_after(run, t_min, None)
+        gaps = np.diff(run.snapshot_times[all_idx])
+        gap = f"{gaps.max() / T_ORBIT:.3g} t_K apart" if len(gaps) else "a single one"
+        return (f"needs at least {m} snapshots after t_min at most 1/{m} t_K apart; there are "
+                f"{len(all_idx)}, {gap}")
+    return ("the major axis does not turn steadily enough to follow with snapshots "
+            f"{np.diff(times).max() / T_ORBIT:.3g} t_K apart")
+
+
 def summarize(path, t_min_orbits: float | None = None, *, max_snapshots: int = MAX_SNAPSHOTS,
               progress: Progress | None = None) -> dict:
     """Summary of the run file at ``path`` in the paper's quantities (see ``QUANTITIES`` for the
@@ -254,112 +409,24 @@ def summarize(path, t_min_orbits: float | None = None, *, max_snapshots: int = M
     of vx_rms). ``progress(done, total)`` is called as the snapshots are analysed.
     """
     run = open_run(Path(path))
-    cfg = run.config
-    lx, ly = float(cfg["lx"]), float(cfg["ly"])
-    sigma = sigma_of(cfg)
-    ts = run.timeseries
+    sigma = sigma_of(run.config)
     out: dict = dict.fromkeys(KEYS)
-    notes: dict[str, str] = {}
-    out["notes"] = notes
-    t_end = max(float(ts.t[-1]) if ts.n_rows else 0.0,
-                float(run.snapshot_times[-1]) if run.n_snapshots else 0.0)
-    out.update(n=int(cfg["n"]), tau=_f(cfg["tau"]), epsilon=_f(cfg["epsilon"]),
-               rh_ratio=_f(cfg["rh_ratio"]), lx=lx, ly=ly, t_end=_orbits(t_end),
-               v_es=_f(units.escape_velocity(cfg["rh_ratio"])),
-               lambda_cr=_f(units.lambda_cr(sigma)))
-
+    out["notes"] = {}
+    _merge(out, _parameters_block(run, sigma))
     t_min = equilibrium_start(run, t_min_orbits)
     out["t_min"] = _orbits(t_min)
-    if ts.n_rows and t_min is not None and np.any(ts.t >= t_min):
-        eq = analysis.equilibrium(ts.t, ts.vx_rms, t_min)
-        out.update(vx_rms=_f(eq.mean), vx_rms_fluct=_f(eq.fluct), vx_rms_err=_f(eq.err),
-                   Q=_f(units.toomre_q(eq.mean, sigma)),
-                   lambda_un=_f(units.lambda_un(eq.mean, sigma)))
-        for axis in ("vy_rms", "vz_rms"):
-            if axis in ts:
-                out[axis] = _f(analysis.equilibrium(ts.t, ts[axis], t_min).mean)
-        try:
-            _, _, peak = spectrum(run, t_min)
-        except AnalysisError as e:
-            notes["spectrum_peak_period"] = str(e)
-        else:
-            out["spectrum_significance"] = _f(peak.significance)
-            out["spectrum_power_fraction"] = _f(peak.power_fraction)
-            out["spectrum_candidate_period"] = _orbits(peak.candidate)
-            if peak.period is not None:
-                out["spectrum_peak_period"] = _orbits(peak.period)
-                out["spectrum_peak_err"] = _orbits(peak.uncertainty)
-            else:
-                notes["spectrum_peak_period"] = (
-                    f"no regular oscillation: the strongest peak, at "
-                    f"{peak.candidate / units.T_ORBIT:.3g} t_K, is {peak.significance:.3g} x the "
-                    f"red-noise background ({analysis.SIGNIFICANCE_THRESHOLD:g} needed) and "
-                    f"carries {100 * peak.power_fraction:.0f}% of the variance "
-                    f"({100 * analysis.MIN_POWER_FRACTION:.0f}% needed)")
+    if _has_samples_after(run, t_min):
+        _merge(out, _equilibrium_block(run, t_min, sigma))
+        _merge(out, _spectrum_block(run, t_min))
     else:
-        notes["vx_rms"] = "the run has no timeseries after t_min"
-
+        out["notes"]["vx_rms"] = "the run has no timeseries after t_min"
     if run.n_snapshots == 0:
-        notes["ks_probability"] = "the run has no snapshots"
+        out["notes"]["ks_probability"] = "the run has no snapshots"
         return out
-    last = run.snapshot(-1)
-    vx = peculiar(last.pos, last.vel)[:, 0]
-    if len(vx) >= 2 and np.any(vx):
-        out["ks_probability"] = _f(analysis.ks_gaussian(vx))
-        out["ks_time"] = _orbits(last.t)
-
-    idx, stride = snapshots_after(run, t_min, max_snapshots)
-    stats = []
-    for j, i in enumerate(idx):
-        stats.append(snapshot_stats(run.snapshot(int(i)), lx, ly))
-        if progress is not None:
-            progress(j + 1, len(idx))
-    bulk = [s["vx_bulk_rms"] for s in stats]
-    local = [s["vx_local_rms"] for s in stats if s["vx_local_rms"] is not None]
-    out["bulk_vx_rms"] = _mean(bulk)
-    if not local:
-        notes["local_vx_rms"] = (f"the {K_NEAREST} nearest neighbours reach beyond half the box "
-                                 "(too few particles)")
-    else:
-        v_l = float(np.mean(local))
-        out.update(local_vx_rms=v_l, local_vx_rms_fluct=_f(np.std(local)),
-                   Q_local=_f(units.toomre_q(v_l, sigma)),
-                   lambda_un_local=_f(units.lambda_un(v_l, sigma)))
-    n_wake = out["n_wake_snapshots"] = sum(s["lambda_ob"] is not None for s in stats)
-    if stats and n_wake >= MIN_WAKE_PERSISTENCE * len(stats):
-        out["lambda_ob"] = _mean(s["lambda_ob"] for s in stats)
-        out["pitch_angle_deg"] = _mean(s["pitch"] for s in stats)
-    elif n_wake:
-        notes["lambda_ob"] = (
-            f"a wake crest was found in only {n_wake} of the {len(stats)} snapshots after t_min "
-            f"({100 * MIN_WAKE_PERSISTENCE:.0f}% needed): faint or passing structure, or the "
-            "box holds barely two wavelengths radially")
-    else:
-        notes["lambda_ob"] = (f"no wake crest in the autocorrelation of any of the {len(stats)} "
-                              "snapshots after t_min (no wakes, or the box holds fewer than two "
-                              "wavelengths radially)")
-    out["n_snapshots_used"] = len(stats)
-    out["snapshot_stride"] = stride
-
-    out["ellipse_axis_ratio"] = _mean(r for r in (s["ellipse_axis_ratio"] for s in stats)
-                                      if math.isfinite(r))
-    ellipse_idx = ellipse_indices(run, t_min)
-    times, angles, _ = ellipse_series(run, ellipse_idx)
-    period = ellipse_period(times, angles)
-    if period is None:
-        m = ELLIPSE_SAMPLES_PER_PERIOD
-        if len(ellipse_idx) == 0:
-            all_idx, _ = snapshots_after(run, t_min, None)
-            gaps = np.diff(run.snapshot_times[all_idx])
-            gap = f"{gaps.max() / T_ORBIT:.3g} t_K apart" if len(gaps) else "a single one"
-            notes["ellipse_period"] = (
-                f"needs at least {m} snapshots after t_min at most 1/{m} t_K apart; there are "
-                f"{len(all_idx)}, {gap}")
-        else:
-            notes["ellipse_period"] = (
-                f"the major axis does not turn steadily enough to follow with snapshots "
-                f"{np.diff(times).max() / T_ORBIT:.3g} t_K apart")
-    else:
-        out["ellipse_period"] = _orbits(abs(period))
-        out["ellipse_sense"] = "clockwise" if period < 0 else "counterclockwise"
+    _merge(out, _gaussianity_block(run.snapshot(-1)))
+    stats, stride = _sampled_snapshot_stats(run, t_min, max_snapshots, progress)
+    _merge(out, _dispersion_block(stats, sigma))
+    _merge(out, _wake_block(stats))
+    out.update(n_snapshots_used=len(stats), snapshot_stride=stride)
+    _merge(out, _ellipse_block(run, t_min, stats))
     return out

@@ -23,11 +23,12 @@ Choices where the paper is silent:
   H[i, m] H_img[i + p, m + q]: a pair then lands in lag p when its separation lies within
   one bin of p dr (with triangular weight on average), so the map is Eq. 19's convolved with a
   one-bin triangle, below the map's resolution. The shear is exact: the image rows i + p >= Nx
-  (or < 0) are the histogram of the particles re-binned at y -+ offset (not a shifted copy of the
-  grid, so a fractional-bin offset costs nothing), the y sums are FFTs (y is periodic at fixed
-  x) and the x sums an FFT cross-correlation of the rows with the three-box strip of
-  images. (This is equivalent to working in the sheared coordinate y' = y + offset x / lx, in
-  which the shearing box is doubly periodic, without re-gridding the lag map back to y.)
+  (or < 0) are the histogram of the particles' images at +lx (or -lx), re-binned at
+  y -+ offset (``ShearingBox.image``; not a shifted copy of the grid, so a fractional-bin
+  offset costs nothing), the y sums are FFTs (y is periodic at fixed x) and the x sums an FFT
+  cross-correlation of the rows with the three-box strip of images. (This is equivalent to
+  working in the sheared coordinate y' = y + offset x / lx, in which the shearing box is
+  doubly periodic, without re-gridding the lag map back to y.)
 """
 
 from __future__ import annotations
@@ -60,8 +61,9 @@ def _cells(y, ly, ny):
     return np.floor(np.mod(y + 0.5 * ly, ly) / ds).astype(np.int64) % ny
 
 
-def _pair_counts_fft(pos, lx, ly, offset, nx, ny):
+def _pair_counts_fft(pos, box: ShearingBox, t, nx, ny):
     n = len(pos)
+    lx, ly = box.lx, box.ly
     x, y = pos[:, 0], pos[:, 1]
     cx = np.clip(np.floor((x + 0.5 * lx) / (lx / nx)).astype(np.int64), 0, nx - 1)
     size = nx * ny
@@ -70,8 +72,11 @@ def _pair_counts_fft(pos, lx, ly, offset, nx, ny):
         return np.bincount(cx * ny + cy, minlength=size).reshape(nx, ny).astype(float)
 
     h = hist(_cells(y, ly, ny))
-    # rows -nx..-1: the image at -lx (y + offset); nx..2nx-1: the image at +lx (y - offset)
-    strip = np.concatenate([hist(_cells(y + offset, ly, ny)), h, hist(_cells(y - offset, ly, ny))])
+    # only the images' y is re-binned: their x row is the particle's own (cx) moved by a whole
+    # box, which the block's place in the strip encodes (rows -nx..-1: the image at -lx,
+    # nx..2nx-1: the image at +lx), so x + k lx is never rounded into a cell
+    below, above = (hist(_cells(box.image(pos, k, t)[:, 1], ly, ny)) for k in (-1, 1))
+    strip = np.concatenate([below, h, above])
     length = 3 * nx  # i + d < 3 nx for every lag used: no circular wrap in x
     a = np.fft.rfft2(h, s=(length, ny))
     b = np.fft.rfft2(strip, s=(length, ny))
@@ -125,7 +130,7 @@ def autocorrelation_map(pos, lx: float, ly: float, t: float, nbins=None, *,
     nx, ny = _nbins(nbins, lx, ly)
     n = len(pos)
     if method == "fft":
-        counts = _pair_counts_fft(pos, lx, ly, ShearingBox(lx, ly).offset(t), nx, ny)
+        counts = _pair_counts_fft(pos, ShearingBox(lx, ly), t, nx, ny)
     elif method == "pairs":
         counts = _pair_counts_direct(pos, lx, ly, t, nx, ny)
     else:
@@ -160,16 +165,23 @@ MIN_WAKE_CONTRAST = 0.15
 RIDGE_SEED_BINS = 3
 
 
+def _centres(edges):
+    return 0.5 * (edges[1:] + edges[:-1])
+
+
+def _origin(centres) -> int:
+    """Index of the bin whose centre is nearest lag 0."""
+    return int(np.argmin(np.abs(centres)))
+
+
 def radial_profile(r_edges, s_edges, corr, *, s_halfwidth: float | None = None,
                    smooth: float = 1.0):
     """The cross section of Corr that ``wake_wavelength`` reads (Fig. 14): Corr averaged over
     |s| <= ``s_halfwidth`` (default two bins) and over +-r, smoothed by a Gaussian of
     ``smooth`` bins. Returns (r >= 0, profile, number of s columns averaged)."""
-    rc = 0.5 * (r_edges[1:] + r_edges[:-1])
-    sc = 0.5 * (s_edges[1:] + s_edges[:-1])
+    rc, sc = _centres(r_edges), _centres(s_edges)
     ds = sc[1] - sc[0]
-    i0 = int(np.argmin(np.abs(rc)))
-    j0 = int(np.argmin(np.abs(sc)))
+    i0, j0 = _origin(rc), _origin(sc)
     hw = 2.0 * ds if s_halfwidth is None else float(s_halfwidth)
     cols = np.abs(sc - sc[j0]) <= hw + 1e-9 * ds
     profile = np.asarray(corr, dtype=float)[:, cols].mean(axis=1)
@@ -230,49 +242,76 @@ def wake_wavelength(r_edges, s_edges, corr, *, s_halfwidth: float | None = None,
     r_edges = np.asarray(r_edges, dtype=float)
     s_edges = np.asarray(s_edges, dtype=float)
     corr = np.asarray(corr, dtype=float)
-    rc = 0.5 * (r_edges[1:] + r_edges[:-1])
-    sc = 0.5 * (s_edges[1:] + s_edges[:-1])
+    rc, sc = _centres(r_edges), _centres(s_edges)
     if corr.shape != (len(rc), len(sc)):
         raise ValueError("corr must have shape (len(r_edges) - 1, len(s_edges) - 1)")
-    ds = sc[1] - sc[0]
-    i0 = int(np.argmin(np.abs(rc)))
-    j0 = int(np.argmin(np.abs(sc)))
     r, folded, n_cols = radial_profile(r_edges, s_edges, corr, s_halfwidth=s_halfwidth,
                                        smooth=smooth)
-    # noise of the profile: pixel noise of Corr (robust, from the map's small-scale residual)
-    # reduced by the averaging over columns and the smoothing
+    k = _first_wake_crest(folded, _crest_prominence(corr, n_cols, smooth, min_prominence),
+                          min_contrast)
+    if k is None:
+        return None, None
+    lambda_ob = float(_parabolic_peak(r, folded, k))
+    if level is None:
+        level = _ridge_level(corr, folded[k])
+    return lambda_ob, _ridge_pitch(rc, sc, corr, smooth, level, lambda_ob)
+
+
+def _crest_prominence(corr, n_cols: int, smooth: float, min_prominence: float) -> float:
+    """Least prominence of a crest of ``radial_profile`` (averaging ``n_cols`` columns, smoothed
+    by ``smooth`` bins) to rise above the noise: ``min_prominence`` times Corr's robust pixel
+    noise, reduced by the averaging and the smoothing."""
+    # pixel noise from the map's small-scale residual, which the wakes (wider than 2 bins)
+    # leave out; the MAD keeps the pair-binding spike at the origin from inflating it
     resid = corr - ndimage.gaussian_filter(corr, 2.0, mode="wrap")
     sigma_pix = 1.4826 * float(np.median(np.abs(resid - np.median(resid))))
     reduce = np.sqrt(n_cols * (2.0 * np.sqrt(np.pi) * smooth if smooth > 0 else 1.0))
+    return min_prominence * sigma_pix / reduce
+
+
+def _first_wake_crest(folded, prominence: float, min_contrast: float) -> int | None:
+    """Index of the first maximum of the profile ``folded`` beyond the central crest with at
+    least ``prominence`` and ``min_contrast`` (``crest_contrast``); None when there is none."""
     # a floor at the window's edge lets a crest near the edge be measured against the trough
     # inside it rather than against the edge sample
     padded = np.append(folded, folded.min())
-    peaks, _ = signal.find_peaks(padded, prominence=min_prominence * sigma_pix / reduce)
+    peaks, _ = signal.find_peaks(padded, prominence=prominence)
     # the central crest: the highest point near the origin (the origin bin itself can be
     # depleted by the particles' excluded volume)
     kc = int(np.argmax(folded[:RIDGE_SEED_BINS + 1]))
     peaks = peaks[(peaks > kc) & (peaks < len(folded) - 1)]
     peaks = [k for k in peaks if crest_contrast(folded, k) >= min_contrast]
-    if len(peaks) == 0:
-        return None, None
-    k = int(peaks[0])
-    lambda_ob = float(_parabolic_peak(r, folded, k))
+    return int(peaks[0]) if peaks else None
 
+
+def _ridge_level(corr, crest_height: float) -> float:
+    """``wake_wavelength``'s default ridge level: halfway from Corr's median (which the spike at
+    the origin does not move) to the height of the first off-centre crest."""
+    base = float(np.median(corr))
+    return base + 0.5 * (crest_height - base)
+
+
+def _ridge_pitch(rc, sc, corr, smooth: float, level: float, radius: float) -> float | None:
+    """Pitch angle (degrees from the y axis) of the central ridge of Corr smoothed by ``smooth``
+    bins: the connected region above ``level`` within ``radius`` of the origin, grown from its
+    highest pixel within ``RIDGE_SEED_BINS``; None when that pixel is below ``level``. ``rc``,
+    ``sc`` are the bins' centres."""
     smoothed = ndimage.gaussian_filter(corr, smooth, mode="wrap") if smooth > 0 else corr
-    if level is None:
-        base = float(np.median(corr))
-        level = base + 0.5 * (folded[k] - base)
-    rr, ss = np.meshgrid(rc - rc[i0], sc - sc[j0], indexing="ij")
-    mask = (smoothed > level) & (rr * rr + ss * ss <= lambda_ob**2)
-    labels, _ = ndimage.label(mask)
-    near = (rr * rr + ss * ss <= (RIDGE_SEED_BINS * max(rc[1] - rc[0], ds))**2)
+    rr, ss = np.meshgrid(rc - rc[_origin(rc)], sc - sc[_origin(sc)], indexing="ij")
+    d2 = rr * rr + ss * ss
+    labels, _ = ndimage.label((smoothed > level) & (d2 <= radius**2))
+    near = d2 <= (RIDGE_SEED_BINS * max(rc[1] - rc[0], sc[1] - sc[0]))**2
     seed = np.unravel_index(np.argmax(np.where(near, smoothed, -np.inf)), smoothed.shape)
     if labels[seed] == 0:
-        return lambda_ob, None
+        return None
     region = labels == labels[seed]
-    x, y = rr[region], ss[region]
+    return _major_axis_pitch(rr[region], ss[region])
+
+
+def _major_axis_pitch(x, y) -> float:
+    """Unsigned angle (degrees) from the y axis of the major axis of the points (x, y)'s second
+    moments about the origin, each point counting once."""
     moments = np.array([[np.mean(x * x), np.mean(x * y)], [np.mean(x * y), np.mean(y * y)]])
     _, vecs = np.linalg.eigh(moments)
     vr, vs = vecs[:, 1]
-    pitch = float(np.degrees(np.arctan2(abs(vr), abs(vs))))
-    return lambda_ob, pitch
+    return float(np.degrees(np.arctan2(abs(vr), abs(vs))))

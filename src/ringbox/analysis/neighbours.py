@@ -11,9 +11,10 @@ Neighbours are found in the shearing box, by the nearest-image rule of DESIGN.md
 near a radial face sees the particles near the other face through the image at -+lx, shifted in
 y by +-offset (``ShearingBox.offset``); such an image has the same peculiar velocity as its
 original. The search is a ``scipy.spatial.cKDTree`` built on the particles plus ghost copies of
-those in strips of width w along both radial faces, moved by -+lx in x and +-offset in y, with
-y periodic through the tree's ``boxsize`` (x and z get boxsize 0, which cKDTree treats as
-non-periodic: the radial boundary is not a plain period, and z is open).
+those in strips of width w along both radial faces, their images at -+lx (``ShearingBox.image``:
+moved by -+lx in x and +-offset in y), with y periodic through the tree's ``boxsize`` (x and z
+get boxsize 0, which cKDTree treats as non-periodic: the radial boundary is not a plain period,
+and z is open).
 
 Strip width: a point left out of the tree lies further than lx/2 + w - |x_i| from particle i in
 x, so the k nearest found are the true k nearest whenever the k-th distance is below that.
@@ -56,21 +57,20 @@ def nearest_neighbours(pos, lx: float, ly: float, t: float, k: int = K_NEAREST, 
     p[:, 0] = np.clip(p[:, 0], -hx, hx)
     p[:, 1] = np.mod(p[:, 1] + 0.5 * ly, ly)
     p[p[:, 1] >= ly, 1] = 0.0
-    offset = ShearingBox(lx, ly).offset(t)
+    box = ShearingBox(lx, ly)
     boxsize = np.zeros(dims)
     boxsize[1] = ly
     x = p[:, 0]
     w = min(lx, 2.0 * np.sqrt(k * lx * ly / (np.pi * n)))
     while True:
-        right = np.flatnonzero(x >= hx - w)  # seen at -lx: x - lx, y + offset
-        left = np.flatnonzero(x < -hx + w)  # seen at +lx: x + lx, y - offset
-        ghost_r = p[right].copy()
-        ghost_r[:, 0] -= lx
-        ghost_r[:, 1] = np.mod(ghost_r[:, 1] + offset, ly)
-        ghost_l = p[left].copy()
-        ghost_l[:, 0] += lx
-        ghost_l[:, 1] = np.mod(ghost_l[:, 1] - offset, ly)
-        data = np.concatenate([p, ghost_r, ghost_l])
+        right = np.flatnonzero(x >= hx - w)  # seen from the left face in the image at -lx
+        left = np.flatnonzero(x < -hx + w)  # seen from the right face in the image at +lx
+        # the image's y shift does not depend on where y is measured from, so the tree's
+        # y in [0, ly) may be shifted as it is and wrapped after
+        ghosts = [box.image(p[right], -1, t), box.image(p[left], 1, t)]
+        for g in ghosts:
+            g[:, 1] = np.mod(g[:, 1], ly)
+        data = np.concatenate([p, *ghosts])
         data[data[:, 1] >= ly, 1] = 0.0
         owner = np.concatenate([np.arange(n), right, left])
         tree = cKDTree(data, boxsize=boxsize)
