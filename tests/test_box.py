@@ -254,3 +254,22 @@ def test_displacement_corner_is_region_not_euclidean():
     np.testing.assert_allclose(dr, [4.8, 4.95, 0.0], atol=1e-12)
     # the image at k = -1 sits at (-5.2, 4.95 + 5 - 10) = (-5.2, -0.05): closer, but outside
     assert math.hypot(-5.2, -0.05) < math.hypot(4.8, 4.95)
+
+
+def test_image_is_the_shifted_copy_that_displacement_picks():
+    """ShearingBox.image(pos, k, t) is the image displacement uses: for every pair, r_i plus
+    the nearest-image separation is j's image at the k displacement returns, y mod ly."""
+    rng = np.random.default_rng(8)
+    box = ShearingBox(17.0, 23.0)
+    t = 4.3
+    ri = np.column_stack([rng.uniform(-8.5, 8.5, 200), rng.uniform(-11.5, 11.5, 200),
+                          rng.normal(size=200)])
+    rj = np.column_stack([rng.uniform(-8.5, 8.5, 200), rng.uniform(-11.5, 11.5, 200),
+                          rng.normal(size=200)])
+    dr, _, k = box.displacement(ri, rj, ri, rj, t)
+    assert set(k) == {-1, 0, 1}
+    img = box.image(rj, k, t)
+    got = img - ri
+    got[:, 1] -= box.ly * np.rint((got[:, 1] - dr[:, 1]) / box.ly)
+    np.testing.assert_allclose(got, dr, atol=1e-12)
+    assert not np.shares_memory(img, rj) and np.array_equal(img[:, 2], rj[:, 2])

@@ -33,7 +33,8 @@ class ShearingBox:
     ly: float
 
     def offset(self, t: float) -> float:
-        """The y shift of the image at +lx at time t, reduced mod ly."""
+        """SHEAR lx t reduced into [0, ly): the image of the box at radial offset k lx sits at
+        y - k offset (and moves with vy - SHEAR k lx)."""
         s = math.fmod(SHEAR * self.lx * t, self.ly)
         return s + self.ly if s < 0.0 else s
 
