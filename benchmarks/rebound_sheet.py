@@ -4,7 +4,7 @@ A standalone script, run as a separate process (``python benchmarks/rebound_shee
 nothing in the ringbox package imports it or rebound (``pip install ringbox[bench]``). It prints
 ONE JSON line (see ``main``).
 
-Setup (DESIGN.md sections 1 and 6), in Hill units: Omega = 1, G = 1, m = 1.5, so that
+Setup (docs/design.md sections 1 and 6), in Hill units: Omega = 1, G = 1, m = 1.5, so that
 r_h = (2 G m / (3 Omega^2))^(1/3) = 1 (checked at start-up); particle radius
 r_p = 1 / (2 rh_ratio). REBOUND 5.2: ``sim.OMEGA``; the box is N_root_x x N_root_y cubic root
 boxes of side root_size (so lx / ly must be a ratio of small integers); boundary "shear",
@@ -46,7 +46,7 @@ import numpy as np
 T_ORBIT = 2.0 * math.pi
 SHEAR = 1.5
 GM = 1.5  # G m in Hill units (G = 1, m = 1.5)
-OPENING_ANGLE = 0.5  # REBOUND's tree: the value DESIGN.md section 6 measured with
+OPENING_ANGLE = 0.5  # REBOUND's tree: the value docs/design.md section 6 measured with
 MIN_HEIGHT = 40.0  # r_h: smallest periodic z extent of REBOUND's box
 MAX_ROOT_BOXES = 64  # per side: lx / ly must be a ratio of integers up to this
 

@@ -1,6 +1,6 @@
 """Shearing-periodic boundaries: wrapping and nearest images against explicit enumeration.
 
-Conventions (DESIGN.md section 2): the image of the box at radial offset k lx sits at
+Conventions (docs/design.md section 2): the image of the box at radial offset k lx sits at
 y - 1.5 k lx t (mod ly) and moves with vy - 1.5 k lx. Expected values are built here from that
 rule alone, with the y shift 1.5 k lx t reduced mod ly in exact rational arithmetic (Fraction), so
 they do not share the code's floating-point reduction.
@@ -33,7 +33,7 @@ def shift_tolerance(lx, t):
 
 
 def expected_wrap(x, y, vy, lx, ly, t):
-    """Map one particle into the box by the rule of DESIGN.md, with exact arithmetic.
+    """Map one particle into the box by the rule of docs/design.md, with exact arithmetic.
 
     k = floor((x + lx/2) / lx) boxes out; x -> x - k lx, y -> y + 1.5 k lx t, vy -> vy + 1.5 k lx,
     then y reduced into [-ly/2, ly/2).
@@ -241,9 +241,9 @@ def test_displacement_arrays_at_large_time():
 
 
 def test_displacement_corner_is_region_not_euclidean():
-    """DESIGN.md: j's image is the one in the box-sized region centred on i. Near a corner, with
-    a shear offset, that can differ from the Euclidean nearest of all images; pin the
-    convention down (gravity's nine-subregion method depends on it)."""
+    """docs/design.md section 2: j's image is the one in the box-sized region centred on i.
+    Near a corner, with a shear offset, that can differ from the Euclidean nearest of all
+    images; pin the convention down (gravity's nine-subregion method depends on it)."""
     lx = ly = 10.0
     t = 1.0 / 3.0  # 1.5 lx t = 5 = ly / 2
     box = ShearingBox(lx, ly)

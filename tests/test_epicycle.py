@@ -53,7 +53,7 @@ def analytic(t, theta=None):
 
 
 def to_box(pos, vel, t):
-    """Map unwrapped states into the box by the rule of DESIGN.md (as ShearingBox.wrap)."""
+    """Map unwrapped states into the box by the rule of docs/design.md (as ShearingBox.wrap)."""
     pos, vel = pos.copy(), vel.copy()
     k = np.floor((pos[:, 0] + LX / 2) / LX)
     pos[:, 0] -= k * LX

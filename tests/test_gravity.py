@@ -2,7 +2,7 @@
 
 Expected values: for each i and each j != i, every image (k, m), k, m in -2..2, of j is built
 (at x_j + k lx, y_j - 1.5 k lx t + m ly, moving with vy_j - 1.5 k lx) and the one in the
-box-sized region centred on i is kept (DESIGN.md: "the box-sized region centred on the
+box-sized region centred on i is kept (docs/design.md: "the box-sized region centred on the
 particle: the exact form of the paper's nine-subregion method"); then
 acc_i = G m sum r/r^3 and jerk_i = G m sum [v/r^3 - 3 (r.v) r/r^5], in numpy.
 """
@@ -24,7 +24,7 @@ from ringbox.kernels.gravity import (
 )
 
 SHEAR = 1.5
-GM = 1.5  # G = 1, m = 1.5 (DESIGN.md section 1)
+GM = 1.5  # G = 1, m = 1.5 (docs/design.md section 1)
 LX, LY = 31.0, 27.0
 T = 5.3  # 1.5 LX T = 246.45 = 3.45 (mod 27): a nonzero shear offset
 

@@ -111,7 +111,7 @@ def epicycle(t, theta):
     c, s = np.cos(theta - PHI), np.sin(theta - PHI)
     pos = np.column_stack([B + E * c, YC - SHEAR * B * t - 2 * E * s, INC * np.cos(theta - PSI)])
     vel = np.column_stack([-E * s, -SHEAR * B - 2 * E * c, -INC * np.sin(theta - PSI)])
-    k = np.floor((pos[:, 0] + LX / 2) / LX)  # into the box, the rule of DESIGN.md
+    k = np.floor((pos[:, 0] + LX / 2) / LX)  # into the box, the rule of docs/design.md
     pos[:, 0] -= k * LX
     pos[:, 1] += k * SHEAR * LX * t
     vel[:, 1] += k * SHEAR * LX

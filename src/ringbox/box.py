@@ -1,4 +1,4 @@
-"""The shearing box: boundary wrapping and nearest images (DESIGN.md section 2).
+"""The shearing box: boundary wrapping and nearest images (docs/design.md section 2).
 
 The box is [-lx/2, lx/2) x [-ly/2, ly/2), open in z. The image of the box at radial offset
 ``k lx`` is shifted in y by ``-SHEAR k lx t`` (mod ly) and moves with ``vy - SHEAR k lx``.

@@ -1,4 +1,4 @@
-"""The ``ringbox`` command (DESIGN.md section 3): run, resume, analyze, plot, bench, reproduce.
+"""The ``ringbox`` command (docs/design.md section 3): run, resume, analyze, plot, bench, reproduce.
 
 Every error a user can cause (a bad parameter, a missing or malformed file, an output that
 exists) ends the program with status 2 and one line on stderr, ``ringbox: error: ...``, before

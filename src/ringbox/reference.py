@@ -1,7 +1,8 @@
 """The paper's tables and figure facts (Daisaka & Ida 1999), shipped with the package.
 
-``data/paper_values.json`` is a copy of the project's ``shared/reference/paper_values.json``, so
-an installed ringbox (and CI on a bare clone) can compare with the paper.
+``data/paper_values.json`` holds the paper's Tables 1-4 and the facts of its figures in
+machine-readable form; it ships with the package, so an installed ringbox (and CI on a bare
+clone) can compare with the paper.
 """
 
 from __future__ import annotations

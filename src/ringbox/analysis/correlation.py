@@ -4,8 +4,9 @@
 Eq. 19: Corr(r, s) = n_p(r, s) / (N^2 / (Nx Ny)), n_p the number of ordered pairs (i, j) whose
 separation (x_j - x_i, y_j - y_i) falls in the bin (r, s) of an Nx x Ny division of the box-sized
 window centred on particle i ("the superposition of the particle distribution viewed from each
-particle"). In the shearing box j is seen through its image in that window (DESIGN.md: the image
-at radial offset k lx is shifted in y by -k offset). A uniform distribution gives Corr ~ 1.
+particle"). In the shearing box j is seen through its image in that window (docs/design.md
+section 2: the image at radial offset k lx is shifted in y by -k offset). A uniform
+distribution gives Corr ~ 1.
 
 Choices where the paper is silent:
 

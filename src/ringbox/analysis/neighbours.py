@@ -7,7 +7,7 @@ oscillates; the local part is similar with and without wakes (Fig. 11). Velociti
 ones, (vx, vy + 1.5 x, vz): the shear is taken out before averaging, so a neighbour's place in
 the shear flow does not count as bulk motion.
 
-Neighbours are found in the shearing box, by the nearest-image rule of DESIGN.md: a particle
+Neighbours are found in the shearing box, by the nearest-image rule of docs/design.md: a particle
 near a radial face sees the particles near the other face through the image at -+lx, shifted in
 y by +-offset (``ShearingBox.offset``); such an image has the same peculiar velocity as its
 original. The search is a ``scipy.spatial.cKDTree`` built on the particles plus ghost copies of
