@@ -1,0 +1,242 @@
+"""The Barnes-Hut tree of a state (``build_tree``): Morton keys, topology, moments, split data.
+
+A quadtree in (x, y) over the box, z entering each node through its mean and extent; the
+algorithm is described in kernels/tree.py, the walk is in kernels/tree_walk.py. Built from 2-D
+Morton keys (21 bits per axis; keys and the gather in parallel, a stable numpy sort), the nodes
+breadth-first by binary searches on the sorted keys (serial: cheap), the leaves' moments in
+parallel and the internal nodes' from their children's, the split data (the particles of the top
+levels' nodes sorted by x and by y, with running sums) in parallel over nodes.
+
+Node arrays: node_i (n_nodes, _NI) int64 with columns _START, _END (particle range [start, end)
+in the Morton order), _CHILD (first child, -1: leaf), _NCHILD, _LEVEL; node_f (n_nodes, _NF)
+with columns _CNT (count), _CX.._CZ (centre of mass), _VX.._VZ (mean velocity), _X0.._Z1 (tight
+box), _RC2 (squared opening radius).
+"""
+
+import math
+
+import numba as nb
+import numpy as np
+
+TREE_THETA = 0.5  # default opening angle: config.DEFAULT_TREE_THETA (tests/test_tree.py checks)
+TREE_LEAF_SIZE = 32  # most particles in a leaf (docs/performance/tree_accuracy.md)
+
+_BITS = 21  # Morton key bits per axis: 42-bit keys, cells down to box / 2^21
+
+# node_f columns
+_CNT, _CX, _CY, _CZ, _VX, _VY, _VZ, _X0, _X1, _Y0, _Y1, _Z0, _Z1, _RC2 = range(14)
+_NF = 14
+# node_i columns: particle range [start, end), first child (-1: leaf), children, level
+_START, _END, _CHILD, _NCHILD, _LEVEL = range(5)
+_NI = 5
+
+
+@nb.njit(inline="always")
+def _spread2(v):
+    """The bits of v (< 2^21) moved to the even bit positions (2-D interleave)."""
+    v &= 0x1FFFFF
+    v = (v | (v << 16)) & 0x0000FFFF0000FFFF
+    v = (v | (v << 8)) & 0x00FF00FF00FF00FF
+    v = (v | (v << 4)) & 0x0F0F0F0F0F0F0F0F
+    v = (v | (v << 2)) & 0x3333333333333333
+    v = (v | (v << 1)) & 0x5555555555555555
+    return v
+
+
+@nb.njit(parallel=True, cache=True)
+def _morton_keys(pos, lx, ly):
+    n = pos.shape[0]
+    keys = np.empty(n, dtype=np.int64)
+    scale = float(1 << _BITS)
+    top = (1 << _BITS) - 1
+    for i in nb.prange(n):
+        ix = int(math.floor((pos[i, 0] / lx + 0.5) * scale))
+        iy = int(math.floor((pos[i, 1] / ly + 0.5) * scale))
+        ix = min(max(ix, 0), top)  # a predicted state may stick out of the box a little
+        iy = min(max(iy, 0), top)
+        keys[i] = (_spread2(ix) << 1) | _spread2(iy)
+    return keys
+
+
+@nb.njit(parallel=True, cache=True)
+def _gather(pos, vel, order):
+    n = order.shape[0]
+    s = np.empty((6, n))
+    for p in nb.prange(n):
+        i = order[p]
+        for d in range(3):
+            s[d, p] = pos[i, d]
+            s[3 + d, p] = vel[i, d]
+    return s
+
+
+@nb.njit(cache=True)
+def _lower_bound(keys, a, b, value):
+    """First index in [a, b) with keys[index] >= value (keys sorted)."""
+    while a < b:
+        mid = (a + b) >> 1
+        if keys[mid] < value:
+            a = mid + 1
+        else:
+            b = mid
+    return a
+
+
+@nb.njit(cache=True)
+def _topology(keys, leaf_size):
+    """Nodes in breadth-first order (each level contiguous, a node's children contiguous);
+    returns node_i (n_nodes, _NI) and the first node of each level (levels + 1,).
+
+    Serial: it costs O(nodes) binary searches (under 1% of a walk, measured), and a parallel
+    region per level costs more than that on a loaded machine (each waits for a descheduled
+    thread)."""
+    n = keys.shape[0]
+    cap = max(64, 2 * (n // max(leaf_size, 1)) + 64)
+    node_i = np.empty((cap, _NI), dtype=np.int64)
+    node_i[0, _START], node_i[0, _END], node_i[0, _CHILD] = 0, n, -1
+    node_i[0, _NCHILD], node_i[0, _LEVEL] = 0, 0
+    level_start = [0, 1]
+    bounds = np.empty(5, dtype=np.int64)
+    top = 1
+    level = 0
+    while level < _BITS:
+        shift = 2 * (_BITS - 1 - level)
+        for nd in range(level_start[-2], level_start[-1]):
+            s, e = node_i[nd, _START], node_i[nd, _END]
+            if e - s <= leaf_size:
+                continue
+            prefix = keys[s] >> (shift + 2)
+            bounds[0], bounds[4] = s, e
+            for c in range(1, 4):
+                bounds[c] = _lower_bound(keys, s, e, ((prefix << 2) | c) << shift)
+            if top + 4 > node_i.shape[0]:
+                grown = np.empty((2 * node_i.shape[0], _NI), dtype=np.int64)
+                grown[:top] = node_i[:top]
+                node_i = grown
+            node_i[nd, _CHILD] = top
+            for c in range(4):
+                if bounds[c + 1] > bounds[c]:
+                    node_i[top, _START] = bounds[c]
+                    node_i[top, _END] = bounds[c + 1]
+                    node_i[top, _CHILD] = -1
+                    node_i[top, _NCHILD] = 0
+                    node_i[top, _LEVEL] = level + 1
+                    top += 1
+            node_i[nd, _NCHILD] = top - node_i[nd, _CHILD]
+        if top == level_start[-1]:
+            break
+        level_start.append(top)
+        level += 1
+    return node_i[:top].copy(), np.array(level_start, dtype=np.int64)
+
+
+@nb.njit(inline="always")
+def _finish(node_f, nd, theta):
+    """Means from sums, and the squared opening radius (s / theta + delta)^2."""
+    inv = 1.0 / node_f[nd, _CNT]
+    for d in range(6):
+        node_f[nd, _CX + d] *= inv
+    size = max(node_f[nd, _X1] - node_f[nd, _X0], node_f[nd, _Y1] - node_f[nd, _Y0],
+               node_f[nd, _Z1] - node_f[nd, _Z0])
+    delta = math.sqrt((node_f[nd, _CX] - 0.5 * (node_f[nd, _X0] + node_f[nd, _X1])) ** 2
+                      + (node_f[nd, _CY] - 0.5 * (node_f[nd, _Y0] + node_f[nd, _Y1])) ** 2
+                      + (node_f[nd, _CZ] - 0.5 * (node_f[nd, _Z0] + node_f[nd, _Z1])) ** 2)
+    rc = size / theta + delta if theta > 0.0 else np.inf
+    node_f[nd, _RC2] = rc * rc
+
+
+@nb.njit(inline="always")
+def _empty_moments(node_f, nd):
+    for f in range(_NF):
+        node_f[nd, f] = 0.0
+    node_f[nd, _X0] = node_f[nd, _Y0] = node_f[nd, _Z0] = np.inf
+    node_f[nd, _X1] = node_f[nd, _Y1] = node_f[nd, _Z1] = -np.inf
+
+
+@nb.njit(parallel=True, fastmath=True, cache=True)
+def _moments(s, node_i, theta):
+    """node_f: count, centre of mass, mean velocity, tight box, squared opening radius.
+    Leaves (all the particle work) in one parallel region; then the internal nodes, children
+    before parents (breadth-first order reversed), from their children's moments."""
+    n_nodes = node_i.shape[0]
+    node_f = np.empty((n_nodes, _NF))
+    for nd in nb.prange(n_nodes):
+        if node_i[nd, _CHILD] >= 0:
+            continue
+        _empty_moments(node_f, nd)
+        for p in range(node_i[nd, _START], node_i[nd, _END]):
+            node_f[nd, _CNT] += 1.0
+            for d in range(6):
+                node_f[nd, _CX + d] += s[d, p]
+            for d in range(3):
+                node_f[nd, _X0 + 2 * d] = min(node_f[nd, _X0 + 2 * d], s[d, p])
+                node_f[nd, _X1 + 2 * d] = max(node_f[nd, _X1 + 2 * d], s[d, p])
+        _finish(node_f, nd, theta)
+    for nd in range(n_nodes - 1, -1, -1):
+        c0 = node_i[nd, _CHILD]
+        if c0 < 0:
+            continue
+        _empty_moments(node_f, nd)
+        for c in range(c0, c0 + node_i[nd, _NCHILD]):
+            w = node_f[c, _CNT]
+            node_f[nd, _CNT] += w
+            for d in range(6):
+                node_f[nd, _CX + d] += w * node_f[c, _CX + d]
+            for d in range(3):
+                node_f[nd, _X0 + 2 * d] = min(node_f[nd, _X0 + 2 * d], node_f[c, _X0 + 2 * d])
+                node_f[nd, _X1 + 2 * d] = max(node_f[nd, _X1 + 2 * d], node_f[c, _X1 + 2 * d])
+        _finish(node_f, nd, theta)
+    return node_f
+
+
+def split_levels(theta):
+    """Levels 1..L whose nodes can be cut by a window edge: a node straddling an edge is
+    about half a box side from the group, so it is taken (cut) once its size is below about
+    theta / 2 of the box, from level log2(2 / theta) on; two levels more cover clumped
+    (smaller) nodes and off-centre parts. Finer straddling nodes are opened as usual (6
+    levels instead of 4 at theta 0.5 cut the leaf terms by 16% at N 1e5, at 128 bytes per
+    particle and level: not adopted, docs/performance/tree_accuracy.md)."""
+    if theta <= 0.0:
+        return 0
+    return max(1, math.ceil(math.log2(2.0 / theta)) + 2)
+
+
+@nb.njit(parallel=True, fastmath=True, cache=True)
+def _split_data(s, node_i, n_levels):
+    """For the nodes of levels 1..n_levels: their particles sorted by x (axis 0) and by y
+    (axis 1), perm[axis, level - 1, q] (indices into s), that coordinate in that order,
+    coord[axis, level - 1, q] (contiguous, for the binary searches), and the running sums of
+    x, y, z, vx, vy, vz along each order within each node, pre[axis, level - 1, q, :]
+    (inclusive)."""
+    n = s.shape[1]
+    perm = np.empty((2, n_levels, n), dtype=np.int64)
+    coord = np.empty((2, n_levels, n))
+    pre = np.empty((2, n_levels, n, 6))
+    nodes = np.nonzero((node_i[:, _LEVEL] >= 1) & (node_i[:, _LEVEL] <= n_levels))[0]
+    for t in nb.prange(2 * nodes.shape[0]):
+        axis = t % 2
+        nd = nodes[t // 2]
+        lev = node_i[nd, _LEVEL] - 1
+        a, b = node_i[nd, _START], node_i[nd, _END]
+        idx = np.argsort(s[axis, a:b])
+        run = np.zeros(6)
+        for q in range(b - a):
+            p = a + idx[q]
+            perm[axis, lev, a + q] = p
+            coord[axis, lev, a + q] = s[axis, p]
+            for d in range(6):
+                run[d] += s[d, p]
+                pre[axis, lev, a + q, d] = run[d]
+    return perm, coord, pre
+
+
+def build_tree(pos, vel, lx, ly, theta=TREE_THETA, leaf_size=TREE_LEAF_SIZE):
+    """The tree of a state: (order, sorted (6, N) states, node_i, node_f, split data)."""
+    keys = _morton_keys(pos, lx, ly)
+    order = np.argsort(keys, kind="mergesort")  # stable: ties keep the particles' order
+    s = _gather(pos, vel, order)
+    node_i, level_start = _topology(keys[order], leaf_size)
+    node_f = _moments(s, node_i, theta)
+    n_split = min(split_levels(theta), len(level_start) - 2)
+    split = _split_data(s, node_i, n_split)
+    return order, s, node_i, node_f, split

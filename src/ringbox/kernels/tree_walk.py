@@ -1,0 +1,468 @@
+"""The walk of the Barnes-Hut tree (``_walk``): each group, a leaf of the tree, walks it once per
+image shift and then sums its lists for every member (the algorithm: kernels/tree.py).
+
+The tree is ``tree_build.build_tree``'s tuple (order, s, node_i, node_f, split), the box the
+scalars (lx, ly, offset). Per group (``_walk_group``): at every image shift each node is
+skipped, taken whole as a monopole (``_whole``: the opening test), its particles put on the
+interaction list (``_put_leaf``) or on the masked list (``_put_masked``), cut by a window edge
+(``_edge_cut``, ``_put_edge``) or opened. The members then sum the lists and their shares of
+the cut nodes (``_member_sums``: ``_sum_list``, ``_sum_masked``, ``_edge_sums``).
+
+That case analysis stays inline in _walk_group's loop: a helper returning a case code for the
+loop to dispatch on made the walk 10% slower (measured at N 20000), the branches no longer
+falling through as they do here.
+"""
+
+import numba as nb
+import numpy as np
+
+from .gravity import _pair_term
+from .images import SHEAR, nearest_image
+from .tree_build import (
+    _BITS,
+    _CHILD,
+    _CNT,
+    _CX,
+    _CY,
+    _CZ,
+    _END,
+    _LEVEL,
+    _NCHILD,
+    _RC2,
+    _START,
+    _VX,
+    _VY,
+    _VZ,
+    _X0,
+    _X1,
+    _Y0,
+    _Y1,
+    _Z0,
+    _Z1,
+    _lower_bound,
+)
+
+EDGE_MARGIN = 1e-9  # whole-node window tests keep this fraction of lx + ly from the edges
+
+_LIST0 = 1024  # initial interaction and masked list lengths per group (they grow)
+_EDGE0 = 128  # initial edge list length per group
+_STACK = 4 * (_BITS + 2)  # depth-first stack: at most 3 siblings wait per level
+
+
+@nb.njit(inline="always")
+def _part_sum(pre, lo, hi, a, d):
+    """Sum of quantity d over positions lo..hi-1 of a node starting at a (running sums)."""
+    return pre[hi - 1, d] - (pre[lo - 1, d] if lo > a else 0.0)
+
+
+@nb.njit(inline="always")
+def _grown(a, used):
+    """a (2-D), or a copy twice as long when its columns are all used."""
+    if used < a.shape[1]:
+        return a
+    b = np.empty((a.shape[0], 2 * a.shape[1]), dtype=a.dtype)
+    b[:, :used] = a[:, :used]
+    return b
+
+
+@nb.njit(inline="always", fastmath=True)
+def _sum_list(me, lst, n):
+    """Weighted pair terms of the first n entries of an interaction list (rows x, y, z, vx,
+    vy, vz, weight, already at their image) on the member me = (x, y, z, vx, vy, vz): one
+    branch-free, vectorised loop."""
+    xi, yi, zi, vxi, vyi, vzi = me
+    ax = ay = az = jx = jy = jz = 0.0
+    for j in range(n):
+        w = lst[6, j]
+        px, py, pz, qx, qy, qz = _pair_term(lst[0, j] - xi, lst[1, j] - yi, lst[2, j] - zi,
+                                            lst[3, j] - vxi, lst[4, j] - vyi, lst[5, j] - vzi)
+        ax += w * px
+        ay += w * py
+        az += w * pz
+        jx += w * qx
+        jy += w * qy
+        jz += w * qz
+    return ax, ay, az, jx, jy, jz
+
+
+@nb.njit(inline="always", fastmath=True)
+def _sum_masked(me, lst, n, box):
+    """Pair terms of the first n entries of a masked list (rows x, y, z, vx, vy, vz as stored,
+    image indices k, m) on the member me: each entry counts only if the nearest-image rule
+    itself puts it at image (k, m) seen from the member. Returns the sums and how many entries
+    counted."""
+    xi, yi, zi, vxi, vyi, vzi = me
+    lx, ly, offset = box
+    inv_lx, inv_ly = 1.0 / lx, 1.0 / ly
+    ax = ay = az = jx = jy = jz = cw = 0.0
+    for j in range(n):
+        dy0 = lst[1, j] - yi
+        dx, dy, dvy, k = nearest_image(lst[0, j] - xi, dy0, lst[4, j] - vyi, lx, ly, inv_lx,
+                                       inv_ly, offset)
+        # the rule's y image index: dy - (dy0 - k offset) is m ly up to rounding
+        m = np.rint((dy - (dy0 - k * offset)) * inv_ly)
+        w = 1.0 if (k == lst[6, j] and m == lst[7, j]) else 0.0
+        px, py, pz, qx, qy, qz = _pair_term(dx, dy, lst[2, j] - zi, lst[3, j] - vxi, dvy,
+                                            lst[5, j] - vzi)
+        ax += w * px
+        ay += w * py
+        az += w * pz
+        jx += w * qx
+        jy += w * qy
+        jz += w * qz
+        cw += w
+    return ax, ay, az, jx, jy, jz, cw
+
+
+@nb.njit(inline="always")
+def _put(lst, n, x, y, z, vx, vy, vz, w):
+    lst = _grown(lst, n)
+    lst[0, n] = x
+    lst[1, n] = y
+    lst[2, n] = z
+    lst[3, n] = vx
+    lst[4, n] = vy
+    lst[5, n] = vz
+    lst[6, n] = w
+    return lst
+
+
+@nb.njit(inline="always")
+def _put_leaf(lst, n, s, a, b, sx, sy, svy):
+    """Particles a..b-1 on the interaction list at image shift (sx, sy, svy); returns the
+    list and its new length."""
+    for p in range(a, b):
+        lst = _put(lst, n, s[0, p] + sx, s[1, p] + sy, s[2, p], s[3, p], s[4, p] + svy,
+                   s[5, p], 1.0)
+        n += 1
+    return lst, n
+
+
+@nb.njit(inline="always")
+def _put_masked(lst, n, s, a, b, ks, ms):
+    """Particles a..b-1 on the masked list, raw, with the image index (ks, ms); returns the
+    list and its new length."""
+    for p in range(a, b):
+        lst = _grown(lst, n)
+        for d in range(6):
+            lst[d, n] = s[d, p]
+        lst[6, n] = ks
+        lst[7, n] = ms
+        n += 1
+    return lst, n
+
+
+@nb.njit(inline="always")
+def _lower_bound_branchless(keys, a, b, value):
+    """_lower_bound without data-dependent branches: its steps depend only on b - a, the
+    same for every member of a group, so they predict, and the halving is a select."""
+    length = b - a
+    while length > 1:
+        half = length >> 1
+        a = a + half if keys[a + half - 1] < value else a
+        length -= half
+    if length == 1 and keys[a] < value:
+        a += 1
+    return a
+
+
+@nb.njit(inline="always", fastmath=True)
+def _edge_sums(edge, n_edge, gs, ge, s, split, box, marg):
+    """Each member's share of the nodes cut by a window edge (the edge list of _put_edge:
+    axis, level, node range a..b, band q0..q1, whether the inside lies above the band, image
+    k, m): the particles on the inside of the member's own window edge, as one node from the
+    running sums, and those within marg of that edge one by one by the nearest-image rule
+    (almost always none). Rows of the result, for members gs..ge-1: the six sums, the count
+    taken, how many were tested one by one, how many nodes were taken. Edge entries outside,
+    members inside: each entry's data is read once. The split data is read flattened over
+    (axis, level), n particles per level."""
+    lx, ly, offset = box
+    inv_lx, inv_ly = 1.0 / lx, 1.0 / ly
+    n = s.shape[1]
+    perm, coord, pre = split
+    flat = perm.shape[0] * perm.shape[1] * n
+    perm, coord, pre = perm.reshape(flat), coord.reshape(flat), pre.reshape((flat, 6))
+    n_split = coord.shape[0] // (2 * n)
+    out = np.zeros((ge - gs, 9))
+    for e in range(n_edge):
+        axis, lev, a, b = edge[0, e], edge[1, e], edge[2, e], edge[3, e]
+        q0, q1, hi_in, ks, ms = edge[4, e], edge[5, e], edge[6, e], edge[7, e], edge[8, e]
+        base = (axis * n_split + lev - 1) * n
+        sx = ks * lx
+        sy = -ks * offset + ms * ly
+        svy = -ks * SHEAR * lx
+        if axis == 0:
+            cut0 = -sx + (-0.5 * lx if hi_in else 0.5 * lx)
+        else:
+            cut0 = -sy + (-0.5 * ly if hi_in else 0.5 * ly)
+        for r in range(ge - gs):
+            p = gs + r
+            xi, yi, zi = s[0, p], s[1, p], s[2, p]
+            vxi, vyi, vzi = s[3, p], s[4, p], s[5, p]
+            cut = s[axis, p] + cut0
+            j0 = _lower_bound_branchless(coord, base + q0, base + q1, cut - marg)
+            j1 = j0
+            while j1 < base + q1 and coord[j1] < cut + marg:
+                j1 += 1
+            lo, hi = (j1, base + b) if hi_in else (base + a, j0)
+            if hi > lo:
+                inv = 1.0 / (hi - lo)
+                w = float(hi - lo)
+                px, py, pz, qx, qy, qz = _pair_term(
+                    _part_sum(pre, lo, hi, base + a, 0) * inv + sx - xi,
+                    _part_sum(pre, lo, hi, base + a, 1) * inv + sy - yi,
+                    _part_sum(pre, lo, hi, base + a, 2) * inv - zi,
+                    _part_sum(pre, lo, hi, base + a, 3) * inv - vxi,
+                    _part_sum(pre, lo, hi, base + a, 4) * inv + svy - vyi,
+                    _part_sum(pre, lo, hi, base + a, 5) * inv - vzi)
+                out[r, 0] += w * px
+                out[r, 1] += w * py
+                out[r, 2] += w * pz
+                out[r, 3] += w * qx
+                out[r, 4] += w * qy
+                out[r, 5] += w * qz
+                out[r, 6] += w
+                out[r, 8] += 1.0
+            for q in range(j0, j1):
+                pj = perm[q]
+                dy0 = s[1, pj] - yi
+                dx, dy, dvy, k = nearest_image(s[0, pj] - xi, dy0, s[4, pj] - vyi, lx, ly,
+                                               inv_lx, inv_ly, offset)
+                m = np.rint((dy - (dy0 - k * offset)) * inv_ly)
+                if k == ks and m == ms:
+                    px, py, pz, qx, qy, qz = _pair_term(dx, dy, s[2, pj] - zi, s[3, pj] - vxi,
+                                                        dvy, s[5, pj] - vzi)
+                    out[r, 0] += px
+                    out[r, 1] += py
+                    out[r, 2] += pz
+                    out[r, 3] += qx
+                    out[r, 4] += qy
+                    out[r, 5] += qz
+                    out[r, 6] += 1.0
+            out[r, 7] += j1 - j0
+    return out
+
+
+@nb.njit(inline="always")
+def _group_windows(node_f, g, box, marg):
+    """The group's tight box (gx0, gx1, gy0, gy1, gz0, gz1) and the bounds of its members'
+    windows (ix0, ix1, iy0, iy1, ux0, ux1, uy0, uy1): inside every window ix0 < x < ix1,
+    iy0 < y < iy1; outside all beyond ux0..ux1, uy0..uy1."""
+    lx, ly, _ = box
+    hx, hy = 0.5 * lx, 0.5 * ly
+    gx0, gx1 = node_f[g, _X0], node_f[g, _X1]
+    gy0, gy1 = node_f[g, _Y0], node_f[g, _Y1]
+    gz0, gz1 = node_f[g, _Z0], node_f[g, _Z1]
+    ix0, ix1, iy0, iy1 = gx1 - hx + marg, gx0 + hx - marg, gy1 - hy + marg, gy0 + hy - marg
+    ux0, ux1, uy0, uy1 = gx0 - hx - marg, gx1 + hx + marg, gy0 - hy - marg, gy1 + hy + marg
+    return (gx0, gx1, gy0, gy1, gz0, gz1), (ix0, ix1, iy0, iy1, ux0, ux1, uy0, uy1)
+
+
+@nb.njit(inline="always")
+def _whole(node_f, nd, sx, sy, gbox):
+    """Whether node nd at shift (sx, sy) passes the opening test at the point of the group box
+    nearest to its centre of mass (so for every member)."""
+    gx0, gx1, gy0, gy1, gz0, gz1 = gbox
+    cx = node_f[nd, _CX] + sx
+    cy = node_f[nd, _CY] + sy
+    cz = node_f[nd, _CZ]
+    ex = max(gx0 - cx, 0.0, cx - gx1)
+    ey = max(gy0 - cy, 0.0, cy - gy1)
+    ez = max(gz0 - cz, 0.0, cz - gz1)
+    return ex * ex + ey * ey + ez * ez > node_f[nd, _RC2]
+
+
+@nb.njit(inline="always")
+def _edge_cut(node_f, nd, lev, nbox, x_in, gbox, win, inv_theta):
+    """Whether node nd (level lev; nbox = (x0, x1, y0, y1, sx, sy): its box at the image shift
+    (sx, sy)), inside the windows' intersection along one axis (x_in: along x), straddling the
+    band along the other, is cut along that one: each of its parts passes the opening test from
+    the whole group, and some part lies inside. And the cut: (axis, level, the shift along the
+    axis, whether the inside lies above the band, the band's bounds v0 < v1 along the axis)."""
+    gx0, gx1, gy0, gy1, gz0, gz1 = gbox
+    ix0, ix1, iy0, iy1, ux0, ux1, uy0, uy1 = win
+    x0, x1, y0, y1, sx, sy = nbox
+    size = max(x1 - x0, y1 - y0, node_f[nd, _Z1] - node_f[nd, _Z0])
+    ex = max(x0 - gx1, 0.0, gx0 - x1)
+    ey = max(y0 - gy1, 0.0, gy0 - y1)
+    ez = max(node_f[nd, _Z0] - gz1, 0.0, gz0 - node_f[nd, _Z1])
+    rc = size * (inv_theta + 0.8661)  # + half the cube's diagonal
+    if x_in:
+        axis, sh, lo_in, hi_in = 1, sy, y0 > iy0, y1 < iy1
+        in0, in1, out0, out1 = iy0, iy1, uy0, uy1
+    else:
+        axis, sh, lo_in, hi_in = 0, sx, x0 > ix0, x1 < ix1
+        in0, in1, out0, out1 = ix0, ix1, ux0, ux1
+    ok = ex * ex + ey * ey + ez * ez > rc * rc and (lo_in or hi_in)
+    if hi_in:  # straddles the low band: outside, band, inside
+        return ok, (axis, lev, sh, hi_in, out0, in0)
+    return ok, (axis, lev, sh, hi_in, in1, out1)  # inside, band, outside
+
+
+@nb.njit(inline="always")
+def _put_edge(edge, n, coord, cut, a, b, ks, ms):
+    """Node a..b cut (_edge_cut's cut) at image (ks, ms) on the edge list as row n: sorted
+    along the axis, its band [q0, q1) between v0 and v1 by two binary searches; each member
+    cuts the band itself (_edge_sums). Returns the (possibly grown) list."""
+    axis, lev, sh, hi_in, v0, v1 = cut
+    c = coord[axis, lev - 1]
+    q0 = _lower_bound(c, a, b, v0 - sh)
+    q1 = _lower_bound(c, q0, b, v1 - sh)
+    edge = _grown(edge, n)
+    edge[0, n] = axis
+    edge[1, n] = lev
+    edge[2, n] = a
+    edge[3, n] = b
+    edge[4, n] = q0
+    edge[5, n] = q1
+    edge[6, n] = hi_in
+    edge[7, n] = ks
+    edge[8, n] = ms
+    return edge
+
+
+@nb.njit(inline="always")
+def _member_sums(gs, ge, s, order, lists, edge_out, counts, box, gm, out):
+    """Each member's field (rows gs..ge-1 of s, rows order[p] of out = (acc, jerk, stats)):
+    the interaction list, the masked list (lists = (lst, n_list, msk, n_msk)) and its share of
+    the cut nodes (edge_out of _edge_sums); stats when it has N rows, from the group's
+    counts = (nodes taken whole, nodes opened)."""
+    lst, n_list, msk, n_msk = lists
+    g_mono, g_open = counts
+    acc, jerk, stats = out
+    count = stats.shape[0] > 1
+    seen0 = 0.0
+    if count:
+        for j in range(n_list):
+            seen0 += lst[6, j]
+    for p in range(gs, ge):
+        me = (s[0, p], s[1, p], s[2, p], s[3, p], s[4, p], s[5, p])
+        ax, ay, az, jx, jy, jz = _sum_list(me, lst, n_list)
+        bx, by, bz, kx, ky, kz, cw = _sum_masked(me, msk, n_msk, box)
+        er = edge_out[p - gs]
+        ax, ay, az = ax + er[0], ay + er[1], az + er[2]
+        jx, jy, jz = jx + er[3], jy + er[4], jz + er[5]
+        cw += er[6]
+        n_amb, n_split_taken = int(er[7]), int(er[8])
+        i = order[p]
+        if count:
+            stats[i, 0] = g_mono
+            stats[i, 1] = n_split_taken
+            stats[i, 2] = n_list - g_mono + n_msk + n_amb
+            stats[i, 3] = g_open
+            stats[i, 4] = int(seen0 + cw + 0.5)
+        acc[i, 0] = gm * (ax + bx)
+        acc[i, 1] = gm * (ay + by)
+        acc[i, 2] = gm * (az + bz)
+        jerk[i, 0] = gm * (jx + kx)
+        jerk[i, 1] = gm * (jy + ky)
+        jerk[i, 2] = gm * (jz + kz)
+
+
+@nb.njit(fastmath=True, cache=True)
+def _walk_group(g, bufs, tree, inv_theta, box, gm, acc, jerk, stats):
+    """Rows of the particles of leaf g (the group); bufs = (stack, list, masked list, edge
+    list). The tree is walked once per image shift for the whole group, against the group's
+    tight box; with W the members' windows (shifted into the node's frame):
+    - a node outside the union of W is skipped: it is outside every member's window;
+    - a node inside the intersection of W is inside every member's window: it goes whole on
+      the interaction list if it passes the opening test at the point of the group box
+      nearest to its centre of mass (so it passes for every member), else its particles do
+      if it is a leaf, else it is opened;
+    - a leaf straddling the band between them (some member's window edge) puts its particles
+      on the masked list, raw, with the image index (k, m): each member counts each one only
+      where the nearest-image rule itself puts it;
+    - a node with split data straddling one band (x or y), inside on the other axis, whose
+      every part passes the opening test from the whole group (box-to-box gap against s /
+      theta + half the node's diagonal, an upper bound of any part's opening radius), is cut
+      along that axis by two binary searches: the particles inside the intersection go on
+      the list as one node (from the running sums), those in the band on the masked list,
+      those beyond it are skipped;
+    - any other node is opened.
+    At each shift those cases partition the tree, so every particle is counted once, at its
+    nearest image, for every member. Each member then sums both lists in branch-free,
+    vectorised loops. Returns the (possibly grown) buffers."""
+    stack, lst, msk, edge = bufs
+    order, s, node_i, node_f, split = tree
+    n_split = split[0].shape[1]
+    lx, ly, offset = box
+    marg = EDGE_MARGIN * (lx + ly)
+    gbox, win = _group_windows(node_f, g, box, marg)
+    ix0, ix1, iy0, iy1, ux0, ux1, uy0, uy1 = win
+    n_list = n_msk = n_edge = g_mono = g_open = 0
+    for ks in range(-1, 2):
+        sx = ks * lx
+        svy = -ks * SHEAR * lx
+        for ms in range(-2, 3):
+            sy = -ks * offset + ms * ly
+            stack[0] = 0
+            top = 1
+            while top > 0:
+                top -= 1
+                nd = stack[top]
+                x0 = node_f[nd, _X0] + sx
+                x1 = node_f[nd, _X1] + sx
+                y0 = node_f[nd, _Y0] + sy
+                y1 = node_f[nd, _Y1] + sy
+                if x1 < ux0 or x0 > ux1 or y1 < uy0 or y0 > uy1:
+                    continue  # outside the union of W
+                leaf = node_i[nd, _CHILD] < 0
+                a, b = node_i[nd, _START], node_i[nd, _END]
+                x_in = x0 > ix0 and x1 < ix1
+                y_in = y0 > iy0 and y1 < iy1
+                if x_in and y_in:  # inside the intersection of W
+                    if _whole(node_f, nd, sx, sy, gbox):  # a monopole
+                        lst = _put(lst, n_list, node_f[nd, _CX] + sx, node_f[nd, _CY] + sy,
+                                   node_f[nd, _CZ], node_f[nd, _VX], node_f[nd, _VY] + svy,
+                                   node_f[nd, _VZ], node_f[nd, _CNT])
+                        n_list += 1
+                        g_mono += 1
+                        continue
+                    if leaf:
+                        lst, n_list = _put_leaf(lst, n_list, s, a, b, sx, sy, svy)
+                        continue
+                elif leaf:  # straddling the band
+                    msk, n_msk = _put_masked(msk, n_msk, s, a, b, ks, ms)
+                    continue
+                else:  # neither: cut by a window edge?
+                    lev = node_i[nd, _LEVEL]
+                    if (x_in or y_in) and 1 <= lev <= n_split:
+                        ok, cut = _edge_cut(node_f, nd, lev, (x0, x1, y0, y1, sx, sy), x_in,
+                                            gbox, win, inv_theta)
+                        if ok:
+                            edge = _put_edge(edge, n_edge, split[1], cut, a, b, ks, ms)
+                            n_edge += 1
+                            continue
+                g_open += 1  # opened
+                c0 = node_i[nd, _CHILD]
+                for c in range(c0, c0 + node_i[nd, _NCHILD]):
+                    stack[top] = c
+                    top += 1
+    gs, ge = node_i[g, _START], node_i[g, _END]
+    edge_out = _edge_sums(edge, n_edge, gs, ge, s, split, box, marg)
+    _member_sums(gs, ge, s, order, (lst, n_list, msk, n_msk), edge_out, (g_mono, g_open), box,
+                 gm, (acc, jerk, stats))
+    return lst, msk, edge
+
+
+@nb.njit(parallel=True, cache=True)
+def _walk(tree, theta, lx, ly, offset, gm, acc, jerk, stats):
+    """acc, jerk (and stats, when it has N rows) of every particle: a prange over the groups
+    (the tree's leaves); tree: build_tree's tuple. A prange body takes no tuple from outside:
+    the tree's arrays and the box go in one by one and are packed again inside."""
+    order, s, node_i, node_f, split = tree
+    perm, coord, pre = split
+    inv_theta = 1.0 / theta if theta > 0.0 else np.inf
+    leaves = np.nonzero(node_i[:, _CHILD] < 0)[0]
+    n_groups = leaves.shape[0]
+    # tasks interleaved over the Morton order, so that each thread's contiguous share of
+    # tasks spreads over the whole box (clumps do not load one thread)
+    stride = 16
+    per = (n_groups + stride - 1) // stride
+    for t in nb.prange(per * stride):
+        grp = (t % per) * stride + t // per  # a permutation of range(per * stride)
+        if grp < n_groups:
+            bufs = (np.empty(_STACK, dtype=np.int64), np.empty((7, _LIST0)),
+                    np.empty((8, _LIST0)), np.empty((9, _EDGE0), dtype=np.int64))
+            _walk_group(leaves[grp], bufs, (order, s, node_i, node_f, (perm, coord, pre)),
+                        inv_theta, (lx, ly, offset), gm, acc, jerk, stats)
