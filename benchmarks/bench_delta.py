@@ -10,12 +10,12 @@ import sys
 
 import numpy as np
 
-from ringbox import units
-from ringbox.bench import median_time
-from ringbox.config import RingConfig
-from ringbox.initial import initial_conditions
-from ringbox.kernels.gravity import gravity_delta, gravity_direct
-from ringbox.runfile import open_run
+from ringbox.core import units
+from ringbox.core.config import RingConfig
+from ringbox.core.initial import initial_conditions
+from ringbox.core.kernels.gravity import gravity_delta, gravity_direct
+from ringbox.core.runfile import open_run
+from ringbox.tools.bench import median_time
 
 
 def main():

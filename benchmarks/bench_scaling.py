@@ -1,11 +1,11 @@
-"""ringbox SEI (direct, tree) against REBOUND by N: a thin wrapper of ``ringbox.bench``.
+"""ringbox SEI (direct, tree) against REBOUND by N: a thin wrapper of ``ringbox.tools.bench``.
 
     NUMBA_NUM_THREADS=1 python benchmarks/bench_scaling.py [--n 1600,5052] [--steps 30]
     python benchmarks/bench_scaling.py --n 21290,42780,100000,200000 --steps 8 --gravity tree \
         --no-rebound --repeats 3      # the cost-per-orbit exponent above 1e4, more steps a N
 
 The cases, the timing (warm-up steps, then timed steps scaled by the steps per orbit) and the
-REBOUND harness (benchmarks/rebound_sheet.py, a separate process) are ``ringbox.bench``'s;
+REBOUND harness (benchmarks/rebound_sheet.py, a separate process) are ``ringbox.tools.bench``'s;
 ``ringbox bench`` runs the same with Hermite rows too. Since that move each N runs at the
 paper's parameters for that N (``bench.case_config``); docs/benchmarks/scaling.md was measured
 before it (commit 8f0dc09), with Table 1's tau 0.4 physics in a box scaled to N.
@@ -17,7 +17,7 @@ import argparse
 import json
 from pathlib import Path
 
-from ringbox import bench
+from ringbox.tools import bench
 
 
 def main(argv=None):

@@ -2,7 +2,7 @@
 
     NUMBA_NUM_THREADS=1 python benchmarks/bench_sei.py [--quick]
 
-Per case (ringbox.bench.CASES: the paper's initial conditions, a few steps in): median times of
+Per case (ringbox.tools.bench.CASES: the paper's initial conditions, a few steps in): median times of
 - ``gravity_direct`` (acc + jerk, what Hermite needs) and ``gravity_direct_acc`` (acc only, the
   SEI kick), and their ratio;
 - one full Hermite step (Eq. 10 step, predictor, corrector, boundaries, collisions, the gravity
@@ -20,11 +20,11 @@ import time
 import numba
 import numpy as np
 
-from ringbox import units
-from ringbox.bench import CASES, QUICK_NS
-from ringbox.config import RingConfig
-from ringbox.kernels.gravity import gravity_direct, gravity_direct_acc
-from ringbox.simulation import Simulation
+from ringbox.core import units
+from ringbox.core.config import RingConfig
+from ringbox.core.kernels.gravity import gravity_direct, gravity_direct_acc
+from ringbox.core.simulation import Simulation
+from ringbox.tools.bench import CASES, QUICK_NS
 
 
 def _times(fn, repeats):

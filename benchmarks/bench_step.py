@@ -5,7 +5,7 @@ The same as ``ringbox bench``; kept here so benchmarks/ holds every speed measur
 
 import sys
 
-from ringbox.bench import main
+from ringbox.tools.bench import main
 
 if __name__ == "__main__":
     main(quick="--quick" in sys.argv)

@@ -16,8 +16,8 @@ import time
 import numba
 import numpy as np
 
-from ringbox import bench
-from ringbox import simulation as sim_module
+from ringbox.core import simulation as sim_module
+from ringbox.tools import bench
 
 
 def main(n: int = 1600, steps: int = 22) -> None:

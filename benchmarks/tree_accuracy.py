@@ -37,14 +37,14 @@ from pathlib import Path
 import numba
 import numpy as np
 
-from ringbox import units
-from ringbox.bench import median_time
-from ringbox.box import ShearingBox
-from ringbox.config import RingConfig
-from ringbox.initial import initial_conditions
-from ringbox.kernels.gravity import gravity_direct
-from ringbox.kernels.tree import TREE_LEAF_SIZE, TREE_THETA, gravity_tree, tree_stats
-from ringbox.runfile import open_run
+from ringbox.core import units
+from ringbox.core.box import ShearingBox
+from ringbox.core.config import RingConfig
+from ringbox.core.initial import initial_conditions
+from ringbox.core.kernels.gravity import gravity_direct
+from ringbox.core.kernels.tree import TREE_LEAF_SIZE, TREE_THETA, gravity_tree, tree_stats
+from ringbox.core.runfile import open_run
+from ringbox.tools.bench import median_time
 
 WAKE = "/work/main/runs/validation/fig4/tau1.2_n2460.h5"
 TABLE1_DIRECT = "/work/main/runs/validation/table1/tau0.4.h5"

@@ -15,12 +15,12 @@ import sys
 
 import numpy as np
 
-from ringbox import units
-from ringbox.bench import median_time
-from ringbox.config import RingConfig
-from ringbox.initial import initial_conditions
-from ringbox.kernels.gravity import gravity_delta
-from ringbox.kernels.tree import gravity_tree
+from ringbox.core import units
+from ringbox.core.config import RingConfig
+from ringbox.core.initial import initial_conditions
+from ringbox.core.kernels.gravity import gravity_delta
+from ringbox.core.kernels.tree import gravity_tree
+from ringbox.tools.bench import median_time
 
 KS = (10, 30, 100, 300, 1000, 3000)
 

@@ -18,9 +18,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from tree_accuracy import GM, paper_state  # noqa: E402
 
-from ringbox.kernels import _tree_old as old  # noqa: E402
-from ringbox.kernels import tree as new  # noqa: E402
-from ringbox.kernels.gravity import gravity_direct  # noqa: E402
+from ringbox.core.kernels import _tree_old as old  # noqa: E402
+from ringbox.core.kernels import tree as new  # noqa: E402
+from ringbox.core.kernels.gravity import gravity_direct  # noqa: E402
 
 DIRECT_MAX_N = 25000
 

@@ -8,8 +8,8 @@ initial (Q-scaled) values, nothing becomes non-finite, and overlaps stay shallow
 import numpy as np
 import pytest
 
-from ringbox.config import RingConfig
-from ringbox.simulation import Simulation
+from ringbox.core.config import RingConfig
+from ringbox.core.simulation import Simulation
 
 
 @pytest.mark.parametrize("rh_ratio", [1.0, 1.25])

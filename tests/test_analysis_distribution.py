@@ -3,11 +3,7 @@
 import numpy as np
 import pytest
 
-from ringbox.analysis.distribution import (
-    ellipse_revolution_period,
-    ks_gaussian,
-    velocity_ellipse,
-)
+from ringbox.analysis.distribution import ellipse_revolution_period, ks_gaussian, velocity_ellipse
 from ringbox.analysis.orbits import orbital_elements
 
 

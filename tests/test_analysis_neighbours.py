@@ -9,7 +9,7 @@ from ringbox.analysis.neighbours import (
     local_velocity,
     nearest_neighbours,
 )
-from ringbox.box import ShearingBox
+from ringbox.core.box import ShearingBox
 
 SHEAR = 1.5
 

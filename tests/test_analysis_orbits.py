@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from ringbox.analysis.orbits import orbital_elements, unwrap_tracks
-from ringbox.box import ShearingBox
+from ringbox.core.box import ShearingBox
 
 SHEAR = 1.5
 

@@ -1,4 +1,4 @@
-"""``ringbox analyze`` and ``ringbox.summary.summarize`` on small synthetic run files.
+"""``ringbox analyze`` and ``ringbox.paper.summary.summarize`` on small synthetic run files.
 
 The synthetic run: a timeseries whose vx_rms is a sine of known period plus noise, and
 snapshots of free epicycles (Eq. 11) in a coherent phase, so the velocity ellipse is a bar that
@@ -15,8 +15,8 @@ import pytest
 from click.testing import CliRunner
 
 from ringbox.cli import cli
-from ringbox.runfile import RunWriter
-from ringbox.summary import KEYS, MAX_SNAPSHOTS, AnalysisError, summarize
+from ringbox.core.runfile import RunWriter
+from ringbox.paper.summary import KEYS, MAX_SNAPSHOTS, AnalysisError, summarize
 
 TWO_PI = 2.0 * math.pi
 PERIOD = 0.6  # orbits: the oscillation of vx_rms, like Fig. 6's structured case

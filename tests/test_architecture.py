@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 
 from ringbox import RingConfig, Simulation
-from ringbox.box import ShearingBox
-from ringbox.collision_laws import COLLISION_LAWS, ConstantRestitution
-from ringbox.config import ConfigError
-from ringbox.gravity import GRAVITY_SOLVERS
-from ringbox.integrators import INTEGRATORS
-from ringbox.state import State
+from ringbox.core.box import ShearingBox
+from ringbox.core.collision_laws import COLLISION_LAWS, ConstantRestitution
+from ringbox.core.config import ConfigError
+from ringbox.core.gravity import GRAVITY_SOLVERS
+from ringbox.core.integrators import INTEGRATORS
+from ringbox.core.state import State
 
 SRC = Path(__file__).resolve().parents[1] / "src" / "ringbox"
 # each solver's documented force accuracy against the float64 direct sum (median relative
@@ -107,7 +107,7 @@ def test_every_collision_law_packs_for_the_kernel(name):
 
 
 def test_constant_law_is_the_configs_epsilon_and_an_unknown_code_is_refused():
-    from ringbox.kernels.collisions import resolve_collisions
+    from ringbox.core.kernels.collisions import resolve_collisions
 
     assert ConstantRestitution.from_config(RingConfig(epsilon=0.3)).epsilon == 0.3
     pos = np.array([[0.0, 0.0, 0.0], [0.5, 0.0, 0.0]])
@@ -153,8 +153,9 @@ def test_run_file_rebuilds_a_simulation_from_any_snapshot(tmp_path):
 
 
 def test_registries_and_config_import_without_numba():
-    code = ("import sys; import ringbox.config, ringbox.gravity, ringbox.integrators, "
-            "ringbox.collision_laws, ringbox.cli; print('numba' in sys.modules)")
+    code = ("import sys; import ringbox.core.config, ringbox.core.gravity, "
+            "ringbox.core.integrators, ringbox.core.collision_laws, ringbox.cli; "
+            "print('numba' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True)
     assert out.stdout.strip() == "False"

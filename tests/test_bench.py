@@ -8,9 +8,9 @@ import math
 import pytest
 from click.testing import CliRunner
 
-from ringbox import bench
 from ringbox.cli import cli
-from ringbox.units import T_ORBIT
+from ringbox.core.units import T_ORBIT
+from ringbox.tools import bench
 
 
 def _row(code, integrator, gravity, n, s_per_step, steps_per_orbit, cpu_per_wall=1.0):
@@ -69,7 +69,7 @@ def test_profile_comes_from_the_simulations_own_timers():
     are exclusive, so over a few steps they add up to the wall time of those steps."""
     import time
 
-    from ringbox.simulation import Simulation
+    from ringbox.core.simulation import Simulation
 
     _, cfg = bench.case_config(60, integrator="hermite")
     sim = Simulation(cfg)

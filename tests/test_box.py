@@ -14,7 +14,7 @@ import pytest
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
-from ringbox.box import ShearingBox
+from ringbox.core.box import ShearingBox
 
 SHEAR = 1.5
 KS = range(-2, 3)  # radial image indices enumerated

@@ -14,7 +14,7 @@ from click.testing import CliRunner
 
 from ringbox import RingConfig, __version__, open_run
 from ringbox.cli import DEFAULT_RUN, _run_inputs, cli
-from ringbox.config import ConfigError
+from ringbox.core.config import ConfigError
 
 TWO_PI = 2.0 * math.pi
 # Valid and quick: r_p = 0.61 r_h, a 25 x 25 box is 20 diameters wide; about 40 steps.

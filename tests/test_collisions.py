@@ -14,9 +14,9 @@ from conftest import on_one_and_two_threads
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ringbox.box import ShearingBox
-from ringbox.collision_laws import ConstantRestitution
-from ringbox.kernels.collisions import PAIRS_PER_PARTICLE, find_pairs, resolve_collisions
+from ringbox.core.box import ShearingBox
+from ringbox.core.collision_laws import ConstantRestitution
+from ringbox.core.kernels.collisions import PAIRS_PER_PARTICLE, find_pairs, resolve_collisions
 
 SHEAR = 1.5
 D = 0.6  # a diameter (rh_ratio ~ 0.83)

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ringbox.config import ConfigError, RingConfig
+from ringbox.core.config import ConfigError, RingConfig
 
 
 def area_p(rh_ratio):

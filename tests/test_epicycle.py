@@ -26,8 +26,8 @@ import math
 import numpy as np
 import pytest
 
-from ringbox.config import RingConfig
-from ringbox.simulation import Simulation
+from ringbox.core.config import RingConfig
+from ringbox.core.simulation import Simulation
 
 SHEAR = 1.5
 LX = LY = 20.0
@@ -182,7 +182,7 @@ def test_run_loop_snapshots_and_dispersions(tmp_path, integrator):
     times, the run file): every snapshot matches the analytic orbit mapped into the box, and
     the sampled rms peculiar velocities match theirs, u = (-e sin, -e cos / 2, -i sin)
     (vy + 1.5 x = -1.5 b - 2 e cos + 1.5 (b + e cos)), to 1e-8."""
-    from ringbox.runfile import open_run
+    from ringbox.core.runfile import open_run
 
     sim = make_sim(integrator)
     sim.run(orbits=2.0, output=tmp_path / "epicycle.h5", snapshot_every=0.5, sample_every=0.1,

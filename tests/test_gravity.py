@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 from conftest import on_one_and_two_threads
 
-from ringbox.box import ShearingBox
-from ringbox.kernels.gravity import (
+from ringbox.core.box import ShearingBox
+from ringbox.core.kernels.gravity import (
     ACC32_PARTICLES_PER_RANGE,
     gravity_delta,
     gravity_direct,

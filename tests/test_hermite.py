@@ -18,8 +18,8 @@ import numba
 import numpy as np
 import pytest
 
-from ringbox.config import RingConfig
-from ringbox.simulation import Simulation
+from ringbox.core.config import RingConfig
+from ringbox.core.simulation import Simulation
 
 SHEAR = 1.5
 GM = 1.5

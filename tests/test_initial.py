@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from ringbox import units
-from ringbox.config import ConfigError, RingConfig
-from ringbox.initial import initial_conditions
+from ringbox.core import units
+from ringbox.core.config import ConfigError, RingConfig
+from ringbox.core.initial import initial_conditions
 
 
 def overlapping_pairs(pos, cfg):

@@ -45,7 +45,7 @@ def test_edge_images_follow_the_shearing_box():
 
 def test_edge_images_use_the_box_offset_reduced_mod_ly():
     # 1.5 lx t is several box lengths here: the images are those of the unreduced shear rule
-    from ringbox.box import ShearingBox
+    from ringbox.core.box import ShearingBox
 
     lx, ly, r_p, t = 10.0, 20.0, 0.5, 7.3
     rng = np.random.default_rng(1)

@@ -20,17 +20,17 @@ import pytest
 from click.testing import CliRunner
 
 import ringbox
-from ringbox import experiments as E
-from ringbox import reproduce as R
-from ringbox import units
 from ringbox.cli import cli
-from ringbox.config import RingConfig
-from ringbox.experiments import Experiment, Reference, RunSpec
-from ringbox.reference import table
-from ringbox.runfile import open_run
-from ringbox.simulation import Simulation
-from ringbox.summary import summarize
-from ringbox.sweep import KEY_PREFIX, status
+from ringbox.core import units
+from ringbox.core.config import RingConfig
+from ringbox.core.runfile import open_run
+from ringbox.core.simulation import Simulation
+from ringbox.paper import experiments as E
+from ringbox.paper import reproduce as R
+from ringbox.paper.experiments import Experiment, Reference, RunSpec
+from ringbox.paper.reference import table
+from ringbox.paper.summary import summarize
+from ringbox.tools.sweep import KEY_PREFIX, status
 
 SRC = Path(ringbox.__file__).resolve().parents[1]
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -197,7 +197,7 @@ def test_a_file_of_another_method_is_refused_and_one_without_a_newer_key_is_not(
     """The method keys are pinned (dt_sei, tree_theta, gravity_precision among them): a run
     made with another integrator is refused. A stored config that lacks a key ringbox added
     later was made with that key's default, so it still matches."""
-    from ringbox.sweep import MismatchError, mismatches
+    from ringbox.tools.sweep import MismatchError, mismatches
 
     exp = tiny(0.02)
     monkeypatch.setitem(E.EXPERIMENTS, "tiny", lambda: exp)
@@ -333,7 +333,7 @@ def test_the_papers_own_table2_satisfies_its_stated_trends():
 
 
 def test_a_run_file_being_written_is_never_written_by_a_second_task(tmp_path):
-    from ringbox.sweep import RunBusyError, _locked, run_task
+    from ringbox.tools.sweep import RunBusyError, _locked, run_task
 
     path = tmp_path / "a.h5"
     with _locked(path), pytest.raises(RunBusyError, match="another process"):
@@ -362,7 +362,7 @@ def test_no_run_reports_the_finished_runs_and_says_which_are_missing(tmp_path, m
 
 def test_a_shorter_run_of_the_same_inputs_is_partial_and_resumes_to_the_asked_run(tmp_path,
                                                                                    monkeypatch):
-    from ringbox.sweep import run_task
+    from ringbox.tools.sweep import run_task
 
     exp = tiny(0.04)
     monkeypatch.setitem(E.EXPERIMENTS, "tiny", lambda: exp)
@@ -379,7 +379,7 @@ def test_a_shorter_run_of_the_same_inputs_is_partial_and_resumes_to_the_asked_ru
     # the call's wall time is recorded with the orbits it made: 0.02 -> 0.04
     start, end, seconds = map(float, (tmp_path / "a.wall").read_text().split())
     assert (start, end) == (pytest.approx(0.02), 0.04) and seconds >= 0
-    from ringbox.sweep import wall_record
+    from ringbox.tools.sweep import wall_record
     assert wall_record(tmp_path / "a.h5") == (seconds, pytest.approx(0.02))
     (tmp_path / "a.wall").write_text("0.04 12.5\n")  # an older file's line: orbits unknown
     assert wall_record(tmp_path / "a.h5") == (12.5, None)
@@ -392,7 +392,7 @@ import os, sys
 import numba                      # imported before the environment says one thread
 os.environ["NUMBA_NUM_THREADS"] = "1"   # what dask's nanny does, later
 if sys.argv[1] == "fix":
-    from ringbox.sweep import one_numba_thread
+    from ringbox.tools.sweep import one_numba_thread
     one_numba_thread()
 else:
     numba.set_num_threads(1)
@@ -431,7 +431,7 @@ def test_tasks_go_out_costliest_first_one_per_free_thread(monkeypatch):
     worker threads at once: submitted all at once, dask queued runs behind the longest one on
     the same worker while another idled. A stand-in client with one thread; the futures finish
     one poll after they are submitted."""
-    from ringbox import sweep as S
+    from ringbox.tools import sweep as S
 
     monkeypatch.setattr(S, "POLL_S", 0.0)
     in_flight, order, peak = [], [], [0]

@@ -256,7 +256,7 @@ def test_sigkill_at_random_moments_then_resume_is_bit_for_bit(tmp_path, kill_ref
 
 def test_resume_refuses_a_file_without_checkpoint(tmp_path):
     """The state a kill between the file's creation and its first commit leaves behind."""
-    from ringbox.runfile import RunWriter
+    from ringbox.core.runfile import RunWriter
 
     path = tmp_path / "empty.h5"
     RunWriter.create(path, RingConfig(**SMALL).to_dict())

@@ -7,7 +7,7 @@ import time
 import numpy as np
 import pytest
 
-from ringbox.runfile import RunWriter, Snapshot, default_output_path, open_run
+from ringbox.core.runfile import RunWriter, Snapshot, default_output_path, open_run
 
 CONFIG = {"tau": 0.4, "epsilon": 0.5, "lx": 68.3, "seed": 1, "gravity": "direct"}
 
@@ -166,7 +166,7 @@ def test_default_output_path_never_collides(tmp_path):
 # The writer loop for the kill test: each commit records the row and snapshot counts it holds.
 _KILL_LOOP = """
 import sys, numpy as np
-from ringbox.runfile import RunWriter, open_run
+from ringbox.core.runfile import RunWriter, open_run
 path = sys.argv[1]
 run = open_run(path)
 n_rows, n_snaps = run.timeseries.n_rows, run.n_snapshots

@@ -21,9 +21,9 @@ from test_epicycle import LX, LY, analytic, box_error, to_box
 from test_hermite import PAIR_BOX, pair_state
 
 from ringbox import RingConfig, Simulation
-from ringbox.box import peculiar
-from ringbox.config import ConfigError
-from ringbox.kernels.epicycle import drift
+from ringbox.core.box import peculiar
+from ringbox.core.config import ConfigError
+from ringbox.core.kernels.epicycle import drift
 
 GM = 1.5
 

@@ -20,10 +20,10 @@ import pytest
 from conftest import on_one_and_two_threads
 
 from ringbox import RingConfig, Simulation, open_run
-from ringbox.box import ShearingBox
-from ringbox.config import DEFAULT_TREE_THETA
-from ringbox.kernels.gravity import gravity_direct
-from ringbox.kernels.tree import TREE_THETA, gravity_tree, tree_stats
+from ringbox.core.box import ShearingBox
+from ringbox.core.config import DEFAULT_TREE_THETA
+from ringbox.core.kernels.gravity import gravity_direct
+from ringbox.core.kernels.tree import TREE_THETA, gravity_tree, tree_stats
 
 SHEAR = 1.5
 GM = 1.5

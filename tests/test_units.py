@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ringbox import units
-from ringbox.reference import paper_values, table
+from ringbox.core import units
+from ringbox.paper.reference import paper_values, table
 
 PAPER = paper_values()
 SHARED = Path(__file__).resolve().parents[2] / "shared/reference/paper_values.json"

@@ -24,7 +24,7 @@ run, and for speed "at matched accuracy" with REBOUND. Two measurements:
    separate within an orbit or so: "nothing measurable" means the difference of the seed
    means is within its standard error from the seed-to-seed spreads.
 
-The runs go through ringbox.sweep into runs/accuracy/ (skipped when finished). ``--rebound``
+The runs go through ringbox.tools.sweep into runs/accuracy/ (skipped when finished). ``--rebound``
 adds, for seed 1 of each case, REBOUND from the very same initial state
 (benchmarks/rebound_sheet.py: SEI, tree gravity, tree collisions, the same step), summarised
 alike (its overlaps are found at the samples only): the accuracy that ringbox's speed is
@@ -43,17 +43,17 @@ from pathlib import Path
 
 import numpy as np
 
-from ringbox import units
 from ringbox.analysis import equilibrium
-from ringbox.box import ShearingBox
-from ringbox.config import RingConfig
-from ringbox.initial import initial_conditions
-from ringbox.kernels.gravity import gravity_direct_acc, gravity_direct_acc32
-from ringbox.kernels.tree import gravity_tree
-from ringbox.runfile import open_run
-from ringbox.simulation import Simulation
-from ringbox.sweep import Task, sweep, wall_seconds
-from ringbox.units import T_ORBIT
+from ringbox.core import units
+from ringbox.core.box import ShearingBox
+from ringbox.core.config import RingConfig
+from ringbox.core.initial import initial_conditions
+from ringbox.core.kernels.gravity import gravity_direct_acc, gravity_direct_acc32
+from ringbox.core.kernels.tree import gravity_tree
+from ringbox.core.runfile import open_run
+from ringbox.core.simulation import Simulation
+from ringbox.core.units import T_ORBIT
+from ringbox.tools.sweep import Task, sweep, wall_seconds
 
 ROOT = Path(__file__).resolve().parent.parent
 OUT = ROOT / "runs" / "accuracy"

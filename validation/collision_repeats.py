@@ -14,11 +14,11 @@ import argparse
 
 import numpy as np
 
-from ringbox.config import RingConfig
-from ringbox.kernels.collisions import find_pairs
-from ringbox.runfile import open_run
-from ringbox.simulation import Simulation
-from ringbox.units import T_ORBIT
+from ringbox.core.config import RingConfig
+from ringbox.core.kernels.collisions import find_pairs
+from ringbox.core.runfile import open_run
+from ringbox.core.simulation import Simulation
+from ringbox.core.units import T_ORBIT
 
 
 def count(run, snapshot: int, k: int, orbits: float = 0.1) -> dict:

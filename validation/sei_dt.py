@@ -29,10 +29,10 @@ from pathlib import Path
 import numpy as np
 
 from ringbox.analysis import equilibrium
-from ringbox.config import RingConfig
-from ringbox.runfile import open_run
-from ringbox.simulation import Simulation
-from ringbox.units import T_ORBIT
+from ringbox.core.config import RingConfig
+from ringbox.core.runfile import open_run
+from ringbox.core.simulation import Simulation
+from ringbox.core.units import T_ORBIT
 
 ROOT = Path(__file__).resolve().parent.parent
 PARAMS = dict(n=1600, lx=68.3, ly=68.3, epsilon=0.5, rh_ratio=0.82, seed=1, snapshot_every=1.0,

@@ -15,10 +15,10 @@ import argparse
 
 import numpy as np
 
-from ringbox import units
 from ringbox.analysis import autocorrelation_map, wake_wavelength
 from ringbox.analysis.correlation import MIN_WAKE_CONTRAST, crest_contrast, radial_profile
-from ringbox.runfile import open_run
+from ringbox.core import units
+from ringbox.core.runfile import open_run
 
 
 def main():

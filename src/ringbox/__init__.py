@@ -2,11 +2,12 @@
 
 __version__ = "0.1.0"
 
-__all__ = ["RingConfig", "Simulation", "open_run", "__version__"]
+__all__ = ["ConfigError", "RingConfig", "Simulation", "open_run", "__version__"]
 
 # Imported on first use, so that ``import ringbox`` (and ``ringbox --help``) stays light: the
 # simulation pulls in numba and h5py.
-_LAZY = {"RingConfig": "config", "Simulation": "simulation", "open_run": "runfile"}
+_LAZY = {"RingConfig": "core.config", "Simulation": "core.simulation", "open_run": "core.runfile",
+         "ConfigError": "core.config"}
 
 
 def __getattr__(name):

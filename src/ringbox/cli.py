@@ -18,13 +18,13 @@ from pathlib import Path
 import click
 
 from . import __version__, plots
-from .config import (
+from .core.config import (
     GRAVITY_CHOICES,
     GRAVITY_PRECISION_CHOICES,
     INTEGRATOR_CHOICES,
     RESTITUTION_CHOICES,
 )
-from .units import T_ORBIT
+from .core.units import T_ORBIT
 
 try:
     import tomllib
@@ -84,7 +84,7 @@ def main(argv=None):
 
 
 def _config_keys() -> list[str]:
-    from .config import RingConfig
+    from .core.config import RingConfig
 
     return [f.name for f in fields(RingConfig) if f.init]
 
@@ -132,7 +132,7 @@ def _png_path(run_path: Path) -> Path:
 
 def _open(path: Path):
     """The run file at path, or a RingboxError that says why it cannot be read."""
-    from .runfile import open_run
+    from .core.runfile import open_run
 
     if not path.exists():
         raise RingboxError(f"The run file '{path}' does not exist.")
@@ -161,7 +161,7 @@ def _summary(run, wall: float) -> str:
 
 def _finish(path: Path, wall: float) -> None:
     """Picture of the final state next to the run file, and where everything is."""
-    from .runfile import open_run
+    from .core.runfile import open_run
 
     run = open_run(path)
     png = plots.save(plots.figure_snapshot(run), _png_path(path))
@@ -171,7 +171,7 @@ def _finish(path: Path, wall: float) -> None:
 
 
 def _interrupted(path: Path) -> None:
-    from .runfile import open_run
+    from .core.runfile import open_run
 
     where = "its last checkpoint"
     try:
@@ -238,7 +238,7 @@ is the same name with .png. Times are in orbits.
               help="Run file to write (default: a new timestamped name).")
 @click.option("--force", is_flag=True, help="Overwrite an existing output file.")
 def run_cmd(config_file, output, force, **flags):
-    from .config import ConfigError, RingConfig
+    from .core.config import ConfigError, RingConfig
 
     inputs = _run_inputs(config_file, flags)
     is_default = _uses_default_run(config_file, flags)
@@ -247,7 +247,7 @@ def run_cmd(config_file, output, force, **flags):
     except ConfigError as e:
         raise RingboxError(str(e)) from None
 
-    from .runfile import default_output_path
+    from .core.runfile import default_output_path
 
     path = Path(output) if output is not None else default_output_path()
     if path.is_dir():
@@ -259,7 +259,7 @@ def run_cmd(config_file, output, force, **flags):
     if path.exists() and not force:
         raise RingboxError(f"'{path}' exists; give --force to overwrite it, or another --output.")
 
-    from .simulation import Simulation
+    from .core.simulation import Simulation
 
     try:
         sim = Simulation(cfg)
@@ -292,7 +292,7 @@ def resume_cmd(run_file, orbits):
     Timeseries rows and snapshots newer than the checkpoint (left by a kill) are dropped; the
     continued run takes the very steps the uninterrupted one would have.
     """
-    from .config import ConfigError
+    from .core.config import ConfigError
 
     path = Path(run_file)
     run = _open(path)
@@ -311,7 +311,7 @@ def resume_cmd(run_file, orbits):
                    f"{target:g}); nothing to do.")
         return
 
-    from .simulation import Simulation
+    from .core.simulation import Simulation
 
     try:
         sim = Simulation.resume(path)
@@ -356,7 +356,7 @@ def _print_table(path: Path, d: dict) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    from .summary import QUANTITIES
+    from .paper.summary import QUANTITIES
 
     tty = sys.stdout.isatty()
     # Rendered to text and right-stripped, so a pipe or a file gets no padding or colour codes.
@@ -400,7 +400,7 @@ def analyze_cmd(run_file, as_json, t_min):
 
     path = Path(run_file)
     _open(path)
-    from .summary import AnalysisError, summarize
+    from .paper.summary import AnalysisError, summarize
 
     show = sys.stderr.isatty()
 
@@ -502,7 +502,7 @@ def plot_cmd(run_file, kind, index, ids, t_min, with_movie, output):
     opts = {"index": index, "ids": _parse_ids(ids), "t_min": t_min}
     path = Path(run_file)
     run = _open(path)
-    from .summary import AnalysisError
+    from .paper.summary import AnalysisError
 
     kinds = [k for k in PLOT_KINDS if k != "movie" or with_movie] if kind == "all" else [kind]
     for k in kinds:
@@ -543,7 +543,7 @@ def bench_cmd(quick, full, json_path, plot_path, no_rebound, n_list, steps, repe
     By default N 1600 and 5052 (a few minutes); --full runs the whole table.
     """
     try:
-        from . import bench
+        from .tools import bench
     except ModuleNotFoundError as e:
         if e.name != f"{__package__}.bench":
             raise
@@ -641,9 +641,9 @@ class RunFailed(click.ClickException):
                    "up to where they are, and listed as such).")
 def reproduce_cmd(name, quick, scheduler, out, report_dir, workers, step_study, n, gravity,
                   integrator, no_run):
-    from . import experiments, reproduce
-    from .config import ConfigError
-    from .sweep import SweepError
+    from .core.config import ConfigError
+    from .paper import experiments, reproduce
+    from .tools.sweep import SweepError
 
     if workers is not None and workers < 1:
         raise RingboxError(f"--workers must be at least 1, got {workers}.")

@@ -24,12 +24,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .units import T_ORBIT, particle_radius
+from .core.units import T_ORBIT, particle_radius
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-    from .runfile import Run
+    from .core.runfile import Run
 
 DPI = 150
 _PARTICLE_COLOR = "#1b2a41"
@@ -71,11 +71,11 @@ def save(fig: Figure, path) -> Path:
 def _images_face_on(pos, lx, ly, r_p, t):
     """x, y of the particles plus the images that complete circles cut by the box's edges.
 
-    Across the radial edges the images are the shearing box's (``ringbox.box.ShearingBox``: the
+    Across the radial edges the images are the shearing box's (``ringbox.core.box.ShearingBox``: the
     image at radial index k sits at x + k lx, y - k offset(t)), so those are drawn only when t is
     known; the azimuthal edges are plainly periodic.
     """
-    from .box import ShearingBox
+    from .core.box import ShearingBox
 
     x, y = pos[:, 0], pos[:, 1]
     xs, ys = [x], [y]
@@ -176,7 +176,7 @@ def draw_timeseries(t, vx_rms, *, vy_rms=None, vz_rms=None, t_min=None,
 
 # --- the paper's analysis figures (Figs. 6, 8, 11, 13, 14) -----------------------------------
 # Each function takes arrays (computed by ringbox.analysis, as the figure_* functions below and
-# ringbox.summary do) and draws one figure, which it returns.
+# ringbox.paper.summary do) and draws one figure, which it returns.
 
 _LINE_STYLES = ("-", "--", "-.", ":")
 _MARKERS = ("o", "^", "x", "s", "d")
@@ -293,7 +293,7 @@ def region_members(pos, lx, ly, centres=REGION_CENTRES, radius=REGION_RADIUS):
     points' y alone, which picks no radial image); across the radial edges a region is not
     continued, as the paper's regions lie inside its box.
     """
-    from .box import ShearingBox
+    from .core.box import ShearingBox
 
     pos = np.asarray(pos, dtype=float)
     box = ShearingBox(lx, ly)
@@ -704,7 +704,8 @@ def figure_snapshot(run: Run, index: int = -1) -> Figure:
 def figure_timeseries(run: Run, *, t_min: float | None = None) -> Figure:
     """Velocity dispersions in time (Fig. 4), the start of the equilibrium and vx_rms's mean
     after it marked; ``t_min`` in orbits (default: the relaxation time of vx_rms)."""
-    from . import analysis, summary
+    from . import analysis
+    from .paper import summary
 
     ts = run.timeseries
     if ts.n_rows == 0:
@@ -720,7 +721,7 @@ def figure_timeseries(run: Run, *, t_min: float | None = None) -> Figure:
 def figure_spectrum(run: Run, *, t_min: float | None = None) -> Figure:
     """Power spectrum of vx_rms(t) after ``t_min`` (orbits; default: the relaxation time), the
     peak marked (Fig. 6)."""
-    from . import summary
+    from .paper import summary
 
     start = summary.equilibrium_start(run, t_min)
     try:
@@ -739,7 +740,7 @@ def figure_velocity(run: Run, index: int = -1) -> Figure:
     """Peculiar velocities (vx, vy + 1.5 x) of snapshot ``index``, the major axis of their
     ellipse drawn (Fig. 8b)."""
     from . import analysis
-    from .box import peculiar
+    from .core.box import peculiar
 
     snap = run.snapshot(_snapshot_index(run, index))
     u = peculiar(snap.pos, snap.vel)
@@ -752,7 +753,7 @@ def figure_ks(run: Run, index: int = -1) -> Figure:
     """Cumulative distribution of vx / vx_rms against the Gaussian's (Fig. 8c), for snapshot
     ``index`` and the two before it."""
     from . import analysis
-    from .box import peculiar
+    from .core.box import peculiar
 
     last = _snapshot_index(run, index)
     samples = []
@@ -770,7 +771,7 @@ def figure_ks(run: Run, index: int = -1) -> Figure:
 
 def _tracks(snaps, ids, path):
     """Times, x and peculiar vx of particles ``ids`` in snapshots ``snaps``, as (T,), (T, k)."""
-    from .box import peculiar
+    from .core.box import peculiar
 
     times, xs, vxs = [], [], []
     for s in snaps:
@@ -844,7 +845,7 @@ def figure_regions(run: Run, index: int = -1) -> Figure:
     """Three small regions of snapshot ``index`` marked in space and in the total, local and
     bulk velocity spaces (Figs. 10, 12)."""
     from . import analysis
-    from .box import peculiar
+    from .core.box import peculiar
 
     snap = run.snapshot(_snapshot_index(run, index))
     cfg = run.config

@@ -3,12 +3,7 @@
 from .correlation import autocorrelation_map, lag_edges, wake_wavelength
 from .dispersion import Equilibrium, equilibrium, relaxation_time
 from .distribution import Ellipse, ellipse_revolution_period, ks_gaussian, velocity_ellipse
-from .neighbours import (
-    bulk_local_dispersions,
-    bulk_velocity,
-    local_velocity,
-    nearest_neighbours,
-)
+from .neighbours import bulk_local_dispersions, bulk_velocity, local_velocity, nearest_neighbours
 from .orbits import OrbitalElements, orbital_elements, unwrap_tracks
 from .spectrum import (
     MIN_POWER_FRACTION,

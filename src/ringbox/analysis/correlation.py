@@ -37,7 +37,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage, signal
 
-from ..box import ShearingBox
+from ..core.box import ShearingBox
 
 
 def _nbins(nbins, lx, ly) -> tuple[int, int]:

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..units import T_ORBIT
+from ..core.units import T_ORBIT
 
 
 @dataclass(frozen=True)

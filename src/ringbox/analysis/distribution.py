@@ -5,7 +5,7 @@ In the non-structured case (tau = 0.3) the distribution of vx is Gaussian (Kolmo
 probabilities 0.64, 0.38, 0.41, Fig. 9); in the structured case (tau = 1.2) it is far from it
 (8e-13 to 6e-70, Fig. 8c), and the scatter of (vx, vy + 1.5 x) is a bar that revolves clockwise
 with a period of about 1.3 t_K (Fig. 8b). All velocities here are peculiar ones
-(``ringbox.simulation.peculiar``).
+(``ringbox.core.box.peculiar``).
 """
 
 from __future__ import annotations

@@ -29,8 +29,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..box import ShearingBox
-from ..box import peculiar as _peculiar
+from ..core.box import ShearingBox
+from ..core.box import peculiar as _peculiar
 
 K_NEAREST = 10  # the paper's choice (Sec. 3.2)
 

@@ -26,7 +26,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..units import SHEAR, T_ORBIT
+from ..core.units import SHEAR, T_ORBIT
 
 
 class OrbitalElements(NamedTuple):

@@ -1,5 +1,5 @@
 """The coefficient of restitution of an impact, for the collision kernel: one branch per law
-of ``ringbox.collision_laws`` (the law packed as ``[code, params...]``)."""
+of ``ringbox.core.collision_laws`` (the law packed as ``[code, params...]``)."""
 
 import numba as nb
 

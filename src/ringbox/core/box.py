@@ -4,8 +4,8 @@ The box is [-lx/2, lx/2) x [-ly/2, ly/2), open in z. The image of the box at rad
 ``k lx`` is shifted in y by ``-SHEAR k lx t`` (mod ly) and moves with ``vy - SHEAR k lx``.
 Like JAX-MD's ``space.py``, the box offers two operations: ``displacement`` (the nearest-image
 separation and relative velocity of a pair) and ``wrap`` (put particles back into the box).
-The numba versions used inside kernels live in :mod:`ringbox.kernels.images`; this module is the
-readable array-level interface built on them, and every kernel takes the box from
+The numba versions used inside kernels live in :mod:`ringbox.core.kernels.images`; this module
+is the readable array-level interface built on them, and every kernel takes the box from
 ``ShearingBox.kernel_args``. (It imports the compiled helpers on first use, so that the
 registries and the config, which use the box, stay importable without numba.)
 """

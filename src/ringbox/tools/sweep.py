@@ -47,8 +47,8 @@ from collections.abc import Iterable
 from dataclasses import dataclass, fields
 from pathlib import Path
 
-from .config import ConfigError, RingConfig
-from .units import T_ORBIT
+from ..core.config import ConfigError, RingConfig
+from ..core.units import T_ORBIT
 
 # The stored config must equal the asked one on these (floats to REL_TOL) to reuse a file.
 PINNED = ("n", "lx", "ly", "epsilon", "rh_ratio", "seed", "gravity", "collisions",
@@ -110,7 +110,7 @@ def status(path: Path, cfg: RingConfig) -> str:
     """'missing', 'partial' (resumable: killed, or made with the same inputs to an earlier end,
     a prefix of the asked run) or 'finished'; MismatchError when the file holds another
     configuration (an end later than the asked one included)."""
-    from .runfile import open_run
+    from ..core.runfile import open_run
 
     path = Path(path)
     if not path.exists():
@@ -202,8 +202,8 @@ def one_numba_thread() -> None:
 def run_task(path: str, inputs: dict) -> dict:
     """The task a worker runs: bring the run file at ``path`` to its end (create, resume, or
     nothing). Returns {status before, wall seconds of this call}."""
-    from .runfile import open_run
-    from .simulation import Simulation
+    from ..core.runfile import open_run
+    from ..core.simulation import Simulation
 
     one_numba_thread()
     path = Path(path)
@@ -294,7 +294,7 @@ def sweep(tasks: Iterable[Task], *, scheduler: str | None = None, n_workers: int
 
 
 def _how_far(path: Path) -> str:
-    from .runfile import open_run
+    from ..core.runfile import open_run
 
     try:
         run = open_run(path)

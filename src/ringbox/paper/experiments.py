@@ -1,5 +1,5 @@
 """The paper's experiments as data (Daisaka & Ida 1999): runs, durations, what is measured, and
-the paper's values to compare with (``ringbox.reference``, a copy of paper_values.json).
+the paper's values to compare with (``ringbox.paper.reference``, the paper's values as data).
 
 An ``Experiment`` is a list of ``RunSpec`` (a run file name and the RingConfig inputs that make
 it, pinned: a file with another config is never mixed in), the ``summary.summarize`` keys it
@@ -17,8 +17,8 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
-from . import units
-from .config import ConfigError, RingConfig
+from ..core import units
+from ..core.config import ConfigError, RingConfig
 from .reference import paper_values, table
 
 # --quick: every run this many orbits (tables 3 and 4: QUICK_ORBITS_LARGE) with its particle
@@ -397,9 +397,9 @@ def fig4(*, n: int = FIG4_N) -> Experiment:
              f"{FIG4_BOXES[0.3] * scale:.4g} and {FIG4_BOXES[1.2] * scale:.4g} r_h); the size is "
              f"the experiment's parameter (--n; the paper's is --n {FIG4_PAPER_N}, about "
              f"{cost_per_orbit(FIG4_PAPER_N) * 10 / 3600:.2g} h per run on one core here by "
-             "the cost model of ringbox.experiments).",
+             "the cost model of ringbox.paper.experiments).",
              f"Averages and the spectrum from t = {FIG4_T_MIN:g} orbits; the KS test is of the "
-             "last snapshot (ringbox.summary.summarize). A spectral peak is a regular "
+             "last snapshot (ringbox.paper.summary.summarize). A spectral peak is a regular "
              "oscillation when it stands above the fitted red-noise background and carries at "
              "least half of the variance (analysis.peak_period); wakes need a crest of "
              "contrast MIN_WAKE_CONTRAST in at least half of the snapshots (README, Analysis)."]

@@ -36,9 +36,10 @@ from pathlib import Path
 
 import numpy as np
 
-from . import analysis, units
-from .box import peculiar
-from .runfile import Run, Snapshot, open_run
+from .. import analysis
+from ..core import units
+from ..core.box import peculiar
+from ..core.runfile import Run, Snapshot, open_run
 
 T_ORBIT = units.T_ORBIT
 

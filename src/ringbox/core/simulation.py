@@ -211,24 +211,7 @@ class Simulation:
         bar = RunProgress(self, t_end) if progress else None
         try:
             while s.t < t_end - cadence.slack(t_end):
-                t_next = min(cadence.event_time(s.i_sample, cfg.sample_every),
-                             cadence.event_time(s.i_snapshot, cfg.snapshot_every),
-                             cadence.event_time(s.i_checkpoint, cfg.checkpoint_every), t_end)
-                prep = self.prepare()
-                h = h_crit = self.timestep(prep)
-                remaining = t_next - s.t
-                landing = h >= remaining - cadence.slack(s.t)
-                if landing:
-                    h = remaining
-                elif h > 0.5 * remaining:
-                    h = 0.5 * remaining  # two even steps rather than a long and a sliver
-                n_coll, overlap = self.step(h, prep)
-                s.last_dt = h_crit
-                if landing:
-                    s.t = t_next
-                s.coll_since_sample += n_coll
-                s.overlap_since_sample = max(s.overlap_since_sample, overlap)
-                if landing:
+                if self._step_towards(self._next_event(t_end)):
                     self._record_events(final=s.t >= t_end - cadence.slack(t_end))
                     if bar is not None:
                         bar.update()
@@ -236,6 +219,34 @@ class Simulation:
             if bar is not None:
                 bar.close()
         return open_run(self.writer.path)
+
+    def _next_event(self, t_end: float) -> float:
+        """The time of the next sample, snapshot, checkpoint or the end."""
+        cfg, s = self.config, self.state
+        return min(cadence.event_time(s.i_sample, cfg.sample_every),
+                   cadence.event_time(s.i_snapshot, cfg.snapshot_every),
+                   cadence.event_time(s.i_checkpoint, cfg.checkpoint_every), t_end)
+
+    def _step_towards(self, t_next: float) -> bool:
+        """One step of the integrator's size, shortened to land exactly on t_next when it
+        would reach it (or split in two even steps rather than a long one and a sliver);
+        returns whether it landed."""
+        s = self.state
+        prep = self.prepare()
+        h = h_crit = self.timestep(prep)
+        remaining = t_next - s.t
+        landing = h >= remaining - cadence.slack(s.t)
+        if landing:
+            h = remaining
+        elif h > 0.5 * remaining:
+            h = 0.5 * remaining
+        n_coll, overlap = self.step(h, prep)
+        s.last_dt = h_crit  # the sample reports the criteria's step, not the shortened one
+        if landing:
+            s.t = t_next
+        s.coll_since_sample += n_coll
+        s.overlap_since_sample = max(s.overlap_since_sample, overlap)
+        return landing
 
     def _open_writer(self, output, force: bool) -> None:
         path = output if output is not None else default_output_path()

@@ -22,10 +22,11 @@ import math
 import textwrap
 from pathlib import Path
 
-from . import __version__, units
-from .config import DEFAULT_GRAVITY, DEFAULT_INTEGRATOR, RingConfig
+from .. import __version__
+from ..core import units
+from ..core.config import DEFAULT_GRAVITY, DEFAULT_INTEGRATOR, RingConfig
+from ..tools.sweep import Task, sweep, wall_record
 from .experiments import PAPER, Check, Experiment
-from .sweep import Task, sweep, wall_record
 
 # summary key of each compared quantity's fluctuation (or a function of the summary)
 FLUCT = {
@@ -99,7 +100,7 @@ def results(exp: Experiment, summaries: dict) -> list[dict]:
 def check(exp: Experiment, out: Path) -> dict[str, str]:
     """{run: 'missing' | 'partial' | 'finished'} of the files in ``out``; MismatchError (a
     ConfigError) when one of them holds another configuration."""
-    from .sweep import status
+    from ..tools.sweep import status
 
     return {t.name: status(t.path, RingConfig(**t.inputs)) for t in tasks(exp, out)}
 
@@ -128,8 +129,8 @@ def write_report(exp: Experiment, out: Path, report_dir: Path | None = None, *,
     ``partial`` the rows of what they hold so far (resumed or still being made), and the
     report says which and how far they are.
     """
-    from .runfile import open_run
-    from .sweep import reached
+    from ..core.runfile import open_run
+    from ..tools.sweep import reached
 
     out = Path(out)
     report_dir = Path(report_dir or out)
@@ -180,7 +181,7 @@ def _params(p: dict) -> str:
 
 
 def _run_table(exp: Experiment, out: Path, summaries: dict, ends: dict) -> list[str]:
-    from .runfile import open_run
+    from ..core.runfile import open_run
 
     lines = ["| run | N | tau | epsilon | r_h/2r_p | box (r_h) | orbits | averaged from (t_K) | "
              "deepest overlap | steps/orbit | wall (s) | s/orbit |", "|" + "---|" * 12]
@@ -279,7 +280,8 @@ def _markdown(exp, out, where, summaries, rows, checks: list[Check], figures, st
              for name, s in summaries.items()}
     notes = {name: d for name, d in notes.items() if d}
     if notes:
-        lines += ["", "Why some summary values are missing (`ringbox.summary.summarize`):", ""]
+        lines += ["", "Why some summary values are missing "
+                  "(`ringbox.paper.summary.summarize`):", ""]
         for name, d in notes.items():
             for key, why in d.items():
                 lines.append(f"- {name} {key}: {why}")
@@ -292,8 +294,8 @@ def _markdown(exp, out, where, summaries, rows, checks: list[Check], figures, st
 
 
 def _figures(exp: Experiment, out: Path, report_dir: Path, summaries: dict, rows) -> list[Path]:
-    from . import plots
-    from .runfile import open_run
+    from .. import plots
+    from ..core.runfile import open_run
 
     figures = []
     xs = [r.params.get(exp.x) for r in exp.runs]

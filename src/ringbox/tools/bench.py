@@ -37,13 +37,13 @@ from pathlib import Path
 import numba
 import numpy as np
 
-from . import units
-from .box import ShearingBox
-from .config import RingConfig
-from .initial import initial_conditions
-from .kernels.gravity import gravity_direct
-from .kernels.tree import gravity_tree
-from .simulation import Simulation
+from ..core import units
+from ..core.box import ShearingBox
+from ..core.config import RingConfig
+from ..core.initial import initial_conditions
+from ..core.kernels.gravity import gravity_direct
+from ..core.kernels.tree import gravity_tree
+from ..core.simulation import Simulation
 
 # The paper's parameters for that N: (label, RingConfig inputs).
 _TAU12 = dict(epsilon=0.4, rh_ratio=0.675)  # Fig. 4 and Table 3: tau 1.2
@@ -67,7 +67,7 @@ FULL_STEPS = {1600: 20, 5052: 10, 21290: 3, 42780: 2, 100_000: 2}
 FULL_REPEATS = 3  # --full: interleaved rounds per N (single timings moved 2x between runs)
 WARMUP_STEPS = 2
 FIT_MIN_N = 10_000  # the cost-per-orbit exponent is fitted above this N
-HARNESS = Path(__file__).resolve().parents[2] / "benchmarks" / "rebound_sheet.py"
+HARNESS = Path(__file__).resolve().parents[3] / "benchmarks" / "rebound_sheet.py"
 # (integrator, gravity method); "direct32" is direct gravity in float32 pair arithmetic
 # (RingConfig.gravity_precision, validation/accuracy.py), which exists for SEI only
 COMBOS = (("hermite", "direct"), ("hermite", "tree"), ("sei", "direct"), ("sei", "direct32"),

@@ -14,7 +14,7 @@ from importlib import resources
 
 @cache
 def paper_values() -> dict:
-    return json.loads(resources.files("ringbox").joinpath("data/paper_values.json").read_text())
+    return json.loads(resources.files(__package__).joinpath("data/paper_values.json").read_text())
 
 
 def table(name: str) -> list[dict]:

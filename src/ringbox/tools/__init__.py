@@ -1,0 +1,2 @@
+"""Tools around the simulator: many runs at once (sweep) and the benchmark against REBOUND
+(bench)."""
