@@ -4,7 +4,14 @@ and the default run's first 0.2 orbit, against hashes recorded before the core w
 The hashes cover every timeseries column and the final snapshot (pos, vel, id) and the
 checkpoint's carried gravity (g, jg). They are exact on the CPU they were recorded on (numba
 compiles for the host, and fastmath sums may round differently on another instruction set);
-elsewhere the test falls back to comparing the recorded sums to 1e-9 relative and says so.
+elsewhere the test falls back to comparing the recorded sums to 1e-9 relative.
+
+Two flavours of the same code: the float32 direct kernel and the tree, whose compiled entry
+points call other compiled (not inlined) functions, round in the last bits differently when
+compiled in the process and when loaded from numba's on-disk cache (measured: up to 4e-7 of
+|a| in float32, 2e-15 in the tree; each flavour is itself reproducible). So ``runs`` holds the
+hashes with the kernels from the cache and ``fresh`` those compiled afresh, both recorded from
+the code before the refactor; a run must equal one of them bit for bit.
 
 Regenerate (only when a change is meant to alter results, and say so in the commit):
     RINGBOX_REGEN_GOLDEN=1 python -m pytest tests/test_golden.py
@@ -84,7 +91,8 @@ def test_bit_for_bit(name, tmp_path):
     if os.environ.get("RINGBOX_REGEN_GOLDEN"):
         data = _golden()
         data.setdefault("cpu", _host_cpu())
-        data.setdefault("runs", {})[name] = got
+        data.setdefault("runs", {})[name] = got  # the "fresh" flavour: regenerate with an
+        # empty NUMBA_CACHE_DIR and copy the differing hashes there by hand
         GOLDEN.parent.mkdir(exist_ok=True)
         GOLDEN.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
         return
@@ -92,7 +100,9 @@ def test_bit_for_bit(name, tmp_path):
     want = data["runs"][name]
     assert got["rows"] == want["rows"]
     if data["cpu"] == _host_cpu():
-        assert {k: got[k] for k in ("timeseries", "snapshot", "carried")} == \
-               {k: want[k] for k in ("timeseries", "snapshot", "carried")}
+        keys = ("timeseries", "snapshot", "carried")
+        hashes = {k: got[k] for k in keys}
+        flavours = [{k: want[k] for k in keys}, data.get("fresh", {}).get(name)]
+        assert hashes in flavours, f"{name}: {hashes} is neither recorded flavour {flavours}"
     else:  # another instruction set: the same physics to rounding, not the same bits
         np.testing.assert_allclose(got["sums"], want["sums"], rtol=1e-9, atol=1e-12)
