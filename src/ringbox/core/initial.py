@@ -7,6 +7,7 @@ import numpy as np
 
 from . import units
 from .config import ConfigError, RingConfig
+from .kernels.images import nearest_image_xy
 
 MAX_TRIES = 100_000  # consecutive rejected candidates before one particle is given up on
 
@@ -24,10 +25,9 @@ def _overlaps(x, y, z, pos, head, nxt, ix, iy, iz, ncx, ncy, ncz, lx, ly, d2):
                     continue  # z is not periodic
                 j = head[(jx * ncy + jy) * ncz + jz]
                 while j >= 0:
-                    rx = x - pos[j, 0]
-                    rx -= lx * np.rint(rx / lx)
-                    ry = y - pos[j, 1]
-                    ry -= ly * np.rint(ry / ly)
+                    # at t = 0 the shearing images are unshifted: the box's rule, offset 0
+                    rx, ry, _k = nearest_image_xy(x - pos[j, 0], y - pos[j, 1], lx, ly,
+                                                  1.0 / lx, 1.0 / ly, 0.0)
                     rz = z - pos[j, 2]
                     if rx * rx + ry * ry + rz * rz <= d2:
                         return True

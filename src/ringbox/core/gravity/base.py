@@ -37,6 +37,9 @@ class GravitySolver:
         self.config = config
         self.box = box
         self.gm = units.G * units.MASS
+        from ..kernels.gravity import gravity_delta  # at bind time: the registry stays light
+
+        self._gravity_delta = gravity_delta
 
     def acc_jerk(self, pos, vel, t) -> tuple[np.ndarray, np.ndarray]:
         raise NotImplementedError
@@ -53,9 +56,7 @@ class GravitySolver:
         g, jg updated in place by exact pair terms when that is cheaper, else a fresh
         evaluation."""
         if self.update_is_cheaper(len(changed), len(pos)):
-            from ..kernels.gravity import gravity_delta
-
-            gravity_delta(pos, vel, old_pos, old_vel, changed, *self.box.kernel_args(t),
-                          self.gm, g, jg)
+            self._gravity_delta(pos, vel, old_pos, old_vel, changed, *self.box.kernel_args(t),
+                                self.gm, g, jg)
             return g, jg
         return self.acc_jerk(pos, vel, t)

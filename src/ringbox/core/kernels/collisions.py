@@ -141,7 +141,7 @@ def find_pairs(pos, lx, ly, offset, reach):
     return out_pairs, out_dist
 
 
-@nb.njit(cache=True)
+@nb.njit(inline="always")
 def _max_overlap(dist, diameter):
     """The deepest overlap among the pairs found, as a fraction of the diameter."""
     deepest = 0.0
