@@ -136,6 +136,12 @@ def test_state_round_trips_through_the_checkpoint(tmp_path):
         State.from_checkpoint({k: v for k, v in ck.items() if k != "pos"})
     with pytest.raises(ConfigError, match="wrong shape"):
         State.from_checkpoint(dict(ck, vel=ck["vel"][:-1]))
+    with pytest.raises(ConfigError, match="holds 80 particles"):
+        Simulation.from_state(sim.config.replace(n=40), back)
+    again = Simulation.from_state(sim.config, back)
+    again.step(0.01)
+    sim.step(0.01)
+    assert np.array_equal(again.pos, sim.pos)  # the state is all a step needs
 
 
 def test_run_file_rebuilds_a_simulation_from_any_snapshot(tmp_path):

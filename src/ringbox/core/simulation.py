@@ -62,6 +62,7 @@ class Simulation:
         t = float(t)
         if not np.isfinite(t):
             raise ConfigError(f"t must be finite, got {t!r}.")
+        self.timers = Timers()
         self._bind(config)
         self.box.wrap(pos, vel, t)
         g, jg = self.gravity.acc_jerk(pos, vel, t)
@@ -73,8 +74,6 @@ class Simulation:
         """Choose the parts by name for this config; the box is bound to the solver once."""
         self.config = config
         self.box = ShearingBox(config.lx, config.ly)
-        if not hasattr(self, "timers"):
-            self.timers = Timers()
         self.gravity = make_gravity(config, self.box)
         self.integrator = make_integrator(config, self.gravity, self.timers)
         self.law = make_law(config)
@@ -83,7 +82,10 @@ class Simulation:
     @classmethod
     def from_state(cls, config: RingConfig, state: State) -> Simulation:
         """A simulation that continues ``state`` exactly (its carried forces included)."""
+        if state.n != config.n:
+            raise ConfigError(f"The state holds {state.n} particles, the config n = {config.n}.")
         sim = cls.__new__(cls)
+        sim.timers = Timers()
         sim._bind(config)
         sim.state = state
         sim.writer = None
