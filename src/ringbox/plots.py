@@ -71,22 +71,21 @@ def save(fig: Figure, path) -> Path:
 def _images_face_on(pos, lx, ly, r_p, t):
     """x, y of the particles plus the images that complete circles cut by the box's edges.
 
-    Across the radial edges the images are the shearing box's (``ringbox.core.box.ShearingBox``: the
-    image at radial index k sits at x + k lx, y - k offset(t)), so those are drawn only when t is
-    known; the azimuthal edges are plainly periodic.
+    Across the radial edges the images are the shearing box's (``ShearingBox.image``: the image
+    at radial index k sits at x + k lx, y - k offset(t)), so those are drawn only when t is
+    known; the azimuthal edges are plainly periodic (``ShearingBox.wrap_y``).
     """
     from .core.box import ShearingBox
 
-    x, y = pos[:, 0], pos[:, 1]
-    xs, ys = [x], [y]
+    box = ShearingBox(lx, ly)
+    xy = np.asarray(pos, dtype=float)[:, :2]
+    parts = [xy]
     if t is not None:
-        offset = ShearingBox(lx, ly).offset(t)
         for k in (-1, 1):  # a circle cut by +lx/2 is completed from the image at -lx, and back
-            near = -k * x > lx / 2 - r_p
-            xs.append(x[near] + k * lx)
-            ys.append(y[near] - k * offset)
-    x, y = np.concatenate(xs), np.concatenate(ys)
-    y = (y + ly / 2) % ly - ly / 2
+            near = -k * xy[:, 0] > lx / 2 - r_p
+            parts.append(box.image(xy[near], k, t))
+    x, y = np.concatenate(parts).T
+    y = box.wrap_y(y)
     near_top, near_bottom = y > ly / 2 - r_p, y < -ly / 2 + r_p
     x = np.concatenate([x, x[near_top], x[near_bottom]])
     y = np.concatenate([y, y[near_top] - ly, y[near_bottom] + ly])

@@ -69,6 +69,11 @@ class ShearingBox:
         dv[..., 1] -= k * SHEAR * self.lx
         return dr, dv, k.astype(int)
 
+    def wrap_y(self, y) -> np.ndarray:
+        """y put into [-ly/2, ly/2) by the azimuthal period alone (points, not particles: no
+        radial crossing, no velocity), as a new array."""
+        return (np.asarray(y, dtype=float) + self.ly / 2) % self.ly - self.ly / 2
+
     def image(self, pos, k, t: float) -> np.ndarray:
         """Positions of the particles' image at radial offset k lx at time t, as a new array:
         x + k lx and y - k offset(t), the shift ``displacement`` gives an image, with y not
