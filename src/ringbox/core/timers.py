@@ -35,9 +35,6 @@ class Timers:
             self.seconds[name] = self.seconds.get(name, 0.0) + (now - self._mark)
         self._mark = now
 
-    def total(self) -> float:
-        return sum(self.seconds.values())
-
 
 class _Block:
     __slots__ = ("_timers", "_category")
