@@ -25,15 +25,12 @@ from ringbox import RingConfig, Simulation
 from ringbox.analysis.neighbours import K_NEAREST, bulk_velocity, nearest_neighbours
 from ringbox.core import units
 from ringbox.core.box import ShearingBox
+from ringbox.core.gravity.base import DELTA_MAX_FRACTION
 from ringbox.core.kernels.gravity import gravity_direct
 from ringbox.core.kernels.tree import TREE_THETA, gravity_tree, tree_stats
 
 SHEAR = 1.5
 GM = units.G * units.MASS
-# above this fraction of particles changed in a step, Simulation.step evaluates gravity afresh
-# instead of updating it (ringbox.core.simulation.DELTA_MAX_FRACTION when this was written; not
-# imported, so that the guard does not depend on where the constant lives)
-DELTA_MAX_FRACTION = 0.5
 
 
 def _errors(a, b):

@@ -606,49 +606,6 @@ def plot_timeseries(t, vx_rms, path, *, vy_rms=None, vz_rms=None, t_min=None,
                                 vx_mean=vx_mean), path)
 
 
-def plot_spectrum(period, power, path, *, peak=None, peak_err=None, candidate=None,
-                  significance=None, power_fraction=None, title=None) -> Path:
-    """``draw_spectrum`` written to ``path``."""
-    return save(draw_spectrum(period, power, peak=peak, peak_err=peak_err, candidate=candidate,
-                              significance=significance, power_fraction=power_fraction,
-                              title=title), path)
-
-
-def plot_velocity(u_x, u_y, path, *, angle=None, axis_ratio=None, t=None, title=None) -> Path:
-    """``draw_velocity`` written to ``path``."""
-    return save(draw_velocity(u_x, u_y, angle=angle, axis_ratio=axis_ratio, t=t, title=title),
-                path)
-
-
-def plot_regions(pos, u, u_bulk, u_local, lx, ly, path, *, t=None, title=None) -> Path:
-    """``draw_regions`` written to ``path``."""
-    return save(draw_regions(pos, u, u_bulk, u_local, lx, ly, t=t, title=title), path)
-
-
-def plot_ks(samples, path, *, title=None) -> Path:
-    """``draw_ks`` written to ``path``."""
-    return save(draw_ks(samples, title=title), path)
-
-
-def plot_tracks(t, x, vx, ids, lx, path, *, title=None, note=None) -> Path:
-    """``draw_tracks`` written to ``path``."""
-    return save(draw_tracks(t, x, vx, ids, lx, title=title, note=note), path)
-
-
-def plot_bulk(t, total, bulk, local, path, *, series_t=None, series_vx=None,
-              title=None) -> Path:
-    """``draw_bulk`` written to ``path``."""
-    return save(draw_bulk(t, total, bulk, local, series_t=series_t, series_vx=series_vx,
-                          title=title), path)
-
-
-def plot_correlation(r_edges, s_edges, corr, path, *, lambda_ob=None, pitch=None, t=None,
-                     title=None) -> Path:
-    """``draw_correlation`` written to ``path``."""
-    return save(draw_correlation(r_edges, s_edges, corr, lambda_ob=lambda_ob, pitch=pitch, t=t,
-                                 title=title), path)
-
-
 def plot_comparison(points, path, *, xlabel, ylabel, title=None, xticks=None, lines=()) -> Path:
     """``draw_comparison`` written to ``path``."""
     return save(draw_comparison(points, xlabel=xlabel, ylabel=ylabel, title=title,
