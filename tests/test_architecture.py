@@ -169,8 +169,11 @@ def test_registries_and_config_import_without_numba():
 
 def test_no_name_branches_outside_the_registries():
     """Behaviour that depends on the integrator or the solver lives in its class: no
-    ``integrator == ...`` or ``gravity == ...`` anywhere else in the core."""
-    pattern = re.compile(r"\b(integrator|gravity)\s*(==|!=)\s*[\"']")
+    ``integrator == ...``, ``gravity == ...`` or table keyed by their names anywhere else in
+    the core."""
+    names = "|".join(sorted({*INTEGRATORS, *GRAVITY_SOLVERS}, key=len, reverse=True))
+    # comparisons with a name, and tables keyed by one ({"sei": ..., "hermite": ...})
+    pattern = re.compile(rf"\b(integrator|gravity)\s*(==|!=)\s*[\"']|[\"']({names})[\"']\s*:")
     core = [p for p in SRC.rglob("*.py")
             if not {"gravity", "integrators"} & set(p.relative_to(SRC).parts[:-1])]
     hits = [f"{p.relative_to(SRC)}:{i}" for p in core

@@ -3,6 +3,7 @@
 import dataclasses
 import json
 import math
+from pathlib import Path
 
 import pytest
 from hypothesis import given, settings
@@ -278,3 +279,203 @@ def test_float32_gravity_only_with_direct_sei(method):
     assert method["gravity"] in str(e.value) and method["integrator"] in str(e.value)
     assert RingConfig(gravity_precision="float32", gravity="direct",
                       integrator="sei").gravity_precision == "float32"
+
+
+# --- bounds: every value a user can type (issue 11; docs/validation/input_bounds.md) ----------
+
+HUGE_INT = 10**400
+
+
+@pytest.mark.parametrize("kwargs", [
+    dict(tau=1e308, lx=20.0, ly=20.0), dict(lx=1e200, ly=1e200), dict(rh_ratio=1e308),
+    dict(rh_ratio=5e-324), dict(rh_ratio=1e-200), dict(n=100, lx=1e-200), dict(n=HUGE_INT),
+    dict(seed=HUGE_INT), dict(n=-HUGE_INT), dict(tau=HUGE_INT), dict(lx=HUGE_INT, tau=2**64),
+    dict(n=2**53 + 1, lx=1e6), dict(n=1600, tau=1e300),
+    dict(n=1600, tau=0.4, lx=1e-300), dict(n=10**15, tau=1e-300, lx=1e300),
+    dict(n=1, lx=1e300, ly=1e300, slab_thickness=1e300),
+    dict(n=1, tau=1e-320), dict(n=1, tau=1e-320, rh_ratio=1e-100, lx=1e200),  # lx, ly inf
+], ids=lambda kw: repr(kw) if len(repr(kw)) < 80 else "a 400-digit value")
+def test_derived_values_that_overflow_or_divide_by_zero_are_config_errors(kwargs):
+    """Before: OverflowError or ZeroDivisionError, or a config accepted with lx inf."""
+    with pytest.raises(ConfigError) as e:
+        RingConfig(**kwargs)
+    assert str(e.value).endswith(".") and "\n" not in str(e.value)
+    assert len(str(e.value)) < 400  # a 400-digit integer is shown shortened
+
+
+@pytest.mark.parametrize("key, value", [("tau", math.nan), ("lx", math.inf), ("ly", -math.inf),
+                                        ("epsilon", math.nan), ("orbits", math.inf)])
+def test_non_finite_inputs_are_refused_on_every_path(key, value):
+    """RingConfig(**kw), from_dict (a resolved dict and inputs only), replace, from_toml."""
+    with pytest.raises(ConfigError, match=key):
+        RingConfig(**{key: value})
+    with pytest.raises(ConfigError, match=key):
+        RingConfig.from_dict({key: value})
+    with pytest.raises(ConfigError, match=key):
+        RingConfig.from_dict(dict(RingConfig().to_dict(), derived="", **{key: value}))
+    with pytest.raises(ConfigError, match=key):
+        RingConfig().replace(**{key: value})
+    literal = "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf")
+    with pytest.raises(ConfigError, match=key):
+        RingConfig.from_toml(f"{key} = {literal}\n")
+
+
+def test_every_derived_value_is_finite_and_in_range():
+    for kwargs in (dict(n=1, lx=4.0, ly=4.0), dict(n=2**40, tau=1e-3),
+                   dict(tau=1e-9, lx=5.0), dict(rh_ratio=1e-3, n=1, lx=3e3 + 1)):
+        cfg = RingConfig(**kwargs)
+        for x in (cfg.tau, cfg.lx, cfg.ly, cfg.r_p, cfg.area, cfg.sigma, cfg.filling_factor):
+            assert math.isfinite(x) and x > 0
+
+
+def test_seed_is_bounded_and_round_trips(tmp_path):
+    """numpy takes any seed; the run file stores it as an int64, so < 2**63."""
+    from ringbox import Simulation, open_run
+
+    top = 2**63 - 1
+    cfg = RingConfig(seed=top, n=20, lx=20.0, orbits=0.001, sample_every=0.001)
+    assert RingConfig.from_dict(json.loads(json.dumps(cfg.to_dict()))).seed == top
+    assert RingConfig.from_toml(cfg.to_toml()).seed == top
+    run = Simulation(cfg).run(output=tmp_path / "seed.h5")
+    assert open_run(run.path).ring_config() == cfg
+    for bad in (2**63, HUGE_INT, float(2**63)):
+        with pytest.raises(ConfigError, match="seed"):
+            RingConfig(seed=bad)
+
+
+def test_collision_sweeps_cannot_overflow_the_kernel():
+    """2**63 sweeps wrapped to a negative int64 in the kernel: collisions silently off."""
+    from ringbox.core.config import MAX_COLLISION_SWEEPS
+
+    assert RingConfig(collision_sweeps=MAX_COLLISION_SWEEPS).collision_sweeps == 1000
+    for bad in (9223372036854775808, 10**12, MAX_COLLISION_SWEEPS + 1):
+        with pytest.raises(ConfigError, match="collision_sweeps") as e:
+            RingConfig(collision_sweeps=bad)
+        assert str(MAX_COLLISION_SWEEPS) in str(e.value)
+
+
+def test_q_init_min_cannot_make_infinite_velocities():
+    with pytest.raises(ConfigError, match="q_init_min"):
+        RingConfig(q_init_min=1e308)
+    with pytest.raises(ConfigError, match="v_init"):
+        RingConfig(v_init=1e308)
+
+
+def test_initial_velocities_stay_finite_or_are_a_config_error():
+    """A valid config whose Q-raised velocities would square to inf (a tiny, dense box)."""
+    from ringbox.core.initial import initial_conditions
+
+    cfg = RingConfig(rh_ratio=5e99, n=1, lx=1e-99, ly=1e-99)
+    with pytest.raises(ConfigError, match="initial velocities"):
+        initial_conditions(cfg)
+
+
+@pytest.mark.parametrize("kwargs, key", [
+    (dict(integrator="sei", dt_sei=1e-300), "dt_sei"),
+    (dict(alpha=1e-300), "alpha"),
+    (dict(eta_coll=1e-300), "eta_coll"),
+    (dict(dt_max=1e-300), "dt_max"),
+    (dict(sample_every=1e-300), "sample_every"),
+    (dict(snapshot_every=1e-320), "snapshot_every"),
+    (dict(checkpoint_every=5e-324), "checkpoint_every"),
+    (dict(collision_sweeps=1000000000000), "collision_sweeps"),
+], ids=lambda v: v if isinstance(v, str) else None)
+def test_inputs_that_would_hang_the_run_are_refused(kwargs, key):
+    """Before: accepted, and the run never ended (t + h == t, or 1e12 sweeps a step)."""
+    with pytest.raises(ConfigError, match=key):
+        RingConfig(**kwargs)
+
+
+def test_the_step_bound_counts_the_steps_of_the_run():
+    from ringbox.core.config import MAX_STEPS
+    from ringbox.core.units import T_ORBIT
+
+    orbits = 10.0
+    edge = orbits * T_ORBIT / MAX_STEPS  # the shortest step that keeps the run to MAX_STEPS
+    RingConfig(integrator="sei", orbits=orbits, dt_sei=edge * 1.001, sample_every=1.0)
+    with pytest.raises(ConfigError, match="steps"):
+        RingConfig(integrator="sei", orbits=orbits, dt_sei=edge * 0.999, sample_every=1.0)
+    with pytest.raises(ConfigError, match="dt_max"):
+        RingConfig(orbits=orbits, dt_max=edge * 0.999, sample_every=1.0)
+    # the unused step of the other integrator is not held to it
+    RingConfig(integrator="sei", orbits=orbits, dt_max=edge * 0.5)
+
+
+def test_a_cadence_must_be_longer_than_the_slack():
+    from ringbox.core import cadence
+    from ringbox.core.units import T_ORBIT
+
+    for orbits in (1e-6, 0.05, 10.0, 1e5):
+        shortest = cadence.min_every(orbits)
+        spacing = shortest * T_ORBIT / cadence.slack(orbits * T_ORBIT)
+        assert spacing == pytest.approx(cadence.MIN_SPACING_SLACKS, rel=1e-12)
+        RingConfig(orbits=orbits, sample_every=shortest * 1.001)
+        with pytest.raises(ConfigError, match="too short"):
+            RingConfig(orbits=orbits, sample_every=shortest * 0.999)
+
+
+def test_a_huge_cadence_gives_finite_event_times():
+    """--sample-every 1e308: 0 * inf = NaN as the first event time; the run lost its orbits."""
+    from ringbox.core import cadence
+    from ringbox.core.config import MAX_ORBITS
+
+    with pytest.raises(ConfigError, match="sample_every"):
+        RingConfig(sample_every=1e308)
+    cfg = RingConfig(sample_every=MAX_ORBITS)
+    for i in (0, 1, cadence.next_index(0.0, cfg.sample_every)):
+        assert math.isfinite(cadence.event_time(i, cfg.sample_every))
+
+
+def test_rh_ratio_warns_outside_the_sensible_range():
+    import warnings
+
+    from ringbox.core.config import RH_RATIO_SENSIBLE, RingboxWarning
+
+    lo, hi = RH_RATIO_SENSIBLE
+    for rh in (0.3, lo * 0.99, hi * 1.01, 1.5):
+        with pytest.warns(RingboxWarning, match="rh_ratio"):
+            RingConfig(rh_ratio=rh, n=100, lx=30.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RingboxWarning)
+        for rh in (lo, 0.675, 0.82, 1.0, hi):  # the paper's runs, and the edges
+            RingConfig(rh_ratio=rh, n=100, lx=30.0)
+        with pytest.raises(ConfigError):  # an invalid config does not warn first
+            RingConfig(rh_ratio=2.0, n=0)
+
+
+def test_from_dict_takes_only_a_mapping():
+    for bad in ([("tau", 0.4)], "tau = 0.4", 3, None):
+        with pytest.raises(ConfigError, match="mapping"):
+            RingConfig.from_dict(bad)
+    with pytest.raises(ConfigError, match="Unknown"):
+        RingConfig.from_dict({1: 2})
+
+
+def test_from_toml_refuses_what_is_not_a_small_regular_file(tmp_path):
+    """/dev/zero was read until memory ran out; a pipe would block."""
+    import os
+
+    from ringbox.core.config import MAX_CONFIG_BYTES
+
+    with pytest.raises(ConfigError, match="character device"):
+        RingConfig.from_toml(Path("/dev/zero"))
+    with pytest.raises(ConfigError, match="directory"):
+        RingConfig.from_toml(tmp_path)
+    big = tmp_path / "big.toml"
+    big.write_text("# " + "x" * MAX_CONFIG_BYTES + "\ntau = 0.4\n")
+    with pytest.raises(ConfigError, match="bytes"):
+        RingConfig.from_toml(big)
+    fifo = tmp_path / "pipe.toml"
+    os.mkfifo(fifo)
+    with pytest.raises(ConfigError, match="pipe"):
+        RingConfig.from_toml(fifo)
+    latin = tmp_path / "latin.toml"
+    latin.write_bytes(b"# \xe9\ntau = 0.4\n")
+    with pytest.raises(ConfigError, match="UTF-8"):
+        RingConfig.from_toml(latin)
+    with pytest.raises(ConfigError, match="nests too deeply"):
+        RingConfig.from_toml("a = " + "[" * 5000 + "]" * 5000 + "\n")
+    with pytest.raises(ConfigError, match="TOML text or a path"):
+        RingConfig.from_toml(42)
+    with pytest.raises(ConfigError):
+        RingConfig.from_toml("bad\x00name.toml")

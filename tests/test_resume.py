@@ -3,7 +3,10 @@
 Two ways of stopping a run are checked: a clean stop at a checkpoint time (``run(orbits=T1)``,
 then ``Simulation.resume(path).run(orbits=T)``), and SIGKILL at random moments of a
 ``python -m ringbox run`` subprocess followed by ``ringbox resume``. All subprocesses run with
-NUMBA_NUM_THREADS=2, so every run of a comparison uses the same thread count.
+NUMBA_NUM_THREADS=2, so every run of a comparison uses the same thread count. The helpers
+(``_start``, ``_watch``, ``_signal_at``, ``_assert_whole``, ``_resume_to_the_end``,
+``_assert_same_run``, ``_assert_same_checkpoint``) serve the other fault-injection tests too
+(test_signals.py, test_runaway.py, test_storage_faults.py).
 """
 
 from __future__ import annotations
@@ -128,9 +131,10 @@ def _complete(cmd):
     return subprocess.run(cmd, env=_env(), capture_output=True, text=True, timeout=600)
 
 
-def _start(cmd):
-    return subprocess.Popen(cmd, env=_env(), stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
+def _start(cmd, stderr=subprocess.DEVNULL):
+    """The command as a subprocess; ``stderr=subprocess.PIPE`` keeps its stderr (text)."""
+    return subprocess.Popen(cmd, env=_env(), stdout=subprocess.DEVNULL, stderr=stderr,
+                            text=True)
 
 
 def _version(path):
@@ -157,19 +161,52 @@ def _watch(path, proc, n_commits=None, timeout=300.0):
     return times, proc.poll() is None
 
 
-def _kill_at(proc, path, n_commits, delay):
-    """SIGKILL proc ``delay`` seconds after its n_commits-th change of path (run file creation
-    included); returns True if it was still running then."""
+def _signal_at(proc, path, n_commits, delay, signum):
+    """Send signum to proc ``delay`` seconds after its n_commits-th change of path (run file
+    creation included); returns True if it was still running then (it is left to end)."""
     _, running = _watch(path, proc, n_commits)
     if running:
         try:
             proc.wait(timeout=delay)
         except subprocess.TimeoutExpired:
-            proc.send_signal(signal.SIGKILL)
-            proc.wait()
+            proc.send_signal(signum)
             return True
+    return False
+
+
+def _kill_at(proc, path, n_commits, delay):
+    """SIGKILL proc ``delay`` seconds after its n_commits-th change of path (run file creation
+    included); returns True if it was still running then."""
+    sent = _signal_at(proc, path, n_commits, delay, signal.SIGKILL)
+    if sent:
+        proc.wait()
+        return True
     assert proc.wait() == 0
     return False
+
+
+def _assert_whole(path):
+    """The committed file is whole: it opens, its timeseries columns have one length, t
+    increases, and its snapshots, rows and checkpoint tell one story (nothing after the
+    checkpoint, the checkpoint's step count at least the last row's)."""
+    run = open_run(path)
+    ts = run.timeseries
+    assert len({len(ts[name]) for name in ts}) <= 1, "timeseries columns of unequal length"
+    assert np.all(np.diff(ts.t) > 0), "timeseries t does not increase"
+    assert np.all(np.diff(run.snapshot_times) > 0), "snapshot times do not increase"
+    ck = run.checkpoint
+    assert ck is not None, "no checkpoint"
+    assert ts.n_rows == 0 or ts.t[-1] <= ck["t"], "timeseries rows after the checkpoint"
+    assert ts.n_rows == 0 or ts.n_steps[-1] <= ck["n_steps"]
+    assert run.n_snapshots == 0 or run.snapshot_times[-1] <= ck["t"], "snapshots after it"
+    n = len(ck["id"])
+    assert ck["pos"].shape == ck["vel"].shape == (n, 3)
+    assert np.isfinite(ck["pos"]).all() and np.isfinite(ck["vel"]).all()
+    for i in (0, -1):
+        snap = run.snapshot(i) if run.n_snapshots else None
+        assert snap is None or snap.pos.shape == (n, 3) and np.isfinite(snap.pos).all()
+    assert not path.with_name(path.name + ".tmp").exists(), "a .tmp left behind"
+    return run
 
 
 @pytest.fixture(scope="module")
@@ -198,15 +235,16 @@ def _checkpoint_orbits(path):
     return None if ck is None else round(ck["t"] / TWO_PI, 9)
 
 
-def _resume_to_the_end(path):
-    """``ringbox resume`` to the end; a run killed before its first checkpoint starts again."""
+def _resume_to_the_end(path, run_cmd=None):
+    """``ringbox resume`` to the end; a run killed before its first checkpoint starts again
+    (``run_cmd(path, *extra)``: the command that starts it, by default ``_run_cmd``)."""
     r = _complete(_ringbox_cmd("resume", str(path)))
     if r.returncode == 2:
         # No file, or a file with no checkpoint yet: resume says so in one line and writes
         # nothing; the run can only start again from scratch.
         assert r.stderr.startswith("ringbox: error: ") and r.stderr.count("\n") == 1, r.stderr
         assert "does not exist" in r.stderr or "no checkpoint" in r.stderr, r.stderr
-        r = _complete(_run_cmd(path, "--force"))
+        r = _complete((run_cmd or _run_cmd)(path, "--force"))
         assert r.returncode == 0, r.stderr
         return "ran again"
     assert r.returncode == 0, r.stderr

@@ -2,12 +2,14 @@
 
 __version__ = "0.1.0"
 
-__all__ = ["ConfigError", "RingConfig", "Simulation", "open_run", "__version__"]
+__all__ = ["ConfigError", "RingConfig", "RingboxWarning", "RunInterrupted", "RunawayError",
+           "Simulation", "open_run", "__version__"]
 
 # Imported on first use, so that ``import ringbox`` (and ``ringbox --help``) stays light: the
 # simulation pulls in numba and h5py.
 _LAZY = {"RingConfig": "core.config", "Simulation": "core.simulation", "open_run": "core.runfile",
-         "ConfigError": "core.config"}
+         "ConfigError": "core.config", "RingboxWarning": "core.config",
+         "RunInterrupted": "core.signals", "RunawayError": "core.runaway"}
 
 
 def __getattr__(name):

@@ -2,16 +2,29 @@
 
 Every error a user can cause (a bad parameter, a missing or malformed file, an output that
 exists) ends the program with status 2 and one line on stderr, ``ringbox: error: ...``, before
-anything is written. Heavy modules (numba, h5py, matplotlib) are imported only by the commands
-that need them, so ``--help`` and ``--version`` are quick.
+anything is written. Output paths are all checked before any work (core/outputs.py: a real
+attempt to create each file), and a run file being written by another process is refused (its
+lock, core/runfile.py). A run file that cannot be written once the run is under way (a full
+disk, an I/O error) ends it with one line and status 74 (``STORAGE_EXIT_STATUS``, sysexits'
+EX_IOERR): the file is left whole at its last checkpoint, the commit's temporary removed, and
+``ringbox resume`` continues it, bit for bit, once there is room. SIGINT, SIGTERM or SIGHUP
+during a run stop it after the step under way (seconds at N 1e5), with a checkpoint of that
+step committed: one line naming the signal, the time and the resume command, status 128 + the
+signal (130, 143, 129; core/signals.py). A run whose state runs away (overlaps past half a
+diameter, or non-finite) stops with the last good state committed: one line naming the depth,
+the step and what to lower, status 3 (``RUNAWAY_EXIT_STATUS``, docs/validation/runaway.md).
+Heavy modules (numba, h5py, matplotlib) are imported only by the commands that need them, so
+``--help`` and ``--version`` are quick.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
 import shutil
 import sys
 import time
+import warnings
 from dataclasses import fields
 from pathlib import Path
 
@@ -24,6 +37,7 @@ from .core.config import (
     INTEGRATOR_CHOICES,
     RESTITUTION_CHOICES,
 )
+from .core.runaway import RunawayError
 from .core.units import T_ORBIT
 
 try:
@@ -45,14 +59,38 @@ class RingboxError(click.ClickException):
     exit_code = 2
 
 
+@contextlib.contextmanager
+def _warnings_as_lines():
+    """RingboxWarnings (a config outside the sensible range) as one line each on stderr,
+    ``ringbox: warning: ...``, each text once per command; other warnings as Python shows them."""
+    from .core.config import RingboxWarning
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", RingboxWarning)  # the dedup is ours: per command
+        show = warnings.showwarning
+        shown = set()
+
+        def one_line(message, category, filename, lineno, file=None, line=None):
+            if not issubclass(category, RingboxWarning):
+                show(message, category, filename, lineno, file, line)
+            elif str(message) not in shown:
+                shown.add(str(message))
+                click.echo(f"ringbox: warning: {message}", err=True)
+
+        warnings.showwarning = one_line
+        yield
+
+
 class _Group(click.Group):
     """Reports every click and ringbox error as ``ringbox: error: ...`` (status 2)."""
 
     def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
         if not standalone_mode:
-            return super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+            with _warnings_as_lines():
+                return super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
         try:
-            rv = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+            with _warnings_as_lines():
+                rv = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
         except click.exceptions.Abort:
             click.echo("ringbox: interrupted.", err=True)
             sys.exit(130)
@@ -90,17 +128,20 @@ def _config_keys() -> list[str]:
 
 
 def _read_toml(path: Path) -> dict:
+    from .core.config import ConfigError, read_config_text
+
     try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise RingboxError(f"The config file '{path}' does not exist.") from None
-    except (OSError, UnicodeDecodeError) as e:
-        reason = getattr(e, "strerror", None) or str(e)
-        raise RingboxError(f"Cannot read the config file '{path}': {reason}.") from None
+        # a regular file of at most MAX_CONFIG_BYTES, checked before reading (/dev/zero, a pipe)
+        text = read_config_text(path)
+    except ConfigError as e:
+        raise RingboxError(str(e)) from None
     try:
         d = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise RingboxError(f"The config file '{path}' is not valid TOML: {e}.") from None
+    except RecursionError:  # arrays nested a thousand deep
+        raise RingboxError(f"The config file '{path}' is not valid TOML: it nests too "
+                           "deeply.") from None
     valid = _config_keys()
     unknown = [k for k in d if k not in valid]
     if unknown:
@@ -130,18 +171,62 @@ def _png_path(run_path: Path) -> Path:
     return run_path.with_suffix(".png")
 
 
+# The config keys that run, resume, analyze and plot read from a run file, all numbers.
+_RUN_KEYS = ("n", "tau", "epsilon", "rh_ratio", "lx", "ly")
+
+
 def _open(path: Path):
     """The run file at path, or a RingboxError that says why it cannot be read."""
+    from .core.config import ConfigError
     from .core.runfile import open_run
 
-    if not path.exists():
-        raise RingboxError(f"The run file '{path}' does not exist.")
-    if path.is_dir():
-        raise RingboxError(f"'{path}' is a directory, not a run file.")
     try:
-        return open_run(path)
+        if not path.exists():
+            raise RingboxError(f"The run file '{path}' does not exist.")
+        if path.is_dir():
+            raise RingboxError(f"'{path}' is a directory, not a run file.")
+    except OSError as e:  # a name too long to look up, say
+        raise RingboxError(f"Cannot read the run file '{path}': {e.strerror or e}.") from None
+    try:
+        run = open_run(path)
+    except ConfigError as e:  # runfile.RunFileError: not HDF5, truncated, damaged
+        raise RingboxError(str(e)) from None
     except (OSError, KeyError, ValueError, TypeError) as e:
         raise RingboxError(f"Cannot read '{path}' as a ringbox run file ({e}).") from None
+    bad = [k for k in _RUN_KEYS if not _is_number(run.config.get(k))]
+    if bad:
+        raise RingboxError(f"The config of '{path}' lacks numeric {', '.join(bad)}; it is not a "
+                           "ringbox run file, or it is damaged.")
+    return run
+
+
+def _is_number(value) -> bool:
+    return (isinstance(value, int | float) and not isinstance(value, bool)
+            and math.isfinite(value))
+
+
+def _check_output(path: Path, what: str, *, force: bool = True) -> None:
+    """RingboxError unless a file can be written at path (core/outputs.py); before any work."""
+    from .core.config import ConfigError
+    from .core.outputs import check_writable
+
+    try:
+        check_writable(path, what, overwrite=force)
+    except FileExistsError as e:
+        raise RingboxError(f"{e}; give --force to overwrite it, or another --output.") from None
+    except ConfigError as e:
+        raise RingboxError(str(e)) from None
+
+
+def _check_figure_output(path: Path, what: str, kinds=None) -> None:
+    """RingboxError unless matplotlib can write path's format (or one of ``kinds``, suffixes
+    with their dot) and the file can be written; before any work."""
+    formats = kinds if kinds is not None else plots.figure_formats()
+    if path.suffix.lower() not in formats:
+        suffix = f"'{path.suffix}'" if path.suffix else "no extension"
+        raise RingboxError(f"The {what} '{path}' has {suffix}, a format ringbox cannot write "
+                           f"there; end it in one of {', '.join(sorted(formats))}.")
+    _check_output(path, what)
 
 
 def _summary(run, wall: float) -> str:
@@ -164,23 +249,107 @@ def _finish(path: Path, wall: float) -> None:
     from .core.runfile import open_run
 
     run = open_run(path)
-    png = plots.save(plots.figure_snapshot(run), _png_path(path))
     click.echo(f"run file: {path}")
-    click.echo(f"picture:  {png}")
+    png = _png_path(path)
+    try:
+        plots.save(plots.figure_snapshot(run), png)
+    except (OSError, ValueError, RuntimeError, MemoryError, plots.CannotPlot) as e:
+        # The run file is whole and is what matters: the picture is a courtesy.
+        if isinstance(e, OSError):
+            with contextlib.suppress(OSError):
+                png.unlink(missing_ok=True)  # what a full disk left of it
+        reason = " ".join(str(e).split()).rstrip(".") or type(e).__name__
+        click.echo(f"ringbox: note: the picture was skipped ({reason}); the run is complete.",
+                   err=True)
+    else:
+        click.echo(f"picture:  {png}")
     click.echo(_summary(run, wall))
 
 
-def _interrupted(path: Path) -> None:
-    from .core.runfile import open_run
+def _interrupted(path: Path, e: KeyboardInterrupt) -> None:
+    """One line for a run stopped by a signal (core/signals.py: SIGINT, SIGTERM, SIGHUP), then
+    exit 128 + the signal's number: 130, 143, 129."""
+    signum = getattr(e, "signum", None)
+    if signum is None:  # a KeyboardInterrupt that did not come through the run's handler
+        where = "its last checkpoint"
+        try:
+            from .core.runfile import open_run
 
-    where = "its last checkpoint"
+            t = open_run(path).checkpoint["t"]
+            where = f"its last checkpoint, t = {t / T_ORBIT:.4g} orbits"
+        except Exception:  # noqa: BLE001 - the message is a courtesy; the exit status counts
+            pass
+        text = f"interrupted; '{path}' holds the run up to {where}"
+        status = 130
+    else:
+        text, status = e.sentence(), e.exit_status
+    if getattr(e, "finished", False):
+        text += "; its picture was not drawn"
+    else:
+        text += f": continue with 'ringbox resume {path}'"
     try:
-        where = f"its last checkpoint, t = {open_run(path).checkpoint['t'] / T_ORBIT:.4g} orbits"
-    except Exception:  # noqa: BLE001 - the message is a courtesy; the exit status is what counts
+        # on its own line: the progress bar, closed, has ended its own (over the ^C echoed)
+        click.echo(f"ringbox: {text}.", err=True)
+    except OSError:  # SIGHUP: the terminal may be gone; the exit status still says it
         pass
-    click.echo(f"\nringbox: interrupted; '{path}' holds the run up to {where}: continue with "
-               f"'ringbox resume {path}'.", err=True)
-    sys.exit(130)
+    sys.exit(status)
+
+
+# A run stopped by a runaway state (core/runaway.py): not a user error, so not status 2.
+RUNAWAY_EXIT_STATUS = 3
+
+
+def _ran_away(e: RunawayError) -> None:
+    click.echo(f"ringbox: error: {e}.", err=True)
+    sys.exit(RUNAWAY_EXIT_STATUS)
+
+
+def _check_run_outputs(path: Path, force: bool) -> None:
+    """RingboxError unless the run file at path and its picture can be written: before any
+    work, so a bad --output costs nothing (core/outputs.py, core/runfile.py check_output)."""
+    from .core.config import ConfigError
+    from .core.runfile import check_output
+
+    if _png_path(path) == path:
+        raise RingboxError(f"--output '{path}' ends in .png, the picture's name; use .h5.")
+    try:
+        check_output(path, force=force)
+    except FileExistsError:
+        raise RingboxError(f"'{path}' exists; give --force to overwrite it, or another "
+                           "--output.") from None
+    except ConfigError as e:  # RunFileBusy included: another process writes it
+        raise RingboxError(str(e)) from None
+    # The picture is written at the end: an existing one is not replaced without --force.
+    _check_output(_png_path(path), "picture", force=force)
+
+
+# A run file that could not be written (a full disk): not a user error, so not status 2.
+STORAGE_EXIT_STATUS = 74
+
+
+def _storage_failed(path: Path, e) -> None:
+    """One line for a run stopped because its file could not be written, then exit 74."""
+    from .core.runfile import RunFileError, open_run
+
+    where, ck = "its last commit", None
+    try:
+        ck = open_run(path).checkpoint
+        if ck is not None:
+            where = f"its last checkpoint, t = {float(ck['t']) / T_ORBIT:.4g} orbits"
+    except (RunFileError, KeyError, TypeError, ValueError):
+        pass
+    reason = (e.strerror or "an I/O error").rstrip(".")
+    if getattr(e, "committed", False):
+        text = (f"'{path}' was written but its directory could not be synced ({reason}); the "
+                "file is whole")
+    elif ck is None:  # the file could not even be created, or holds no checkpoint yet
+        text = (f"cannot write the run file '{path}' ({reason}); there is nothing to resume: "
+                "make room, then start the run again (with --force if the file exists)")
+    else:
+        text = (f"cannot write the run file '{path}' ({reason}); the file is whole, up to "
+                f"{where}: make room, then continue with 'ringbox resume {path}'")
+    click.echo(f"ringbox: error: {text}.", err=True)
+    sys.exit(STORAGE_EXIT_STATUS)
 
 
 # --- run ------------------------------------------------------------------------------------
@@ -244,20 +413,15 @@ def run_cmd(config_file, output, force, **flags):
     is_default = _uses_default_run(config_file, flags)
     try:
         cfg = RingConfig(**inputs)
+        from .core.memory import check_memory
+        check_memory(cfg)  # before any output is touched or any array allocated
     except ConfigError as e:
         raise RingboxError(str(e)) from None
 
-    from .core.runfile import default_output_path
+    from .core.runfile import RunFileWriteError, default_output_path
 
     path = Path(output) if output is not None else default_output_path()
-    if path.is_dir():
-        raise RingboxError(f"--output '{path}' is a directory; give a file name.")
-    if not path.parent.is_dir():
-        raise RingboxError(f"The directory of --output '{path}' does not exist.")
-    if _png_path(path) == path:
-        raise RingboxError(f"--output '{path}' ends in .png, the picture's name; use .h5.")
-    if path.exists() and not force:
-        raise RingboxError(f"'{path}' exists; give --force to overwrite it, or another --output.")
+    _check_run_outputs(path, force)
 
     from .core.simulation import Simulation
 
@@ -274,8 +438,14 @@ def run_cmd(config_file, output, force, **flags):
         sim.run(output=path, force=force, progress=True)
     except FileExistsError as e:
         raise RingboxError(f"{e}.") from None
-    except KeyboardInterrupt:
-        _interrupted(path)
+    except ConfigError as e:  # runfile.RunFileBusy: a writer that started since the check
+        raise RingboxError(str(e)) from None
+    except RunFileWriteError as e:
+        _storage_failed(path, e)
+    except KeyboardInterrupt as e:
+        _interrupted(path, e)
+    except RunawayError as e:
+        _ran_away(e)
     _finish(path, time.perf_counter() - wall0)
 
 
@@ -299,10 +469,17 @@ def resume_cmd(run_file, orbits):
     if run.checkpoint is None:
         raise RingboxError(f"'{path}' holds no checkpoint to resume from (it was stopped before "
                            "its first one); start the run again with 'ringbox run ... --force'.")
+    from .core.state import State
+
+    try:  # a damaged checkpoint or config: one sentence now, not a traceback later
+        State.from_checkpoint(run.checkpoint, source=f"The checkpoint of '{path}'")
+        run.ring_config()
+    except ConfigError as e:
+        raise RingboxError(str(e)) from None
     target = run.config.get("orbits") if orbits is None else orbits
     if target is None:
         raise RingboxError(f"'{path}' does not say where the run ends; give --orbits.")
-    if not (math.isfinite(target) and target > 0):
+    if not (_is_number(target) and target > 0):
         raise RingboxError(f"--orbits must be a positive number, got {target!r}.")
     t = float(run.checkpoint["t"])
     t_end = target * T_ORBIT
@@ -311,10 +488,12 @@ def resume_cmd(run_file, orbits):
                    f"{target:g}); nothing to do.")
         return
 
+    from .core.runfile import RunFileWriteError
     from .core.simulation import Simulation
 
+    _check_output(_png_path(path), "picture")  # redrawn at the end
     try:
-        sim = Simulation.resume(path)
+        sim = Simulation.resume(path)  # RunFileBusy if another process writes it
     except ConfigError as e:
         raise RingboxError(str(e)) from None
     click.echo(f"ringbox {__version__}: resuming '{path}' (N = {sim.n}) from t = "
@@ -324,8 +503,12 @@ def resume_cmd(run_file, orbits):
         sim.run(orbits=target, progress=True)
     except ConfigError as e:
         raise RingboxError(str(e)) from None
-    except KeyboardInterrupt:
-        _interrupted(path)
+    except RunFileWriteError as e:
+        _storage_failed(path, e)
+    except KeyboardInterrupt as e:
+        _interrupted(path, e)
+    except RunawayError as e:
+        _ran_away(e)
     _finish(path, time.perf_counter() - wall0)
 
 
@@ -400,6 +583,7 @@ def analyze_cmd(run_file, as_json, t_min):
 
     path = Path(run_file)
     _open(path)
+    from .core.config import ConfigError
     from .paper.summary import AnalysisError, summarize
 
     show = sys.stderr.isatty()
@@ -411,7 +595,7 @@ def analyze_cmd(run_file, as_json, t_min):
 
     try:
         d = summarize(path, t_min, progress=progress)
-    except AnalysisError as e:
+    except (AnalysisError, ConfigError) as e:  # ConfigError: runfile.RunFileError, damage
         raise RingboxError(str(e)) from None
     except (OSError, KeyError) as e:
         raise RingboxError(f"Cannot analyse '{path}' ({e}).") from None
@@ -447,16 +631,28 @@ def _parse_ids(text: str | None) -> list[int] | None:
     return ids
 
 
+def _default_output(run, path: Path, kind: str, opts: dict) -> Path:
+    """RUN-<kind>.png (RUN-snapshot-NNNNNN.png, RUN-movie.gif), next to the run file."""
+    if kind == "movie":
+        return path.with_name(f"{path.stem}-movie.gif")
+    name = kind
+    if kind == "snapshot" and run.n_snapshots:
+        name = f"snapshot-{opts['index'] % run.n_snapshots:06d}"
+    return path.with_name(f"{path.stem}-{name}.png")
+
+
 def _write_kind(run, path: Path, kind: str, output: Path | None, opts: dict) -> Path:
-    """One kind's file: output, or RUN-<kind>.png (RUN-snapshot-NNNNNN.png, RUN-movie.gif)."""
+    """One kind's file: output, or its default name (_default_output)."""
     if kind == "movie":
         try:
-            return plots.write_movie(run, output or path.with_name(f"{path.stem}-movie.gif"))
+            return plots.write_movie(run, output or _default_output(run, path, kind, opts))
         except RuntimeError as e:  # .mp4 without ffmpeg
             raise RingboxError(f"{e}.") from None
     fig = plots.FIGURES[kind](run, **opts)
-    name = f"snapshot-{opts['index'] % run.n_snapshots:06d}" if kind == "snapshot" else kind
-    return plots.save(fig, output or path.with_name(f"{path.stem}-{name}.png"))
+    return plots.save(fig, output or _default_output(run, path, kind, opts))
+
+
+MOVIE_FORMATS = (".gif", ".mp4")
 
 
 PLOT_HELP = """PNG figures of a run (the movie: an animated GIF).
@@ -497,18 +693,22 @@ spectrum, say) is skipped with a note on stderr.
 def plot_cmd(run_file, kind, index, ids, t_min, with_movie, output):
     if output is not None and kind == "all":
         raise RingboxError("--output names one file; give one --kind, not all.")
-    if output is not None and not output.parent.is_dir():
-        raise RingboxError(f"The directory of --output '{output}' does not exist.")
+    if output is not None:  # before reading anything: the format, then a real attempt
+        _check_figure_output(output, "--output", MOVIE_FORMATS if kind == "movie" else None)
     opts = {"index": index, "ids": _parse_ids(ids), "t_min": t_min}
     path = Path(run_file)
     run = _open(path)
+    from .core.config import ConfigError
     from .paper.summary import AnalysisError
 
     kinds = [k for k in PLOT_KINDS if k != "movie" or with_movie] if kind == "all" else [kind]
+    if output is None:
+        for k in kinds:
+            _check_output(_default_output(run, path, k, opts), "picture")
     for k in kinds:
         try:
             written = _write_kind(run, path, k, output, opts)
-        except AnalysisError as e:
+        except (AnalysisError, ConfigError) as e:  # ConfigError: runfile.RunFileError, damage
             raise RingboxError(str(e)) from None
         except plots.PlotOptionError as e:
             raise _option_error(e, run, path, index) from None
@@ -559,6 +759,11 @@ def bench_cmd(quick, full, json_path, plot_path, no_rebound, n_list, steps, repe
     for name, value in (("--steps", steps), ("--repeats", repeats)):
         if value is not None and value < 1:
             raise RingboxError(f"{name} must be >= 1, got {value}.")
+    # the tables take minutes: an output that cannot be written is found now, not after them
+    if json_path is not None:
+        _check_output(Path(json_path), "--json file")
+    if plot_path is not None:
+        _check_figure_output(Path(plot_path), "--plot file")
     bench.main(quick=quick, full=full, ns=ns, steps=steps, rebound=not no_rebound,
                json_path=json_path, plot_path=plot_path, echo=click.echo, repeats=repeats)
 

@@ -38,6 +38,12 @@ MAX_TRACK_SNAPSHOTS = 1000  # tracks use at most the last this many snapshots
 TRACK_MAX_SPACING = T_ORBIT / 8  # coarser snapshots are unwrapped without the vx prediction
 MAX_BULK_SNAPSHOTS = 200  # the bulk figure thins the snapshots to at most this many
 MAX_MOVIE_FRAMES = 300  # and the movie to at most this many frames
+# The edge-on panel of draw_snapshot is at most this many times as tall as the box is wide; a
+# ring is a few particle radii thick (z_half of 10 r_p is 0.1-0.2 of a 60 r_h box), so only a
+# state blown far out of the plane (slab_thickness 1e6, v_init 1e6) is ever squeezed.
+EDGE_MAX_ASPECT = 1.0
+# Formats ``ringbox plot -o`` may name: matplotlib's own, less pgf (it needs a TeX installation).
+_UNWRITABLE_FORMATS = ("pgf",)
 
 
 class CannotPlot(Exception):
@@ -59,6 +65,14 @@ def _new_figure(**kwargs) -> Figure:
     from matplotlib.figure import Figure
 
     return Figure(**kwargs)
+
+
+def figure_formats() -> set[str]:
+    """The file suffixes (".png", ".pdf", ...) that ``save`` can write."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    return {f".{k}" for k in FigureCanvasBase.get_supported_filetypes()
+            if k not in _UNWRITABLE_FORMATS}
 
 
 def save(fig: Figure, path) -> Path:
@@ -106,16 +120,24 @@ def _circles(ax, offsets, r_p, **style):
 def draw_snapshot(pos, lx, ly, r_p, *, t=None, title=None) -> Figure:
     """Face-on (x radial, y azimuthal) and edge-on (x, z) views of one state, like Fig. 2.
 
-    Every particle is a disc of its true radius; t is in 1/Omega and shown in orbits.
+    Every particle is a disc of its true radius; t is in 1/Omega and shown in orbits. An edge-on
+    view taller than ``EDGE_MAX_ASPECT`` times the box's width (a slab of 1e6 radii, velocities
+    of 1e6: a true-scale panel would be millions of pixels tall) is squeezed to that height and
+    drawn as dots, its z axis marked as not to scale. Particles with a non-finite position are
+    left out, and counted in the heading.
     """
     pos = np.asarray(pos, dtype=float)
+    finite = np.isfinite(pos).all(axis=1)
+    n_all, pos = len(pos), pos[finite]
     z = pos[:, 2]
     z_half = max(10 * r_p, float(np.abs(z).max(initial=0.0)) + r_p)
+    squeezed = 2 * z_half > EDGE_MAX_ASPECT * lx
 
     # Both panels share the x scale at equal aspect, so the layout is fixed in inches here: a
     # layout engine would pad the gap between them with the slack the aspect constraint leaves.
     width = min(6.0, 9.0 * lx / ly)  # inches of the panels; tall boxes are kept under 9 in
-    face_h, edge_h = width * ly / lx, width * 2 * z_half / lx
+    face_h = width * ly / lx
+    edge_h = width * (EDGE_MAX_ASPECT if squeezed else 2 * z_half / lx)
     left, right, bottom, gap = 0.75, 0.2, 0.55, 0.12
     top = 0.45 if title is None else 0.7
     fig_w, fig_h = left + width + right, bottom + edge_h + gap + face_h + top
@@ -131,15 +153,26 @@ def draw_snapshot(pos, lx, ly, r_p, *, t=None, title=None) -> Figure:
     near = np.abs(pos[:, 0]) > lx / 2 - r_p
     x_images = np.concatenate([pos[:, 0], pos[near, 0] - np.sign(pos[near, 0]) * lx])
     z_images = np.concatenate([z, z[near]])
-    _circles(edge, np.column_stack([x_images, z_images]), r_p,
-             facecolors=_PARTICLE_COLOR, alpha=0.25)
-    edge.set(ylim=(-z_half, z_half), xlabel=r"$x\ [r_h]$", ylabel=r"$z\ [r_h]$")
+    if squeezed:  # discs of true size would be flat lines here: dots instead
+        edge.scatter(x_images, z_images, s=6.0, color=_PARTICLE_COLOR, alpha=0.5,
+                     linewidths=0)
+        # z of 1e5 r_h: a power of ten above the axis, so the labels fit the left margin
+        edge.ticklabel_format(axis="y", style="sci", scilimits=(-3, 3))
+    else:
+        _circles(edge, np.column_stack([x_images, z_images]), r_p,
+                 facecolors=_PARTICLE_COLOR, alpha=0.25)
+    edge.set(ylim=(-z_half, z_half), xlabel=r"$x\ [r_h]$",
+             ylabel=r"$z\ [r_h]$" + (" (not to scale)" if squeezed else ""))
+    face.set_aspect("equal")
+    if not squeezed:
+        edge.set_aspect("equal")
     for ax in (face, edge):
-        ax.set_aspect("equal")
         ax.tick_params(direction="in", top=True, right=True)
     face.tick_params(labelbottom=False)
 
-    heading = f"N = {len(pos):,}"
+    heading = f"N = {n_all:,}"
+    if len(pos) < n_all:
+        heading += f" ({n_all - len(pos):,} not finite, not drawn)"
     if t is not None:
         heading = f"t = {t / T_ORBIT:.2f} orbits,  " + heading
     face.set_title(heading if title is None else f"{title}\n{heading}", fontsize="medium")
@@ -692,13 +725,23 @@ def figure_spectrum(run: Run, *, t_min: float | None = None) -> Figure:
         power_fraction=peak.power_fraction, title=title)
 
 
+def _finite_snapshot(run: Run, i: int):
+    """Snapshot i, or CannotPlot if it holds non-finite values (the diagnostic snapshot of a
+    state that ran away): its statistics would all be NaN."""
+    snap = run.snapshot(i)
+    if not (np.isfinite(snap.pos).all() and np.isfinite(snap.vel).all()):
+        raise CannotPlot(f"snapshot {i % run.n_snapshots} of '{run.path}' holds non-finite "
+                         "positions or velocities (a state that ran away)")
+    return snap
+
+
 def figure_velocity(run: Run, index: int = -1) -> Figure:
     """Peculiar velocities (vx, vy + 1.5 x) of snapshot ``index``, the major axis of their
     ellipse drawn (Fig. 8b)."""
     from . import analysis
     from .core.box import peculiar
 
-    snap = run.snapshot(_snapshot_index(run, index))
+    snap = _finite_snapshot(run, _snapshot_index(run, index))
     u = peculiar(snap.pos, snap.vel)
     e = analysis.velocity_ellipse(u[:, 0], u[:, 1])
     return draw_velocity(u[:, 0], u[:, 1], angle=e.angle, axis_ratio=e.axis_ratio, t=snap.t,
@@ -716,7 +759,7 @@ def figure_ks(run: Run, index: int = -1) -> Figure:
     for i in range(max(0, last - 2), last + 1):
         snap = run.snapshot(i)
         vx = peculiar(snap.pos, snap.vel)[:, 0]
-        if len(vx) < 2 or not np.any(vx):
+        if len(vx) < 2 or not np.any(vx) or not np.isfinite(vx).all():
             continue
         rms = np.sqrt(np.mean(vx * vx))
         samples.append((snap.t, vx / rms, analysis.ks_gaussian(vx)))
@@ -803,7 +846,7 @@ def figure_regions(run: Run, index: int = -1) -> Figure:
     from . import analysis
     from .core.box import peculiar
 
-    snap = run.snapshot(_snapshot_index(run, index))
+    snap = _finite_snapshot(run, _snapshot_index(run, index))
     cfg = run.config
     u = peculiar(snap.pos, snap.vel)
     try:
@@ -819,7 +862,7 @@ def figure_correlation(run: Run, index: int = -1) -> Figure:
     lambda_ob marked (Figs. 13, 14)."""
     from . import analysis
 
-    snap = run.snapshot(_snapshot_index(run, index))
+    snap = _finite_snapshot(run, _snapshot_index(run, index))
     cfg = run.config
     if len(snap.pos) < 2:
         raise CannotPlot("fewer than 2 particles")

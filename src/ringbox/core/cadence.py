@@ -7,6 +7,13 @@ import math
 
 from . import units
 
+# Cadence times within SLACK (relative, 1e-9 absolute below t = 1) of t count as reached.
+SLACK = 1e-9
+# A cadence must be at least this many slacks at the run's end long: events never merge, the
+# search loops of next_index take a step or two, and a run has at most 1e7 events of each
+# cadence (docs/validation/input_bounds.md).
+MIN_SPACING_SLACKS = 100
+
 
 def event_time(i: int, every_orbits: float) -> float:
     """The i-th time of a cadence; the one formula every comparison uses, so landing is exact."""
@@ -16,7 +23,12 @@ def event_time(i: int, every_orbits: float) -> float:
 def slack(t: float) -> float:
     """Cadence times this close to t count as reached: 40 orbits and the 2500th sample at
     0.016 orbits are the same moment, though their floats differ in the last bit."""
-    return 1e-9 * max(1.0, abs(t))
+    return SLACK * max(1.0, abs(t))
+
+
+def min_every(orbits: float) -> float:
+    """The shortest cadence (in orbits) allowed in a run that ends at ``orbits``."""
+    return MIN_SPACING_SLACKS * slack(orbits * units.T_ORBIT) / units.T_ORBIT
 
 
 def on_cadence(t: float, cadences) -> float:

@@ -5,8 +5,10 @@ from __future__ import annotations
 import math
 import numbers
 import os
+import stat
+import warnings
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
-from pathlib import Path
 
 import numpy as np
 import tomli_w
@@ -16,7 +18,7 @@ try:
 except ImportError:  # Python 3.10
     import tomli as tomllib
 
-from . import units
+from . import cadence, units
 from .collision_laws import COLLISION_LAWS
 from .gravity import GRAVITY_SOLVERS, gravity_choices, precision_choices, solver_class
 from .integrators import INTEGRATORS
@@ -75,9 +77,29 @@ MIN_BOX_DIAMETERS = 3  # cell lists need at least 3 cells of one diameter per si
 
 _SET = ("n", "tau", "lx", "ly")  # tau = n pi r_p^2 / (lx ly): three of these fix the fourth
 
-
+# Bounds on what a user can type; each is justified in docs/validation/input_bounds.md.
+MAX_N = 2**53  # a derived n comes from a float, whose integers are exact up to 2**53
+MAX_SEED = 2**63  # seeds below 2**63: an int64 in the run file and the checkpoint's JSON
+MAX_COLLISION_SWEEPS = 1000  # each sweep is one more pass over the step's overlapping pairs
+MIN_ALPHA = 1e-3  # Eq. 10's coefficient: 10x below the finest step study (0.01)
+MIN_ETA_COLL = 1e-3  # the collision step cap: 25x below the finest step study (0.025)
+MAX_STEPS = 10**9  # the fewest steps a run may need (orbits t_K / its longest step)
+MAX_ORBITS = 1e5  # the end of a run and every cadence, in orbits
+MAX_Q_INIT = 100.0  # initial Toomre Q; the paper starts at Q >= 2
+MAX_V_INIT = 1e100  # r_h Omega: squares and their sums stay finite for any n
+# The physically sensible range of rh_ratio (Saturn's rings, Eq. 6): outside it a RingConfig
+# warns (RingboxWarning); docs/validation/input_bounds.md gives the reasons.
+RH_RATIO_SENSIBLE = (0.5, 1.1)
+# A config file is a few hundred bytes: refuse anything else before reading it.
+MAX_CONFIG_BYTES = 2**20
+# The step that bounds the number of steps of a run, by integrator (the least number of steps
+# is orbits t_K / that step): SEI's fixed step, Hermite's cap.
 class ConfigError(ValueError):
     """An invalid configuration; the message is one sentence naming the key(s) and value(s)."""
+
+
+class RingboxWarning(UserWarning):
+    """A valid configuration outside the physically sensible range (the run goes ahead)."""
 
 
 class _Unset:
@@ -90,22 +112,35 @@ class _Unset:
 UNSET = _Unset()
 
 
+def _show(value) -> str:
+    """repr(value), shortened when long (a 400-digit integer)."""
+    text = repr(value)
+    return text if len(text) <= 40 else f"{text[:12]}...{text[-6:]} ({len(text)} characters)"
+
+
 def _real(name, value):
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ConfigError(f"{name} must be a number, got {value!r}.")
-    x = float(value)
+        raise ConfigError(f"{name} must be a number, got {_show(value)}.")
+    try:
+        x = float(value)
+    except (OverflowError, ValueError, TypeError):  # an int beyond float64, an odd Real
+        x = math.inf
     if not math.isfinite(x):
-        raise ConfigError(f"{name} must be finite, got {value!r}.")
+        raise ConfigError(f"{name} must be finite, got {_show(value)}.")
     return x
 
 
 def _integer(name, value):
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ConfigError(f"{name} must be an integer, got {value!r}.")
-    x = _real(name, value)
-    if not x.is_integer():
-        raise ConfigError(f"{name} must be an integer, got {value!r}.")
-    return int(value) if isinstance(value, numbers.Integral) else int(x)
+        raise ConfigError(f"{name} must be an integer, got {_show(value)}.")
+    if isinstance(value, numbers.Integral):
+        x = int(value)  # exact, however many digits: the bounds below are checked on it
+    else:
+        f = _real(name, value)
+        if not f.is_integer():
+            raise ConfigError(f"{name} must be an integer, got {_show(value)}.")
+        x = int(f)
+    return x  # every integer key has an upper bound (_RULES, _UPPER)
 
 
 def _boolean(name, value):
@@ -137,30 +172,57 @@ _RULES = {
     "integrator": (_choice(INTEGRATOR_CHOICES), None, None),
     "gravity_precision": (_choice(GRAVITY_PRECISION_CHOICES), None, None),
     "restitution": (_choice(RESTITUTION_CHOICES), None, None),
-    "alpha": (_real, "> 0", lambda x: x > 0),
-    "dt_max": (_real, "> 0", lambda x: x > 0),
+    # below MIN_ALPHA and MIN_ETA_COLL a step is too short to end a run; above 1 it outruns
+    # the time scale it is meant to resolve (docs/validation/input_bounds.md)
+    "alpha": (_real, f"in [{MIN_ALPHA:g}, 1]", lambda x: MIN_ALPHA <= x <= 1),
+    "dt_max": (_real, "in (0, pi) (half an orbit)", lambda x: 0 < x < math.pi),
     "dt_sei": (_real, "in (0, pi) (half an orbit)", lambda x: 0 < x < math.pi),
-    "eta_coll": (_real, "in (0, 1)", lambda x: 0 < x < 1),
-    "collision_sweeps": (_integer, ">= 1", lambda x: x >= 1),
+    "eta_coll": (_real, f"in [{MIN_ETA_COLL:g}, 1)", lambda x: MIN_ETA_COLL <= x < 1),
+    # more sweeps than MAX_COLLISION_SWEEPS only repeat passes (and 2**63 wraps the kernel's
+    # int64 loop count to nothing)
+    "collision_sweeps": (_integer, f"in [1, {MAX_COLLISION_SWEEPS}]",
+                         lambda x: 1 <= x <= MAX_COLLISION_SWEEPS),
     # above 1 a node could be taken whole by a particle inside it (kernels/tree.py)
     "tree_theta": (_real, "in [0, 1]", lambda x: 0 <= x <= 1),
     "slab_thickness": (_real, "> 2 (particle radii)", lambda x: x > 2),
     "max_filling": (_real, "in (0, 0.5)", lambda x: 0 < x < 0.5),
-    "v_init": (_real, ">= 0", lambda x: x >= 0),
-    "q_init_min": (_real, ">= 0", lambda x: x >= 0),
+    "v_init": (_real, f"in [0, {MAX_V_INIT:g}]", lambda x: 0 <= x <= MAX_V_INIT),
+    "q_init_min": (_real, f"in [0, {MAX_Q_INIT:g}]", lambda x: 0 <= x <= MAX_Q_INIT),
     "orbits": (_real, "> 0", lambda x: x > 0),
     "sample_every": (_real, "> 0", lambda x: x > 0),
     "snapshot_every": (_real, "> 0", lambda x: x > 0),
     "checkpoint_every": (_real, "> 0", lambda x: x > 0),
 }
+_CADENCES = ("sample_every", "snapshot_every", "checkpoint_every")
+# name: (bound as text, bound): the upper bounds, checked after _RULES' (whose words they keep)
+_UPPER = {
+    "n": ("at most 2**53 (MAX_N)", lambda x: x <= MAX_N),
+    "seed": ("below 2**63 (MAX_SEED)", lambda x: x < MAX_SEED),
+    "orbits": (f"at most {MAX_ORBITS:g} (MAX_ORBITS)", lambda x: x <= MAX_ORBITS),
+    **{name: (f"at most {MAX_ORBITS:g} orbits (MAX_ORBITS)", lambda x: x <= MAX_ORBITS)
+       for name in _CADENCES},
+}
 
 
 def _check(name, value):
-    convert, text, ok = _RULES[name]
+    convert, *lower = _RULES[name]
     x = convert(name, value)
-    if ok is not None and not ok(x):
-        raise ConfigError(f"{name} must be {text}, got {value!r}.")
+    for text, ok in (lower, _UPPER.get(name, (None, None))):
+        if ok is not None and not ok(x):
+            raise ConfigError(f"{name} must be {text}, got {_show(value)}.")
     return x
+
+
+def _positive_finite(x) -> bool:
+    return isinstance(x, numbers.Real) and math.isfinite(x) and x > 0
+
+
+def _or_inf(compute) -> float:
+    """compute(), or inf where its float arithmetic overflows or divides by zero."""
+    try:
+        return compute()
+    except (OverflowError, ZeroDivisionError):
+        return math.inf
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -222,8 +284,15 @@ class RingConfig:
         for name in _RULES:
             if name not in _SET:
                 object.__setattr__(self, name, _check(name, getattr(self, name)))
+        r_p = units.particle_radius(self.rh_ratio)
+        if not (_positive_finite(r_p) and _positive_finite(_or_inf(lambda: math.pi * r_p**3))):
+            raise ConfigError(
+                f"rh_ratio = {self.rh_ratio:.6g} gives a particle radius r_p = {r_p:.3g} r_h "
+                "whose area and volume float64 cannot hold; give a value near 1."
+            )
         for name, value in self._resolve().items():
             object.__setattr__(self, name, value)
+        self._check_derived()
         if self.v_init == 0 and self.q_init_min > 0:
             raise ConfigError(
                 f"v_init = 0 cannot be raised to q_init_min = {self.q_init_min}; "
@@ -245,6 +314,52 @@ class RingConfig:
                 f"{self.slab_thickness:.4g}); raise slab_thickness to at least "
                 f"{self.slab_thickness * phi / self.max_filling:.4g} or lower tau."
             )
+        self._check_times()
+        lo, hi = RH_RATIO_SENSIBLE
+        if not lo <= self.rh_ratio <= hi:
+            warnings.warn(
+                f"rh_ratio = {self.rh_ratio:.6g} is outside {lo:g}-{hi:g}, the physically "
+                "sensible range (Saturn's rings by Eq. 6: below it the Hill sphere lies inside "
+                "the particles, above it, beyond the A ring, self-gravity binds aggregates that "
+                "hard spheres model badly; docs/validation/input_bounds.md).",
+                RingboxWarning, stacklevel=3)
+
+    def _check_derived(self) -> None:
+        """Every derived quantity finite and in range (none overflowed or underflowed)."""
+        given = (f"n = {_show(self.n)}, tau = {self.tau:.6g}, lx = {self.lx:.6g}, ly = "
+                 f"{self.ly:.6g}, rh_ratio = {self.rh_ratio:.6g}")
+        for name in ("tau", "lx", "ly"):
+            if not _positive_finite(getattr(self, name)):
+                raise ConfigError(f"The derived {name} of {given} is not a positive finite "
+                                  "number; give values nearer each other's scale.")
+        if not 1 <= self.n <= MAX_N:
+            raise ConfigError(f"{given} makes n = {_show(self.n)} particles, outside [1, 2**53].")
+        for name, value in (("the box area lx ly", _or_inf(lambda: self.area)),
+                            ("the surface density", _or_inf(lambda: self.sigma)),
+                            ("the initial filling factor", _or_inf(lambda: self.filling_factor))):
+            if not _positive_finite(value):
+                raise ConfigError(f"{given} and slab_thickness = {self.slab_thickness:.6g} make "
+                                  f"{name} {value:.3g}, which float64 cannot hold.")
+
+    def _check_times(self) -> None:
+        """Cadences distinguishable at the run's end; a number of steps that can end."""
+        for name in _CADENCES:
+            every = getattr(self, name)
+            shortest = cadence.min_every(self.orbits)
+            if every < shortest:
+                raise ConfigError(
+                    f"{name} = {every:.6g} orbits is too short for a run of {self.orbits:.6g} "
+                    f"orbits: it must be at least {shortest:.3g} ({cadence.MIN_SPACING_SLACKS} "
+                    "times the cadence slack at the end; at most 1e7 events a run)."
+                )
+        key = INTEGRATORS[self.integrator].step_bound_key
+        steps = self.orbits * units.T_ORBIT / getattr(self, key)
+        if steps > MAX_STEPS:
+            raise ConfigError(
+                f"{key} = {getattr(self, key):.6g} makes a run of {self.orbits:.6g} orbits "
+                f"take at least {steps:.3g} steps, more than {MAX_STEPS:.0e}; raise {key} "
+                "or run fewer orbits."
+            )
 
     def _resolve(self) -> dict:
         raw = {k: getattr(self, k) for k in _SET}
@@ -256,6 +371,16 @@ class RingConfig:
                 f"ly = {given['ly']} are all given; leave one of them out, since "
                 "tau = n pi r_p^2 / (lx ly)."
             )
+        try:
+            return self._derive(given, nones)
+        except (OverflowError, ZeroDivisionError):  # float64 cannot hold a derived value
+            text = ", ".join(f"{k} = {_show(v)}" for k, v in given.items())
+            raise ConfigError(
+                f"The quantities derived from {text or 'the defaults'} and rh_ratio = "
+                f"{self.rh_ratio:.6g} overflow float64; give values nearer each other's scale."
+            ) from None
+
+    def _derive(self, given: dict, nones: set) -> dict:
         area_p = math.pi * self.r_p**2
         if "n" in given and "tau" in given:
             n, tau = given["n"], given["tau"]
@@ -288,7 +413,13 @@ class RingConfig:
             tau = units.optical_depth(n, lx, ly, self.rh_ratio)
             return dict(n=n, tau=tau, lx=lx, ly=ly, derived="tau", tau_requested=None)
         tau_requested = given.get("tau", DEFAULT_TAU)
-        n = max(1, round(units.n_for_tau(tau_requested, lx, ly, self.rh_ratio)))
+        n_real = units.n_for_tau(tau_requested, lx, ly, self.rh_ratio)
+        if not n_real <= MAX_N:  # also NaN and inf
+            raise ConfigError(
+                f"tau = {tau_requested:.6g} in a {lx:.6g} x {ly:.6g} box with rh_ratio = "
+                f"{self.rh_ratio:.6g} needs n = {n_real:.3g} particles, more than 2**53."
+            )
+        n = max(1, round(n_real))
         tau = units.optical_depth(n, lx, ly, self.rh_ratio)
         return dict(n=n, tau=tau, lx=lx, ly=ly, derived="n", tau_requested=tau_requested)
 
@@ -334,6 +465,8 @@ class RingConfig:
     @classmethod
     def from_dict(cls, d: dict) -> RingConfig:
         """Inverse of ``to_dict``; also accepts a dict of inputs only (no ``derived`` key)."""
+        if not isinstance(d, Mapping):
+            raise ConfigError(f"A config must be a mapping of keys to values, got {_show(d)}.")
         _reject_unknown(d, [f.name for f in fields(cls)])
         d = dict(d)
         derived = d.pop("derived", "")
@@ -354,22 +487,14 @@ class RingConfig:
     @classmethod
     def from_toml(cls, source: str | os.PathLike) -> RingConfig:
         """Read TOML text, or a file when given a path (a str without '=' or a newline)."""
+        if not isinstance(source, str | os.PathLike):
+            raise ConfigError(f"from_toml takes TOML text or a path, got {_show(source)}.")
         is_path = isinstance(source, os.PathLike) or (
             source.strip() and "=" not in source and "\n" not in source
         )
-        if is_path:
-            path = Path(source)
-            try:
-                text = path.read_text()
-            except OSError as e:
-                raise ConfigError(f"Cannot read the config file {str(path)!r}: {e}.") from None
-        else:
-            text = source
-        try:
-            d = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as e:
-            raise ConfigError(f"The config is not valid TOML: {e}.") from None
-        _reject_unknown(d, [f.name for f in fields(cls) if f.init])
+        text = read_config_text(source) if is_path else source
+        where = f"The config file '{os.fspath(source)}'" if is_path else "The config"
+        _reject_unknown(d := parse_toml(text, where), [f.name for f in fields(cls) if f.init])
         return cls(**d)
 
     def replace(self, **changes) -> RingConfig:
@@ -395,6 +520,61 @@ class RingConfig:
             for name in drop:
                 d.pop(name)
         return RingConfig(**d)
+
+
+_FILE_KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISCHR, "a character device"),
+               (stat.S_ISBLK, "a block device"), (stat.S_ISFIFO, "a pipe"),
+               (stat.S_ISSOCK, "a socket"))
+
+
+def read_config_text(path: str | os.PathLike) -> str:
+    """The text of a config file: ConfigError, before anything is read, unless it is a regular
+    file of at most MAX_CONFIG_BYTES (``ringbox run /dev/zero`` would read until memory ran
+    out; a pipe would wait for a writer)."""
+    name = os.fspath(path)
+    try:
+        # non-blocking: opening a pipe returns at once; fstat of the open file has no race
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+    except FileNotFoundError:
+        raise ConfigError(f"The config file '{name}' does not exist.") from None
+    except (OSError, ValueError) as e:  # ValueError: a NUL in the name
+        reason = getattr(e, "strerror", None) or e
+        raise ConfigError(f"Cannot read the config file '{name}': {reason}.") from None
+    try:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):
+            kind = next((k for test, k in _FILE_KINDS if test(info.st_mode)), "not a file")
+            raise ConfigError(f"The config file '{name}' is {kind}, not a TOML file.")
+        if info.st_size > MAX_CONFIG_BYTES:
+            raise ConfigError(f"The config file '{name}' has {info.st_size} bytes, more than "
+                              f"the {MAX_CONFIG_BYTES} a config file may have.")
+        data = b""
+        while len(data) <= MAX_CONFIG_BYTES:  # bounded, should it grow meanwhile
+            chunk = os.read(fd, MAX_CONFIG_BYTES + 1 - len(data))
+            if not chunk:
+                break
+            data += chunk
+    except OSError as e:
+        raise ConfigError(f"Cannot read the config file '{name}': {e.strerror or e}.") from None
+    finally:
+        os.close(fd)
+    if len(data) > MAX_CONFIG_BYTES:
+        raise ConfigError(f"The config file '{name}' has more than the {MAX_CONFIG_BYTES} bytes "
+                          "a config file may have.")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError:
+        raise ConfigError(f"The config file '{name}' is not UTF-8 text.") from None
+
+
+def parse_toml(text: str, where: str = "The config") -> dict:
+    """TOML text as a dict, or ConfigError (``where`` names the source in the message)."""
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{where} is not valid TOML: {e}.") from None
+    except RecursionError:  # arrays or tables nested a thousand deep
+        raise ConfigError(f"{where} is not valid TOML: it nests too deeply.") from None
 
 
 def _compatible(solver, integrator) -> bool:

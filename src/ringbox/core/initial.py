@@ -8,8 +8,15 @@ import numpy as np
 from . import units
 from .config import ConfigError, RingConfig
 from .kernels.images import nearest_image_xy
+from .memory import check_memory
 
 MAX_TRIES = 100_000  # consecutive rejected candidates before one particle is given up on
+# The 3-D cell grid of the placement holds at most this many cells (or 8 a particle, if more):
+# a tall slab (slab_thickness 1e6) or a fine box would otherwise ask for gigabytes of cells.
+# Coarser cells change only which cells are searched, never the positions drawn
+# (docs/validation/input_bounds.md).
+INITIAL_MAX_CELLS = 2**20
+INITIAL_CELLS_PER_PARTICLE = 8
 
 
 @numba.njit(cache=True)
@@ -35,17 +42,33 @@ def _overlaps(x, y, z, pos, head, nxt, ix, iy, iz, ncx, ncy, ncz, lx, ly, d2):
     return False
 
 
+def initial_grid(cfg: RingConfig) -> tuple[int, int, int]:
+    """(ncx, ncy, ncz): the placement's cells, at least a diameter wide in x and y (the box
+    has at least 3 a side) and in z; ncz is capped to keep the grid within INITIAL_MAX_CELLS
+    (or INITIAL_CELLS_PER_PARTICLE a particle), which makes the cells of a tall slab taller."""
+    diameter = 2.0 * cfg.r_p
+    h = cfg.slab_thickness * cfg.r_p
+    ncx, ncy = _floor_count(cfg.lx, diameter), _floor_count(cfg.ly, diameter)
+    cap = max(INITIAL_MAX_CELLS, INITIAL_CELLS_PER_PARTICLE * cfg.n) // (ncx * ncy)
+    return ncx, ncy, max(1, min(_floor_count(h, diameter), cap))
+
+
+def _floor_count(length: float, width: float) -> int:
+    """int(length // width), the number of whole cells; huge (not an error) past float range."""
+    ratio = length // width
+    return int(ratio) if ratio < 2.0**62 else 2**62
+
+
 @numba.njit(cache=True)
-def _add_spheres(cand, pos, placed, fails, max_tries, head, nxt, lx, ly, h, diameter):
-    """Random sequential addition of spheres from candidates ``cand`` (k, 3) uniform in [0, 1).
+def _add_spheres(cand, pos, placed, fails, max_tries, head, nxt, lx, ly, h, diameter, ncx, ncy,
+                 ncz):
+    """Random sequential addition of spheres from candidates ``cand`` (k, 3) uniform in [0, 1),
+    into the cell grid (ncx, ncy, ncz) of ``initial_grid`` (``head``, ``nxt``: its lists).
 
     Fills ``pos`` from row ``placed`` on; returns the new count and the current run of rejected
     candidates, which stops the fill when it reaches ``max_tries``.
     """
     n = pos.shape[0]
-    ncx = int(lx // diameter)
-    ncy = int(ly // diameter)
-    ncz = max(1, int(h // diameter))
     cx = lx / ncx
     cy = ly / ncy
     cz = h / ncz
@@ -86,15 +109,16 @@ def random_positions(cfg: RingConfig, rng: np.random.Generator) -> np.ndarray:
     closer than 2 r_p (nearest image in x and y: the box is plain periodic at t = 0)."""
     diameter = 2.0 * cfg.r_p
     h = cfg.slab_thickness * cfg.r_p
-    n_cells = int(cfg.lx // diameter) * int(cfg.ly // diameter) * max(1, int(h // diameter))
-    head = np.full(n_cells, -1, dtype=np.int64)
+    ncx, ncy, ncz = initial_grid(cfg)
+    head = np.full(ncx * ncy * ncz, -1, dtype=np.int64)
     nxt = np.full(cfg.n, -1, dtype=np.int64)
     pos = np.zeros((cfg.n, 3))
     placed = fails = 0
     while placed < cfg.n:
         cand = rng.random((max(4096, 2 * (cfg.n - placed)), 3))
         placed, fails = _add_spheres(
-            cand, pos, placed, fails, MAX_TRIES, head, nxt, cfg.lx, cfg.ly, h, diameter
+            cand, pos, placed, fails, MAX_TRIES, head, nxt, cfg.lx, cfg.ly, h, diameter, ncx,
+            ncy, ncz
         )
         if fails >= MAX_TRIES:
             raise ConfigError(
@@ -112,6 +136,13 @@ def random_velocities(cfg: RingConfig, rng: np.random.Generator) -> np.ndarray:
     q = units.toomre_q(np.sqrt(np.mean(v[:, 0] ** 2)), cfg.sigma)
     if q < cfg.q_init_min:
         v *= cfg.q_init_min / q  # q > 0 here: the config rejects v_init = 0 with q_init_min > 0
+    # the run measures rms velocities: their squares, summed, must stay finite too
+    if not np.isfinite(np.sum(v * v)):
+        raise ConfigError(
+            f"The initial velocities are too large for float64 (v_init = {cfg.v_init:.4g}, "
+            f"raised to Q = {cfg.q_init_min:.4g} at surface density {cfg.sigma:.4g}); lower "
+            "v_init or q_init_min."
+        )
     return v
 
 
@@ -123,6 +154,7 @@ def initial_conditions(cfg: RingConfig):
     generator (PCG64 seeded with ``cfg.seed``) after use, so its state can be stored. The same
     seed gives the same arrays bit for bit.
     """
+    check_memory(cfg)  # before anything is allocated
     rng = np.random.Generator(np.random.PCG64(cfg.seed))
     pos = random_positions(cfg, rng)
     vel = random_velocities(cfg, rng)

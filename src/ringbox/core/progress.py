@@ -1,7 +1,12 @@
-"""The progress bar of a run: simulated time and speed, to stderr."""
+"""The progress bar of a run: simulated time and speed, to stderr.
+
+A bar that cannot be written (its terminal hung up: SIGHUP, a closed pipe) goes quiet instead of
+failing: the run's own ending (a checkpoint, a message, the exit status) is what matters.
+"""
 
 from __future__ import annotations
 
+import contextlib
 import time
 
 from . import units
@@ -29,10 +34,19 @@ class RunProgress:
                                            t=sim.t / units.T_ORBIT, end=t_end / units.T_ORBIT,
                                            speed="")
         self._last = 0.0
+        self._quiet = False
 
-    def update(self):
+    def _write(self, fn, *args, **kwargs):
+        if self._quiet:
+            return
+        try:
+            fn(*args, **kwargs)
+        except OSError:
+            self._quiet = True
+
+    def update(self, force: bool = False):
         now = time.perf_counter()
-        if now - self._last < 0.2 and self.sim.t < self.t_end:
+        if not force and now - self._last < 0.2 and self.sim.t < self.t_end:
             return
         self._last = now
         wall = max(now - self.wall0, 1e-9)
@@ -40,9 +54,15 @@ class RunProgress:
         orbits_per_min = (self.sim.t - self.t0) / units.T_ORBIT / wall * 60.0
         speed = (f"{steps * self.sim.n / wall:.3g} particle-steps/s, "
                  f"{orbits_per_min:.2f} orbits/min")
-        self.progress.update(self.task, completed=self.sim.t, t=self.sim.t / units.T_ORBIT,
-                             speed=speed)
+        self._write(self.progress.update, self.task, completed=self.sim.t,
+                    t=self.sim.t / units.T_ORBIT, speed=speed)
+
+    def note(self, text: str):
+        """One line above the bar (a warning): never wrapped, so it stays one line."""
+        self._write(self.progress.console.print, text, soft_wrap=True, markup=False,
+                    highlight=False)
 
     def close(self):
-        self.update()
-        self.progress.stop()
+        self.update(force=True)  # where the run ended or stopped
+        with contextlib.suppress(OSError):  # stopped even when quiet: it ends its refresh thread
+            self.progress.stop()

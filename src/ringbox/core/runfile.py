@@ -22,22 +22,56 @@ rows and snapshots are buffered in memory, so a kill loses at most what was not 
 A commit costs a copy of the whole file; the file is kept free of leaked space by HDF5's
 persistent free-space tracking, so rewriting the checkpoint each commit does not grow it.
 Readers (``open_run``) read what they need and close the file, so a live run can be inspected.
+
+A full disk: HDF5 must never see a failed write. A write that fails inside HDF5 leaves the file
+open in the library (its close fails too), and HDF5 tries to close it again when the process
+exits, which crashes the interpreter (a segfault, exit 139), and did at each commit of a run on
+a full disk. So a commit first reserves, for ``PATH.tmp``, the file's size plus a bound on what
+the commit adds (``commit_bound``: its payload plus HDF5's overheads) with ``posix_fallocate``;
+a disk without that room fails there, with a plain ``OSError`` before anything is copied, and
+HDF5's writes all land in space already allocated (it truncates the file to its real end on
+close). Every failure of a commit (reserve, copy, HDF5, fsync, replace)
+removes ``PATH.tmp``, keeps PATH and the buffer as they were and raises ``RunFileWriteError``,
+one sentence. A new file is built in memory and written with plain writes, for the same reason.
+(Where ``posix_fallocate`` does not exist, macOS and Windows, the free space is checked instead;
+on copy-on-write file systems, ZFS, an allocation is a strong hint rather than a guarantee.)
+
+Two writers: a writer owns its file for its lifetime through an exclusive ``flock`` on
+``PATH.writer.lock`` (taken by ``create`` / ``reopen``, released by ``close``, by garbage
+collection or at exit; the kernel releases it when the process dies, so a killed writer leaves
+no stuck lock, only a stale unlocked file that the next writer reuses). A second writer, in
+another process, gets ``RunFileBusy`` naming the holder's pid; in the same process, the newer
+writer takes the file over and the older one can no longer commit. Each commit also checks that
+PATH is still the file this writer last wrote. Readers never take the lock.
 """
 
 from __future__ import annotations
 
+import atexit
 import datetime
+import errno
+import io
 import json
+import math
 import os
 import platform
 import shutil
 import socket
+import weakref
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import NamedTuple
 
 import h5py
 import numpy as np
+
+from .config import ConfigError
+from .outputs import cannot_write, check_writable, file_kind
+
+try:
+    import fcntl
+except ImportError:  # Windows: no flock; a run's file is then not protected from a second writer
+    fcntl = None
 
 _CHUNK_ROWS = 1024
 _JSON_KEYS = "__json__"
@@ -46,8 +80,29 @@ _JSON_KEYS = "__json__"
 _FILE_SPACE = dict(fs_strategy="fsm", fs_persist=True, fs_threshold=1)
 
 
+# What a commit may add to the file beyond its payload (the arrays, whole chunks of the
+# timeseries columns, the attributes' text): HDF5's object headers, B-tree nodes and heaps, per
+# new snapshot (2.2 kB measured), per checkpoint entry or column, and once per commit (25 kB
+# measured for a first commit). Bounds, not estimates, so that HDF5 never writes past the space
+# a commit reserves (module docstring); tests/test_storage_faults.py measures commits of many
+# shapes against them.
+SNAPSHOT_OVERHEAD_BYTES = 4096
+ENTRY_OVERHEAD_BYTES = 1024
+COMMIT_SLACK_BYTES = 256 * 1024
+_COPY_BUFFER = 1 << 20
+
+
 def _tmp_path(path: Path) -> Path:
     return path.with_name(path.name + ".tmp")
+
+
+def lock_path(path) -> Path:
+    """The lock file of the run file at path, ``PATH.writer.lock`` (present while a writer
+    holds it, or stale after a killed one: harmless, the next writer reuses it). Not
+    ``PATH.lock``: tools/sweep.py holds an flock on that one around each task, and a second
+    flock of one file through another descriptor fails even within one process."""
+    path = Path(path)
+    return path.with_name(path.name + ".writer.lock")
 
 
 def _fsync_path(path: Path, directory: bool = False) -> None:
@@ -60,10 +115,57 @@ def _fsync_path(path: Path, directory: bool = False) -> None:
         os.close(fd)
 
 
+def _remove(path: Path) -> None:
+    try:
+        path.unlink(missing_ok=True)
+    except OSError:
+        pass  # a tmp that cannot be removed is overwritten by the next commit
+
+
+def _reserve(fd: int, size: int, path: Path) -> None:
+    """Allocate ``size`` bytes for the file open at fd now, so that writes within them cannot fail
+    for want of space later (OSError ENOSPC here instead)."""
+    if hasattr(os, "posix_fallocate"):
+        try:
+            os.posix_fallocate(fd, 0, size)
+            return
+        except OSError as e:
+            if e.errno not in (errno.EINVAL, errno.EOPNOTSUPP, errno.ENOSYS):
+                raise
+    # No allocation to be had: at least make sure the room is there now.
+    if shutil.disk_usage(path.parent).free < size:
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
+
+
+def _copy_reserved(src: Path, tmp: Path, size: int) -> None:
+    """src's bytes into tmp, in ``size`` bytes reserved first (the rest zeros, which HDF5
+    ignores: the file's end is in its superblock, and it truncates the file to it on close)."""
+    with open(tmp, "w+b") as dst:
+        _reserve(dst.fileno(), size, tmp)
+        with open(src, "rb") as f:
+            shutil.copyfileobj(f, dst, _COPY_BUFFER)
+
+
+def _write_new(tmp: Path, data) -> None:
+    """A new file at tmp holding ``data``, fsynced (plain writes: a failure is a clean OSError)."""
+    with open(tmp, "wb") as f:
+        f.write(data)
+        f.flush()
+        os.fsync(f.fileno())
+
+
 def _publish(tmp: Path, path: Path) -> None:
-    _fsync_path(tmp)
     os.replace(tmp, path)
     _fsync_path(path.parent, directory=True)
+
+
+def _identity(path: Path) -> tuple | None:
+    """What changes whenever the file at path is replaced or modified."""
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        return None
+    return st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns
 
 
 def _json_default(obj):
@@ -104,26 +206,209 @@ def _provenance() -> dict:
     }
 
 
+def _side_files(path: Path) -> tuple[Path, ...]:
+    """The files a run file at path comes with: its commit's temporary and its lock."""
+    return _tmp_path(path), lock_path(path)
+
+
 def default_output_path(directory=".", prefix: str = "ringbox") -> Path:
     """``PREFIX-YYYYmmdd-HHMMSS.h5`` in local time, with ``-2``, ``-3``... when the name is taken.
 
-    Only existing files count as taken: two processes choosing a name in the same instant may
-    still pick the same one, and then the second ``RunWriter.create`` raises FileExistsError.
+    A name is taken when the file, its commit's temporary, its lock (a writer may be creating it
+    this very second) or its picture (``.png``) exists. Two processes choosing a name in the same
+    instant may still pick the same one; the second then gets ``RunFileBusy`` or
+    ``FileExistsError`` from ``RunWriter.create``.
     """
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     directory = Path(directory)
     path = directory / f"{prefix}-{stamp}.h5"
     k = 2
-    while path.exists() or _tmp_path(path).exists():
+    while any(p.exists() for p in (path, *_side_files(path), path.with_suffix(".png"))):
         path = directory / f"{prefix}-{stamp}-{k}.h5"
         k += 1
     return path
 
 
-class RunWriter:
-    """Appends to a run file by atomic whole-file commits (see the module docstring)."""
+# --- errors ---------------------------------------------------------------------------------
 
-    def __init__(self, path, columns: dict[str, np.dtype], next_snapshot: int):
+
+class RunFileError(ConfigError):
+    """A file that cannot be read as a run file (not HDF5, truncated, damaged, not ringbox's):
+    the message is one sentence."""
+
+
+class RunFileBusy(ConfigError):
+    """The run file is being written by another writer (another process, pid named when known,
+    or a newer writer of this process)."""
+
+
+class RunFileWriteError(OSError):
+    """A commit could not be written (a full disk, an I/O error). The run file is as it was at
+    its last commit (or, with ``committed``, at this one, whose durability is not certain); the
+    commit's temporary is removed. ``errno`` and ``strerror`` are the cause's."""
+
+    def __init__(self, path, cause: OSError, committed: bool = False):
+        super().__init__(cause.errno, cause.strerror or str(cause), str(path))
+        self.path = Path(path)
+        self.committed = committed
+
+    def __str__(self) -> str:
+        reason = (self.strerror or "an I/O error").rstrip(".")
+        if self.committed:
+            return (f"The run file '{self.path}' was written but its directory could not be "
+                    f"synced ({reason}); the file is whole.")
+        return (f"Cannot write the run file '{self.path}' ({reason}); it is left as it was at its "
+                "last commit.")
+
+
+# --- the writer's lock ----------------------------------------------------------------------
+
+
+class _Lock:
+    """An exclusive ``flock`` on ``PATH.writer.lock``, held by one process; the kernel drops it
+    when the process dies, however it dies."""
+
+    def __init__(self, path: Path):
+        self.path = lock_path(path)
+        self.fd: int | None = None
+        self.pid = os.getpid()
+        self.owner = None  # a weak reference to the RunWriter that holds it
+
+    def acquire(self, run_path: Path) -> _Lock:
+        while True:
+            try:
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT | getattr(os, "O_CLOEXEC", 0),
+                             0o644)
+            except OSError as e:
+                raise cannot_write(run_path, e, "run file") from None
+            if fcntl is None:
+                break
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                holder = _read_holder(fd)
+                os.close(fd)
+                raise RunFileBusy(f"'{run_path}' is being written by another ringbox process"
+                                  f"{holder}; wait for it to end or stop it, or write another "
+                                  "file.") from None
+            except OSError:
+                break  # a file system without locks (some network mounts): go on unprotected
+            # The last holder may have removed the file between our open and our flock: then
+            # we hold a lock on a name nobody else will find. Only the current file counts.
+            try:
+                current = os.stat(self.path).st_ino
+            except FileNotFoundError:
+                current = None
+            if current == os.fstat(fd).st_ino:
+                break
+            os.close(fd)
+        try:  # who holds it, for the message of a second writer (a courtesy: may fail on a
+            os.ftruncate(fd, 0)  # full disk)
+            os.write(fd, f"{os.getpid()} {socket.gethostname()}\n".encode())
+        except OSError:
+            pass
+        self.fd = fd
+        return self
+
+    def release(self) -> None:
+        fd, self.fd = self.fd, None
+        if fd is None or os.getpid() != self.pid:  # a forked child does not own its parent's
+            return
+        try:  # remove the file while still holding it, so no one locks a name being removed
+            if os.stat(self.path).st_ino == os.fstat(fd).st_ino:
+                os.unlink(self.path)
+        except OSError:
+            pass
+        os.close(fd)
+
+
+def _read_holder(fd: int) -> str:
+    try:
+        pid, host = os.pread(fd, 200, 0).decode().split()
+        int(pid)
+    except (OSError, ValueError, UnicodeDecodeError):
+        return ""
+    return f" (pid {pid}" + ("" if host == socket.gethostname() else f" on {host}") + ")"
+
+
+# The locks this process holds, by the run file's real path. A second writer of a file in the
+# same process takes the lock over from the first (which can then no longer commit).
+_HELD: dict[str, _Lock] = {}
+
+
+def _key(path: Path) -> str:
+    return os.path.realpath(path)
+
+
+def _take_lock(path: Path) -> tuple[_Lock, bool]:
+    """The lock of path for a new writer of this process, and whether it was acquired now."""
+    lock = _HELD.get(_key(path))
+    if lock is not None and lock.fd is not None and lock.pid == os.getpid():
+        return lock, False
+    lock = _Lock(path).acquire(path)
+    _HELD[_key(path)] = lock
+    return lock, True
+
+
+def _drop_lock(path: Path, lock: _Lock) -> None:
+    if _HELD.get(_key(path)) is lock:
+        del _HELD[_key(path)]
+    lock.release()
+
+
+@atexit.register
+def _release_all() -> None:
+    """At a normal exit (sys.exit included), remove the lock files this process holds."""
+    for key, lock in list(_HELD.items()):
+        _HELD.pop(key, None)
+        lock.release()
+
+
+def check_output(path, *, force: bool = False) -> Path:
+    """Before any work: ``path`` if a new run file can be written there, else ConfigError (one
+    sentence: a directory, a missing directory, a name too long, a read-only or pseudo file
+    system, a directory in the way of PATH.tmp or its lock), ``RunFileBusy`` (another writer
+    holds it) or FileExistsError (it exists and ``force`` is false). Leaves nothing behind."""
+    path = Path(path)
+    _check_names(path)
+    if _HELD.get(_key(path)) is None:  # this process's own writer may replace it
+        lock = _Lock(path).acquire(path)  # a real attempt to make a file beside it
+        lock.release()
+    if file_kind(path, "run file") and not force:
+        raise FileExistsError(f"{path} exists; use --force to overwrite it")
+    check_writable(_tmp_path(path), "run file's temporary")
+    return path
+
+
+def _check_names(path: Path) -> None:
+    check_kind = file_kind(path, "run file")
+    if check_kind == "dir":
+        raise ConfigError(f"The run file '{path}' is a directory; give a file name.")
+    if check_kind == "other":
+        raise ConfigError(f"The run file '{path}' is not a regular file; give a file name.")
+    parent = file_kind(path.parent, "run file")
+    if parent != "dir":
+        raise ConfigError(f"The directory of the run file '{path}' does not exist.")
+    for side in _side_files(path):
+        if file_kind(side, "run file") not in (None, "file"):
+            raise ConfigError(f"'{side}' is in the way of the run file '{path}': ringbox needs "
+                              "that name for its commits; move it away.")
+
+
+# --- the writer -----------------------------------------------------------------------------
+
+
+class RunWriter:
+    """Appends to a run file by atomic whole-file commits (see the module docstring).
+
+    It owns the file from ``create`` / ``reopen`` until ``close`` (or its garbage collection, or
+    the process's end): use it as a context manager, or call ``close``, to let another writer
+    in sooner. A commit after ``close`` takes the file back, if it is still the one this writer
+    last wrote.
+    """
+
+    def __init__(self, path, columns: dict[str, np.dtype], next_snapshot: int,
+                 lock: _Lock | None = None):
         self.path = Path(path)
         self._columns = columns  # name -> dtype, fixed by the first row ever written
         self._next_snapshot = next_snapshot
@@ -131,31 +416,96 @@ class RunWriter:
         self._snapshots: list[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = []
         self._drop_after: float | None = None
         self._config: dict | None = None
+        self._lock = lock
+        if lock is not None:
+            lock.owner = weakref.ref(self)
+        self._identity = _identity(self.path)
 
     @classmethod
     def create(
         cls, path, config: dict, *, force: bool = False, extra_attrs: dict | None = None
     ) -> RunWriter:
         path = Path(path)
-        if path.exists() and not force:
-            raise FileExistsError(f"{path} exists; use --force to overwrite it")
-        attrs = {"config": json.dumps(config, default=_json_default), **_provenance()}
-        attrs.update(extra_attrs or {})
-        tmp = _tmp_path(path)
-        with h5py.File(tmp, "w", **_FILE_SPACE) as f:
-            f.attrs.update(attrs)
-            for name in ("timeseries", "snapshots", "checkpoint"):
-                f.create_group(name, track_order=True)
-        _publish(tmp, path)
-        return cls(path, {}, 0)
+        _check_names(path)
+        lock, fresh = _take_lock(path)
+        try:
+            if file_kind(path, "run file") and not force:
+                raise FileExistsError(f"{path} exists; use --force to overwrite it")
+            attrs = {"config": json.dumps(config, default=_json_default), **_provenance()}
+            attrs.update(extra_attrs or {})
+            # Built in memory, written with plain writes: HDF5 never meets a full disk.
+            image = io.BytesIO()
+            with h5py.File(image, "w", **_FILE_SPACE) as f:
+                f.attrs.update(attrs)
+                for name in ("timeseries", "snapshots", "checkpoint"):
+                    f.create_group(name, track_order=True)
+            tmp = _tmp_path(path)
+            try:
+                _write_new(tmp, image.getbuffer())
+                _publish(tmp, path)
+            except OSError as e:
+                _remove(tmp)
+                raise RunFileWriteError(path, e) from e
+        except BaseException:
+            if fresh:
+                _drop_lock(path, lock)
+            raise
+        return cls(path, {}, 0, lock)
 
     @classmethod
     def reopen(cls, path) -> RunWriter:
         path = Path(path)
-        with h5py.File(path, "r") as f:
-            columns = {name: ds.dtype for name, ds in f["timeseries"].items()}
-            names = list(f["snapshots"])
-        return cls(path, columns, max((int(n) for n in names), default=-1) + 1)
+        lock, fresh = _take_lock(path)
+        try:
+            run = Run(path)
+        except BaseException:
+            if fresh:
+                _drop_lock(path, lock)
+            raise
+        columns = {name: col.dtype for name, col in run.timeseries.items()}
+        next_snapshot = max((int(n) for n in run._snapshot_names), default=-1) + 1
+        return cls(path, columns, next_snapshot, lock)
+
+    # --- ownership ------------------------------------------------------------------------
+
+    def _owns(self) -> bool:
+        lock = self._lock
+        return (lock is not None and lock.fd is not None and lock.owner is not None
+                and lock.owner() is self and _HELD.get(_key(self.path)) is lock)
+
+    def close(self) -> None:
+        """Let the file go (the lock; the buffer is kept). Idempotent."""
+        lock, self._lock = self._lock, None
+        if lock is not None and lock.owner is not None and lock.owner() is self:
+            _drop_lock(self.path, lock)
+
+    def __enter__(self) -> RunWriter:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001 - at interpreter shutdown modules may be gone
+            pass
+
+    def _hold(self) -> None:
+        """Make sure this writer owns its file and that the file is the one it last wrote."""
+        if not self._owns():
+            if self._lock is not None or _HELD.get(_key(self.path)) is not None:
+                raise RunFileBusy(f"Another writer of '{self.path}' was opened in this process; "
+                                  "this one can no longer commit to it.")
+            lock, _ = _take_lock(self.path)
+            self._lock = lock
+            lock.owner = weakref.ref(self)
+        if _identity(self.path) != self._identity:
+            self.close()
+            raise RunFileBusy(f"'{self.path}' changed since this writer last wrote it (another "
+                              "writer?); reopen it to go on.")
+
+    # --- the buffer -----------------------------------------------------------------------
 
     def append_sample(self, row: dict[str, float | int]) -> None:
         if not self._columns:
@@ -201,10 +551,31 @@ class RunWriter:
         """Replace the root ``config`` attribute on the next commit (resume with a new end)."""
         self._config = config
 
+    def commit_bound(self, checkpoint: dict | None = None) -> int:
+        """Bytes a commit of the buffer (and ``checkpoint``) may add to the file, at most: its
+        payload (new arrays, whole chunks of the timeseries columns, attributes) plus HDF5's
+        overheads (``SNAPSHOT_OVERHEAD_BYTES``, ``ENTRY_OVERHEAD_BYTES``, ``COMMIT_SLACK_BYTES``).
+        A commit reserves the file's size plus this much before it copies anything."""
+        size = COMMIT_SLACK_BYTES
+        if self._rows:
+            chunks = len(self._rows) // _CHUNK_ROWS + 2  # a partial chunk at each end
+            size += sum(chunks * _CHUNK_ROWS * np.dtype(dt).itemsize + ENTRY_OVERHEAD_BYTES
+                        for dt in self._columns.values())
+        for _, pos, vel, ids in self._snapshots:
+            size += pos.nbytes + vel.nbytes + ids.nbytes + SNAPSHOT_OVERHEAD_BYTES
+        for value in (checkpoint or {}).values():
+            size += ENTRY_OVERHEAD_BYTES + (value.nbytes if isinstance(value, np.ndarray)
+                                            else len(json.dumps(value, default=_json_default)))
+        if self._config is not None:
+            size += len(json.dumps(self._config, default=_json_default))
+        return size
+
     def commit(self, checkpoint: dict | None = None) -> None:
         """Write the buffer (and replace the checkpoint, if one is given) atomically.
 
-        With ``checkpoint=None`` the file's checkpoint is left as it was.
+        With ``checkpoint=None`` the file's checkpoint is left as it was. A failure to write
+        (a full disk) raises ``RunFileWriteError`` with the file as it was and the buffer kept,
+        so the commit can be retried; ``RunFileBusy`` if another writer has the file.
         """
         pending = (self._rows or self._snapshots or self._drop_after is not None
                    or self._config is not None)
@@ -212,34 +583,50 @@ class RunWriter:
             return  # nothing would change: spare the copy
         if checkpoint is not None:
             _check_checkpoint(checkpoint)
+        self._hold()
         tmp = _tmp_path(self.path)
         next_snapshot = self._next_snapshot
-        shutil.copyfile(self.path, tmp)
         try:
+            size = os.path.getsize(self.path) + self.commit_bound(checkpoint)
+            _copy_reserved(self.path, tmp, size)
             with h5py.File(tmp, "r+") as f:
-                # Delete before writing, so the new data reuses the freed space.
-                if checkpoint is not None:
-                    del f["checkpoint"]
-                if self._drop_after is not None:
-                    self._truncate(f, self._drop_after)
-                if checkpoint is not None:
-                    _write_checkpoint(f.create_group("checkpoint"), checkpoint)
-                if self._config is not None:
-                    f.attrs["config"] = json.dumps(self._config, default=_json_default)
-                self._write_rows(f["timeseries"])
-                self._write_snapshots(f["snapshots"])
+                self._edit(f, checkpoint)
             _fsync_path(tmp)
             os.replace(tmp, self.path)
-        except BaseException:
+        except BaseException as e:
             # PATH is untouched and the buffer kept, so the commit can simply be retried.
             self._next_snapshot = next_snapshot
-            tmp.unlink(missing_ok=True)
+            _remove(tmp)
+            if isinstance(e, OSError):
+                # The run stops here: let the file go, so that a resume elsewhere (once there
+                # is room) is not refused while this writer lingers; a retry takes it back.
+                self.close()
+                raise RunFileWriteError(self.path, e) from e
             raise
         self._rows.clear()
         self._snapshots.clear()
         self._drop_after = None
         self._config = None
-        _fsync_path(self.path.parent, directory=True)  # after the clear: the data is in PATH now
+        self._identity = _identity(self.path)
+        try:
+            _fsync_path(self.path.parent, directory=True)  # after the clear: PATH holds the data
+        except OSError as e:
+            self.close()
+            raise RunFileWriteError(self.path, e, committed=True) from e
+
+    def _edit(self, f: h5py.File, checkpoint: dict | None) -> None:
+        """The commit's changes to the copy open in f."""
+        # Delete before writing, so the new data reuses the freed space.
+        if checkpoint is not None:
+            del f["checkpoint"]
+        if self._drop_after is not None:
+            self._truncate(f, self._drop_after)
+        if checkpoint is not None:
+            _write_checkpoint(f.create_group("checkpoint"), checkpoint)
+        if self._config is not None:
+            f.attrs["config"] = json.dumps(self._config, default=_json_default)
+        self._write_rows(f["timeseries"])
+        self._write_snapshots(f["snapshots"])
 
     def _truncate(self, f: h5py.File, t_cut: float) -> None:
         ts = f["timeseries"]
@@ -301,14 +688,63 @@ def _write_checkpoint(g: h5py.Group, checkpoint: dict) -> None:
         g.attrs[_JSON_KEYS] = json_keys
 
 
-def _read_checkpoint(g: h5py.Group) -> dict:
-    json_keys = {_plain(k) for k in g.attrs.get(_JSON_KEYS, [])}
+def _read_checkpoint(g: h5py.Group, where: str = "the run file") -> dict:
+    json_keys = {_plain(k) for k in np.atleast_1d(g.attrs.get(_JSON_KEYS, []))}
     out = {}
     for key, value in g.attrs.items():
         if key != _JSON_KEYS:
-            out[key] = json.loads(value) if key in json_keys else _plain(value)
-    out.update({key: ds[...] for key, ds in g.items()})
+            try:
+                out[key] = json.loads(value) if key in json_keys else _plain(value)
+            except (TypeError, ValueError):
+                raise RunFileError(f"The checkpoint attribute '{key}' of {where} is not JSON; "
+                                   "the file is damaged.") from None
+    for key, ds in g.items():
+        if not isinstance(ds, h5py.Dataset):
+            raise RunFileError(f"The checkpoint of {where} holds a group '{key}' where a "
+                               "dataset belongs; the file is damaged.")
+        out[key] = ds[...]
     return out
+
+
+def _snapshot_time(snaps: h5py.Group, name: str, where: str) -> float:
+    """Snapshot ``name``'s time, after checking that it holds pos, vel and id of one N."""
+    g = snaps[name]
+    if not name.isdigit() or not isinstance(g, h5py.Group):
+        raise RunFileError(f"'{name}' in the snapshots of {where} is not a snapshot; the file "
+                           "is damaged.")
+    missing = [k for k in ("pos", "vel", "id") if not isinstance(g.get(k), h5py.Dataset)]
+    missing += [] if "t" in g.attrs else ["its time t"]
+    if missing:
+        raise RunFileError(f"Snapshot {name} of {where} lacks {', '.join(missing)}; the file "
+                           "is damaged.")
+    shape = g["id"].shape
+    if len(shape) != 1 or g["pos"].shape != (*shape, 3) or g["vel"].shape != (*shape, 3):
+        raise RunFileError(f"Snapshot {name} of {where} holds arrays of unequal shapes (pos "
+                           f"{g['pos'].shape}, vel {g['vel'].shape}, id {shape}); the file is "
+                           "damaged.")
+    t = _plain(g.attrs["t"])
+    if isinstance(t, bool) or not isinstance(t, int | float) or not math.isfinite(t):
+        raise RunFileError(f"Snapshot {name} of {where} has the time {t!r}; the file is "
+                           "damaged.")
+    return float(t)
+
+
+def _json_kind(value) -> str:
+    kinds = {list: "a list", str: "a string", bool: "a boolean", int: "a number",
+             float: "a number", type(None): "null"}
+    return kinds.get(type(value), type(value).__name__)
+
+
+def _h5_reason(e: BaseException) -> str:
+    """An h5py or Python error as a clause of one line."""
+    text = " ".join(str(e).split()) or type(e).__name__
+    if "file signature not found" in text:
+        return "it is not an HDF5 file"
+    if "truncated file" in text:
+        return "it is truncated (a copy cut short?)"
+    if isinstance(e, KeyError):
+        return f"it lacks {text}"
+    return text[0].lower() + text[1:]
 
 
 class Snapshot(NamedTuple):
@@ -359,20 +795,65 @@ class Run:
 
     def __init__(self, path):
         self.path = Path(path)
-        with h5py.File(self.path, "r") as f:
-            attrs = {k: _plain(v) for k, v in f.attrs.items()}
-            self.config: dict = json.loads(attrs.pop("config"))
-            self.attrs: dict = attrs
-            self.timeseries = Timeseries({k: ds[...] for k, ds in f["timeseries"].items()})
-            snaps = f["snapshots"]
-            self._snapshot_names = sorted(snaps)
-            self.snapshot_times = np.array(
-                [snaps[n].attrs["t"] for n in self._snapshot_names], dtype=np.float64
-            )
-            # Read with the timeseries, from the same version of the file, so the two agree.
-            g = f.get("checkpoint")
-            has_checkpoint = g is not None and (len(g) or len(g.attrs))
-            self.checkpoint: dict | None = _read_checkpoint(g) if has_checkpoint else None
+        try:
+            f = h5py.File(self.path, "r")
+        except FileNotFoundError:
+            raise RunFileError(f"The run file '{self.path}' does not exist.") from None
+        except OSError as e:
+            raise RunFileError(f"Cannot read '{self.path}' as a run file: {_h5_reason(e)}.") \
+                from None
+        with f:
+            try:
+                self._read(f)
+            except RunFileError:
+                raise
+            except (OSError, KeyError, ValueError, TypeError, RuntimeError) as e:
+                raise RunFileError(f"Cannot read '{self.path}' as a run file: "
+                                   f"{_h5_reason(e)}.") from None
+
+    def _read(self, f: h5py.File) -> None:
+        """Everything but the snapshots' arrays, checked for the damage that would otherwise
+        surface as a traceback in whatever reads it next."""
+        where = f"'{self.path}'"
+        attrs = {k: _plain(v) for k, v in f.attrs.items()}
+        if "config" not in attrs:
+            raise RunFileError(f"{where} is not a ringbox run file: it has no config attribute.")
+        try:
+            config = json.loads(attrs.pop("config"))
+        except (TypeError, ValueError):
+            raise RunFileError(f"The config attribute of {where} is not JSON; the file is "
+                               "damaged.") from None
+        if not isinstance(config, dict):
+            raise RunFileError(f"The config attribute of {where} is not a JSON object but "
+                               f"{_json_kind(config)}; the file is damaged.")
+        self.config: dict = config
+        self.attrs: dict = attrs
+        for name in ("timeseries", "snapshots"):
+            if not isinstance(f.get(name), h5py.Group):
+                raise RunFileError(f"{where} is not a whole ringbox run file: it has no "
+                                   f"'{name}' group.")
+        columns = {}
+        for name, ds in f["timeseries"].items():
+            if not isinstance(ds, h5py.Dataset) or ds.ndim != 1:
+                raise RunFileError(f"The timeseries column '{name}' of {where} is not a 1-D "
+                                   "dataset; the file is damaged.")
+            columns[name] = ds[...]
+        lengths = {name: len(col) for name, col in columns.items()}
+        if len(set(lengths.values())) > 1:
+            shown = ", ".join(f"{k} {n}" for k, n in lengths.items())
+            raise RunFileError(f"The timeseries columns of {where} have unequal lengths "
+                               f"({shown}); the file is damaged.")
+        self.timeseries = Timeseries(columns)
+        snaps = f["snapshots"]
+        self._snapshot_names = sorted(snaps)
+        times = []
+        for name in self._snapshot_names:
+            times.append(_snapshot_time(snaps, name, where))
+        self.snapshot_times = np.array(times, dtype=np.float64)
+        # Read with the timeseries, from the same version of the file, so the two agree.
+        g = f.get("checkpoint")
+        has_checkpoint = isinstance(g, h5py.Group) and (len(g) or len(g.attrs))
+        self.checkpoint: dict | None = _read_checkpoint(g, where) if has_checkpoint else None
 
     def ring_config(self):
         """The run's configuration as a ``RingConfig`` (ConfigError if it is not one)."""
@@ -399,9 +880,13 @@ class Run:
 
     def snapshot(self, i: int) -> Snapshot:
         name = self._snapshot_names[i]  # IndexError out of range; negative i counts from the end
-        with h5py.File(self.path, "r") as f:
-            g = f["snapshots"][name]
-            return Snapshot(float(g.attrs["t"]), g["pos"][...], g["vel"][...], g["id"][...])
+        try:
+            with h5py.File(self.path, "r") as f:
+                g = f["snapshots"][name]
+                return Snapshot(float(g.attrs["t"]), g["pos"][...], g["vel"][...], g["id"][...])
+        except (OSError, KeyError) as e:
+            raise RunFileError(f"Cannot read snapshot {name} of '{self.path}': "
+                               f"{_h5_reason(e)}.") from None
 
     def iter_snapshots(self) -> Iterator[Snapshot]:
         for i in range(self.n_snapshots):

@@ -14,16 +14,27 @@ Everything that happens on a cadence (timeseries samples, snapshots, checkpoints
 happens at an exact time: the step before it is shortened to land on it, so a run killed and
 resumed from a checkpoint takes the very same steps as one that never stopped (cadence.py).
 Time spent is charged to categories (timers.py), read by ``ringbox bench``.
+
+Two things stop a run before its end, each after committing what it has: SIGINT, SIGTERM or
+SIGHUP, between two steps (signals.py: a checkpoint of the state reached, then
+``RunInterrupted``, a KeyboardInterrupt), and a runaway state (runaway.py: overlaps deeper than
+``OVERLAP_STOP`` of a diameter or a non-finite position or velocity; the checkpoint of the last
+good state and a snapshot of the one that ran away, then ``RunawayError``). Overlaps deeper than
+``OVERLAP_WARN`` only add a record to ``sim.warnings``, which the run file's checkpoint holds.
 """
 
 from __future__ import annotations
 
+import copy
 import json
+import math
+import warnings
+from contextlib import contextmanager
 
 import numba
 import numpy as np
 
-from . import cadence, units
+from . import cadence, runaway, units
 from .box import ShearingBox, peculiar
 from .collision_laws import make_law
 from .config import ConfigError, RingConfig
@@ -34,6 +45,7 @@ from .kernels.collisions import resolve_collisions
 from .kernels.hill import derivatives
 from .progress import RunProgress
 from .runfile import RunWriter, default_output_path, open_run
+from .signals import RunInterrupted, StopSignals, deferred_signals
 from .state import State
 from .timers import Timers
 
@@ -52,23 +64,29 @@ class Simulation:
         if (pos is None) != (vel is None):
             raise ConfigError("Give both pos and vel, or neither.")
         rng_state = None
-        if pos is not None:
-            pos, vel = _particles(pos, vel)
-            if config.n != len(pos):
-                config = config.replace(n=len(pos))
-        else:
-            pos, vel, rng = initial_conditions(config)
-            rng_state = json.dumps(rng.bit_generator.state)
         t = float(t)
         if not np.isfinite(t):
             raise ConfigError(f"t must be finite, got {t!r}.")
-        self.timers = Timers()
-        self._bind(config)
-        self.box.wrap(pos, vel, t)
-        g, jg = self.gravity.acc_jerk(pos, vel, t)
+        # The set-up's kernels (initial conditions, the first gravity) take seconds at large N:
+        # a signal meanwhile is held until they are done (signals.py), then acted on as usual.
+        with deferred_signals():
+            if pos is not None:
+                pos, vel = _particles(pos, vel)
+                if config.n != len(pos):
+                    config = config.replace(n=len(pos))
+            else:
+                pos, vel, rng = initial_conditions(config)
+                rng_state = json.dumps(rng.bit_generator.state)
+            self.timers = Timers()
+            self._bind(config)
+            self.box.wrap(pos, vel, t)
+            g, jg = self.gravity.acc_jerk(pos, vel, t)
         self.state = State(pos, vel, g, jg, ids=np.arange(len(pos), dtype=np.int64), t=t,
                            rng_state=rng_state)
         self.writer: RunWriter | None = None
+        # the run's warnings so far (runaway.warning_record dicts), kept in the file's checkpoint
+        self.warnings: list[dict] = []
+        self._committed_steps: int | None = None
 
     def _bind(self, config: RingConfig) -> None:
         """Choose the parts by name for this config; the box is bound to the solver once."""
@@ -89,6 +107,8 @@ class Simulation:
         sim._bind(config)
         sim.state = state
         sim.writer = None
+        sim.warnings = []
+        sim._committed_steps = None
         return sim
 
     # --- the state, by name -----------------------------------------------------------------
@@ -129,6 +149,14 @@ class Simulation:
     def step(self, h: float, prep=None) -> tuple[int, float]:
         """Advance by h: the integrator's step, boundaries, collisions. Returns (collisions,
         deepest overlap)."""
+        n_coll, overlap, new = self._try_step(h, prep)
+        self._accept(h, *new)
+        return n_coll, overlap
+
+    def _try_step(self, h: float, prep):
+        """The step of ``step`` without touching the state: (collisions, deepest overlap, the
+        new (pos, vel, g, jg, t)). Every array it returns is new, so the state stays the last
+        good one until ``_accept``."""
         s = self.state
         if prep is None:
             prep = self.prepare()
@@ -137,10 +165,13 @@ class Simulation:
         n_coll, overlap, changed, old_pos, old_vel = self._boundaries_and_collisions(x1, v1, t1)
         g1, jg1 = self.integrator.after_collisions(x1, v1, t1, g1, jg1, changed, old_pos,
                                                    old_vel)
+        return n_coll, overlap, (x1, v1, g1, jg1, t1)
+
+    def _accept(self, h: float, x1, v1, g1, jg1, t1) -> None:
+        s = self.state
         s.pos, s.vel, s.g, s.jg, s.t = x1, v1, g1, jg1, t1
         s.n_steps += 1
         s.last_dt = h
-        return n_coll, overlap
 
     def _boundaries_and_collisions(self, x1, v1, t1):
         """Wrap the stepped state at t1, then resolve collisions in place; returns
@@ -177,6 +208,10 @@ class Simulation:
         """Everything needed to continue bit for bit."""
         return self.state.to_checkpoint()
 
+    def _file_checkpoint(self) -> dict:
+        """The run file's checkpoint: the state's, and the run's warnings up to it."""
+        return {**self.checkpoint(), "warnings": copy.deepcopy(self.warnings)}
+
     @classmethod
     def resume(cls, path) -> Simulation:
         """A simulation restored from the checkpoint of a run file, ready to ``run`` on."""
@@ -185,6 +220,7 @@ class Simulation:
             raise ConfigError(f"{path} holds no checkpoint to resume from.")
         state = State.from_checkpoint(run.checkpoint, source=f"The checkpoint of {path}")
         sim = cls.from_state(run.ring_config(), state)
+        sim.warnings = _checkpoint_warnings(run.checkpoint, state.t, path)
         sim.writer = RunWriter.reopen(path)
         sim.writer.drop_after(sim.t)
         return sim
@@ -196,6 +232,16 @@ class Simulation:
         """Run until ``orbits`` in all (default: the config's), writing the run file.
 
         Cadences are in orbits and default to the config's. Returns the open run (``Run``).
+
+        Run in the main thread, SIGINT, SIGTERM and SIGHUP stop it between two steps (the stop
+        waits for the step under way: seconds at N 1e5, and numba's compilation of its kernels
+        on a first run): the state reached is committed as the
+        checkpoint, which resumes bit for bit, and ``RunInterrupted`` (a KeyboardInterrupt) is
+        raised; signals while that commit is made wait for it. A runaway state (overlaps past
+        ``runaway.OVERLAP_STOP`` of a diameter, or non-finite) raises ``RunawayError`` after
+        committing the last good state's checkpoint and a snapshot of the state that ran away;
+        overlaps past ``runaway.OVERLAP_WARN`` add a record to ``self.warnings`` (and the
+        file's checkpoint) and a ``RunawayWarning``.
         """
         changes = {k: v for k, v in (("orbits", orbits), ("snapshot_every", snapshot_every),
                                      ("checkpoint_every", checkpoint_every),
@@ -206,21 +252,39 @@ class Simulation:
         s = self.state
         t_end = cadence.on_cadence(cfg.orbits * units.T_ORBIT,
                                    (cfg.sample_every, cfg.snapshot_every, cfg.checkpoint_every))
-        if self.writer is None:
-            self._open_writer(output, force)
-        else:
-            self.writer.set_config(cfg.to_dict())
-        bar = RunProgress(self, t_end) if progress else None
-        try:
-            while s.t < t_end - cadence.slack(t_end):
-                if self._step_towards(self._next_event(t_end)):
-                    self._record_events(final=s.t >= t_end - cadence.slack(t_end))
-                    if bar is not None:
-                        bar.update()
-        finally:
-            if bar is not None:
-                bar.close()
+        # From here to the end signals only set stop.signum; the loop acts on it between steps.
+        with StopSignals() as stop:
+            if self.writer is None:
+                self._open_writer(output, force)
+            else:
+                self.writer.set_config(cfg.to_dict())
+            bar = RunProgress(self, t_end) if progress else None
+            try:
+                with _warnings_shown_by(bar):
+                    while s.t < t_end - cadence.slack(t_end):
+                        if stop.signum is not None:
+                            self._stop_on_signal(stop.signum)
+                        if self._step_towards(self._next_event(t_end)):
+                            self._record_events(final=s.t >= t_end - cadence.slack(t_end))
+                            if bar is not None:
+                                bar.update()
+                if stop.signum is not None:  # it came during the last step or the last commit
+                    raise RunInterrupted(stop.signum, s.t, self.writer.path, finished=True)
+            finally:
+                if bar is not None:
+                    bar.close()
         return open_run(self.writer.path)
+
+    def _stop_on_signal(self, signum: int) -> None:
+        """Commit the state reached (unless that was just done) and raise RunInterrupted."""
+        if self._committed_steps != self.state.n_steps:
+            self._commit()
+        raise RunInterrupted(signum, self.state.t, self.writer.path)
+
+    def _commit(self) -> None:
+        with self.timers("io"):
+            self.writer.commit(self._file_checkpoint())
+        self._committed_steps = self.state.n_steps
 
     def _next_event(self, t_end: float) -> float:
         """The time of the next sample, snapshot, checkpoint or the end."""
@@ -232,7 +296,7 @@ class Simulation:
     def _step_towards(self, t_next: float) -> bool:
         """One step of the integrator's size, shortened to land exactly on t_next when it
         would reach it (or split in two even steps rather than a long one and a sliver);
-        returns whether it landed."""
+        returns whether it landed. A step that runs away is not taken (``_ran_away``)."""
         s = self.state
         prep = self.prepare()
         h = h_crit = self.timestep(prep)
@@ -242,13 +306,36 @@ class Simulation:
             h = remaining
         elif h > 0.5 * remaining:
             h = 0.5 * remaining
-        n_coll, overlap = self.step(h, prep)
+        n_coll, overlap, new = self._try_step(h, prep)
+        if not _finite(new[0], new[1]):
+            self._ran_away(new, runaway.non_finite_error(
+                self.config, new[4], h, s.t, self.writer.path))
+        if overlap > runaway.OVERLAP_STOP:
+            self._ran_away(new, runaway.overlap_error(
+                self.config, new[4], overlap, h, s.t, self.writer.path))
+        self._accept(h, *new)
         s.last_dt = h_crit  # the sample reports the criteria's step, not the shortened one
         if landing:
             s.t = t_next
         s.coll_since_sample += n_coll
         s.overlap_since_sample = max(s.overlap_since_sample, overlap)
+        if overlap > runaway.OVERLAP_WARN and not any(w["kind"] == "overlap"
+                                                      for w in self.warnings):
+            record = runaway.warning_record(self.config, s.t, overlap, h)
+            self.warnings.append(record)
+            warnings.warn(record["message"], runaway.RunawayWarning, stacklevel=3)
         return landing
+
+    def _ran_away(self, new, error: runaway.RunawayError) -> None:
+        """Commit the last good state (the current one: the step was not taken) as the
+        checkpoint, with a snapshot of the state the step produced, and raise error."""
+        x1, v1, t1 = new[0], new[1], new[4]
+        self.writer.add_snapshot(t1, x1, v1, self.state.ids)
+        self.warnings.append({"kind": "runaway", "cause": error.kind, "t": float(t1),
+                              "depth": error.depth if math.isfinite(error.depth) else None,
+                              "step": float(error.step), "message": str(error)})
+        self._commit()
+        raise error
 
     def _open_writer(self, output, force: bool) -> None:
         path = output if output is not None else default_output_path()
@@ -276,7 +363,48 @@ class Simulation:
             if ck_due:
                 s.i_checkpoint = cadence.next_index(t, cfg.checkpoint_every)
             if ck_due or force_snapshot or final:
-                self.writer.commit(self.checkpoint())
+                self._commit()
+
+
+def _finite(pos, vel) -> bool:
+    """Whether every position and velocity is finite. A sum is finite when every term is and
+    costs one pass with no temporary; only a non-finite sum (or one that overflowed) is looked
+    at element by element."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        if math.isfinite(float(pos.sum()) + float(vel.sum())):
+            return True
+    return bool(np.isfinite(pos).all() and np.isfinite(vel).all())
+
+
+@contextmanager
+def _warnings_shown_by(bar):
+    """While a progress bar owns stderr, it shows RunawayWarnings as one line above itself;
+    other warnings go where they went."""
+    if bar is None:
+        yield
+        return
+    with warnings.catch_warnings():
+        shown = warnings.showwarning
+
+        def show(message, category, filename, lineno, file=None, line=None):
+            if issubclass(category, runaway.RunawayWarning):
+                bar.note(f"ringbox: warning: {message}")
+            else:
+                shown(message, category, filename, lineno, file, line)
+
+        warnings.showwarning = show
+        yield
+
+
+def _checkpoint_warnings(ck: dict, t: float, path) -> list[dict]:
+    """The warnings a run file's checkpoint holds, those up to its time (a runaway stop's
+    record is later: the step that ran away is run again)."""
+    found = ck.get("warnings", [])
+    if not (isinstance(found, list) and all(isinstance(w, dict) and isinstance(w.get("t"), float)
+                                            and isinstance(w.get("kind"), str) for w in found)):
+        raise ConfigError(f"The checkpoint of {path} holds a malformed warnings list; it cannot "
+                          "be resumed.")
+    return [w for w in found if w["t"] <= t]
 
 
 def _particles(pos, vel):

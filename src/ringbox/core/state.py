@@ -63,16 +63,44 @@ class State:
                                "last_dt") if k not in ck]
         if missing:
             raise ConfigError(f"{source} lacks {', '.join(missing)}; it cannot be resumed.")
-        arrays = {k: np.ascontiguousarray(ck[k], dtype=np.float64) for k in _ARRAYS}
-        ids = np.asarray(ck["id"])
-        n = len(ids)
+        try:
+            arrays = {k: np.ascontiguousarray(ck[k], dtype=np.float64) for k in _ARRAYS}
+            ids = np.asarray(ck["id"])
+            scalars = dict(t=float(ck["t"]), n_steps=_count(ck["n_steps"]),
+                           i_sample=_count(ck["i_sample"]), i_snapshot=_count(ck["i_snapshot"]),
+                           i_checkpoint=_count(ck["i_checkpoint"]),
+                           coll_since_sample=_count(ck["coll_since_sample"]),
+                           overlap_since_sample=float(ck["overlap_since_sample"]),
+                           last_dt=float(ck["last_dt"]))
+        except (TypeError, ValueError, OverflowError):
+            raise ConfigError(f"{source} holds a value of the wrong kind (a number expected); "
+                              "it cannot be resumed.") from None
+        n = len(ids) if ids.ndim == 1 else -1
         bad = [k for k, a in arrays.items() if a.shape != (n, 3)]
-        if ids.ndim != 1 or bad:
+        if ids.ndim != 1 or not np.issubdtype(ids.dtype, np.integer) or bad:
             raise ConfigError(f"{source} holds arrays of the wrong shape ({', '.join(bad) or 'id'}"
                               f"; expected ({n}, 3) for {n} ids); it cannot be resumed.")
-        return cls(**arrays, ids=ids, t=float(ck["t"]), n_steps=int(ck["n_steps"]),
-                   i_sample=int(ck["i_sample"]), i_snapshot=int(ck["i_snapshot"]),
-                   i_checkpoint=int(ck["i_checkpoint"]),
-                   coll_since_sample=int(ck["coll_since_sample"]),
-                   overlap_since_sample=float(ck["overlap_since_sample"]),
-                   last_dt=float(ck["last_dt"]), rng_state=ck.get("rng_state") or None)
+        # One NaN spreads to every particle within a step (gravity sums over all of them), and
+        # the run would go on with exit status 0: refuse it here.
+        nonfinite = [k for k, a in arrays.items() if not np.isfinite(a).all()]
+        nonfinite += [k for k in ("t", "overlap_since_sample", "last_dt")
+                      if not np.isfinite(scalars[k])]
+        if nonfinite:
+            raise ConfigError(f"{source} holds non-finite values (NaN or inf) in "
+                              f"{', '.join(nonfinite)}; it cannot be resumed.")
+        rng_state = ck.get("rng_state") or None
+        if rng_state is not None and not isinstance(rng_state, str):
+            raise ConfigError(f"{source} holds an rng_state that is not a string; it cannot be "
+                              "resumed.")
+        return cls(**arrays, ids=ids.astype(np.int64, copy=False), **scalars,
+                   rng_state=rng_state)
+
+
+def _count(value) -> int:
+    """A non-negative integer stored as a number (an integer-valued float is accepted)."""
+    if isinstance(value, bool | str | bytes):
+        raise TypeError(value)
+    v = int(value)
+    if v != value or v < 0:
+        raise ValueError(value)
+    return v

@@ -18,7 +18,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 from ..core import units
-from ..core.config import ConfigError, RingConfig
+from ..core.config import MAX_N, ConfigError, RingConfig, _integer, _show
 from .reference import paper_values, table
 
 # --quick: every run this many orbits (tables 3 and 4: QUICK_ORBITS_LARGE) with its particle
@@ -373,11 +373,17 @@ FIG4_PAPER_N = 5052
 FIG4_BOXES = {0.3: 170.5, 1.2: 85.2}  # r_h, at the paper's N
 FIG4_N = 2460  # the size made here (about 1 h per run at the paper's N on this machine)
 FIG4_T_MIN = 3.0  # orbits: both series are relaxed by then (Fig. 4)
+# The smallest --n: the quick version's floor (QUICK_MIN_N); fewer particles leave the tau 1.2
+# box under 6 diameters a side and too few neighbours for the bulk velocities (10 nearest)
+# (docs/validation/input_bounds.md).
+FIG4_MIN_N = QUICK_MIN_N
 
 
 def fig4(*, n: int = FIG4_N) -> Experiment:
-    if n < 1:
-        raise ConfigError(f"--n must be a positive number of particles, got {n}.")
+    n = _integer("--n", n)
+    if not FIG4_MIN_N <= n <= MAX_N:
+        raise ConfigError(f"--n must be a number of particles in [{FIG4_MIN_N}, 2**53], got "
+                          f"{_show(n)}.")
     t3 = {int(r["N"]): r for r in table("table3_vs_N")}[5054]  # 85 x 85, the same tau 1.2 run
     t4 = {r["tau"]: r for r in table("table4_wavelengths")}[0.3]  # the same tau 0.3 run
     refs = {
@@ -551,7 +557,8 @@ def _get(name: str, *, quick: bool = False, **options) -> Experiment:
     if name not in EXPERIMENTS:
         raise ConfigError(f"Unknown experiment {name!r}; the experiments are "
                           f"{', '.join(EXPERIMENTS)}.")
-    options = {k: v for k, v in options.items() if v not in (None, False)}
+    # "not given" is None (or a flag's False): 0 is a value, and an error where it is too small
+    options = {k: v for k, v in options.items() if v is not None and v is not False}
     bad = [k for k in options if k not in OPTIONS.get(name, ())]
     if bad:
         flag = "--" + bad[0].replace("_", "-")

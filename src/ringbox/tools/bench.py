@@ -494,7 +494,23 @@ def machine_line() -> str:
 def main(quick: bool = False, full: bool = False, ns=None, steps=None, rebound: bool = True,
          json_path=None, plot_path=None, echo=print, repeats=None) -> dict:
     """``ringbox bench``: the kernel table and the scaling table (quick: N 1600 and 5052, a few
-    steps; full: every N, and the tree step alone at 1e6); ns / steps override the sizes."""
+    steps; full: every N, and the tree step alone at 1e6); ns / steps override the sizes.
+
+    ``json_path`` and ``plot_path`` are checked before any work (ConfigError if either cannot
+    be written): the tables take minutes to tens of minutes."""
+    from ..core.config import ConfigError
+    from ..core.outputs import check_writable
+
+    for path, what in ((json_path, "JSON output"), (plot_path, "plot")):
+        if path:
+            check_writable(path, what)
+    if plot_path:
+        from matplotlib.backend_bases import FigureCanvasBase
+
+        suffix = Path(plot_path).suffix.lower().lstrip(".")
+        if suffix not in FigureCanvasBase.get_supported_filetypes() or suffix == "pgf":
+            raise ConfigError(f"The plot '{plot_path}' has a format matplotlib cannot write "
+                              "here; end it in .png, .pdf or .svg.")
     echo(f"ringbox bench: {machine_line()}")
 
     def log(r):  # progress, to stderr: the full table takes tens of minutes

@@ -41,6 +41,11 @@ class GravitySolver:
 
         self._gravity_delta = gravity_delta
 
+    @classmethod
+    def memory_bytes(cls, config) -> float:
+        """Peak memory of this solver's own arrays beyond the particles' (core/memory.py)."""
+        return 0.0
+
     def acc_jerk(self, pos, vel, t) -> tuple[np.ndarray, np.ndarray]:
         raise NotImplementedError
 

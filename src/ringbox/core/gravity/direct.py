@@ -42,6 +42,15 @@ class DirectGravity32(DirectGravity):
     name = "direct32"
     precision = "float32"
     jerk_in_precision = False
+    RANGE_BYTES = 12  # gravity_direct_acc32's buffer: 3 float32 per particle and range
+
+    @classmethod
+    def memory_bytes(cls, config) -> float:
+        from ..kernels.gravity import ACC32_MAX_RANGES, ACC32_PARTICLES_PER_RANGE
+
+        n = config.n
+        return float(n * cls.RANGE_BYTES
+                     * max(1, min(ACC32_MAX_RANGES, n // ACC32_PARTICLES_PER_RANGE)))
 
     def acc(self, pos, vel, t):
         g = np.empty_like(pos)

@@ -11,6 +11,11 @@ from .base import GravitySolver
 # changed particles, whatever N: measured crossing at k = 1500 (N 21290) and 1640 (N 1e5) with
 # the group-walk tree (benchmarks/tree_delta.py; docs/performance/tree_accuracy.md).
 TREE_DELTA_MAX_CHANGED = 1500
+# Memory of the split data, 2 axes x (int64 + float64 + 6 float64) per particle and level
+# (kernels/tree_build.py, split_levels), and of the sorted states, keys and nodes besides
+# (docs/validation/input_bounds.md, Memory).
+TREE_LEVEL_BYTES = 128
+TREE_BYTES = 96
 
 
 class TreeGravity(GravitySolver):
@@ -23,6 +28,12 @@ class TreeGravity(GravitySolver):
 
         self._gravity_tree = gravity_tree
         self.theta = config.tree_theta
+
+    @classmethod
+    def memory_bytes(cls, config) -> float:
+        from ..kernels.tree_build import split_levels
+
+        return float(config.n * (TREE_BYTES + TREE_LEVEL_BYTES * split_levels(config.tree_theta)))
 
     def acc_jerk(self, pos, vel, t):
         g = np.zeros_like(pos)

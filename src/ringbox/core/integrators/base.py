@@ -23,6 +23,15 @@ class Integrator:
     name: ClassVar[str]
     # steps with the self-gravity's jerk: needs a solver whose jerk is in its own precision
     uses_jerk: ClassVar[bool]
+    # the config key of the largest step this integrator takes: a run of T takes at least
+    # T / config[step_bound_key] steps (config.py bounds that count)
+    step_bound_key: ClassVar[str]
+    # the config key that sets how far pairs approach within a step, which overlaps scale with
+    # (the run's runaway advice names it: core/runaway.py)
+    overlap_step_key: ClassVar[str]
+    # peak memory per particle of a run with this integrator (the state, the step's temporaries,
+    # the collision search), measured: docs/validation/input_bounds.md (Memory)
+    bytes_per_particle: ClassVar[int]
 
     def __init__(self, config, gravity, timers):
         self.config = config

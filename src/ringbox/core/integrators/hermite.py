@@ -94,6 +94,9 @@ class Hermite(Integrator):
 
     name = "hermite"
     uses_jerk = True
+    step_bound_key = "dt_max"
+    overlap_step_key = "eta_coll"  # Eq. 10's collision bound: the largest approach per step
+    bytes_per_particle = 560  # measured peaks 460-531
 
     def prepare(self, state):
         return derivatives(state.pos, state.vel, state.g, state.jg)

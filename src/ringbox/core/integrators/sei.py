@@ -23,6 +23,9 @@ from .base import Integrator
 class SEI(Integrator):
     name = "sei"
     uses_jerk = False
+    step_bound_key = "dt_sei"
+    overlap_step_key = "dt_sei"
+    bytes_per_particle = 300  # measured peaks 272-276
 
     def __init__(self, config, gravity, timers):
         super().__init__(config, gravity, timers)
