@@ -319,3 +319,20 @@ def test_resume_cli_continues_a_finished_run_bit_for_bit(tmp_path, uninterrupted
     assert result.exit_code == 0, result.output
     assert Path(path.with_suffix(".png")).exists()
     _assert_same_run(open_run(path), uninterrupted)
+
+
+def test_a_finished_run_lets_its_file_go_and_the_same_sim_goes_on(tmp_path):
+    """After ``run`` returns, another writer may open the file (a notebook's sim does not block
+    a resume elsewhere); the sim itself continues it, the same as one longer run."""
+    cfg = RingConfig(n=60, lx=20.0, ly=20.0, integrator="sei", checkpoint_every=0.02,
+                     snapshot_every=0.02, sample_every=0.01)
+    ref = Simulation(cfg).run(orbits=0.06, output=tmp_path / "ref.h5")
+    sim = Simulation(cfg)
+    sim.run(orbits=0.03, output=tmp_path / "two.h5")
+    other = subprocess.run([sys.executable, "-c", "import sys; from ringbox.core.runfile import "
+                            "RunWriter; RunWriter.reopen(sys.argv[1]).close()",
+                            str(tmp_path / "two.h5")], capture_output=True, text=True)
+    assert other.returncode == 0, other.stderr  # refused while the sim held the file
+    run = sim.run(orbits=0.06)
+    _assert_same_run(run, ref)
+    _assert_same_checkpoint(run, ref)

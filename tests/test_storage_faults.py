@@ -34,7 +34,7 @@ from test_resume import (
 
 from ringbox import RingConfig, Simulation, open_run
 from ringbox.cli import cli
-from ringbox.core import runfile
+from ringbox.core import durable, runfile
 from ringbox.core.config import ConfigError
 from ringbox.core.runfile import RunWriter
 
@@ -509,7 +509,7 @@ def test_a_full_disk_before_the_first_commit_says_there_is_nothing_to_resume(in_
     def full(tmp, data):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
-    monkeypatch.setattr(runfile, "_write_new", full)
+    monkeypatch.setattr(durable, "write_new", full)
     result = invoke("run", *TINY, "-o", "x.h5")
     assert result.exit_code == 74, result.output
     last = result.stderr.strip().splitlines()[-1]

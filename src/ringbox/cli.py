@@ -4,7 +4,7 @@ Every error a user can cause (a bad parameter, a missing or malformed file, an o
 exists) ends the program with status 2 and one line on stderr, ``ringbox: error: ...``, before
 anything is written. Output paths are all checked before any work (core/outputs.py: a real
 attempt to create each file), and a run file being written by another process is refused (its
-lock, core/runfile.py). A run file that cannot be written once the run is under way (a full
+lock, core/filelock.py). A run file that cannot be written once the run is under way (a full
 disk, an I/O error) ends it with one line and status 74 (``STORAGE_EXIT_STATUS``, sysexits'
 EX_IOERR): the file is left whole at its last checkpoint, the commit's temporary removed, and
 ``ringbox resume`` continues it, bit for bit, once there is room. SIGINT, SIGTERM or SIGHUP
@@ -241,6 +241,8 @@ def _summary(run, wall: float) -> str:
     if np.any(half):
         mean = float(np.mean(ts.vx_rms[half]))
         text += f", mean vx_rms of the second half = {mean:.4g} r_h Omega"
+    for w in (run.checkpoint or {}).get("warnings", []):  # the run file's record (runaway.py)
+        text += f"\nwarning: {w['message']}"
     return text
 
 

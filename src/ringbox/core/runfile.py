@@ -23,39 +23,21 @@ A commit costs a copy of the whole file; the file is kept free of leaked space b
 persistent free-space tracking, so rewriting the checkpoint each commit does not grow it.
 Readers (``open_run``) read what they need and close the file, so a live run can be inspected.
 
-A full disk: HDF5 must never see a failed write. A write that fails inside HDF5 leaves the file
-open in the library (its close fails too), and HDF5 tries to close it again when the process
-exits, which crashes the interpreter (a segfault, exit 139), and did at each commit of a run on
-a full disk. So a commit first reserves, for ``PATH.tmp``, the file's size plus a bound on what
-the commit adds (``commit_bound``: its payload plus HDF5's overheads) with ``posix_fallocate``;
-a disk without that room fails there, with a plain ``OSError`` before anything is copied, and
-HDF5's writes all land in space already allocated (it truncates the file to its real end on
-close). Every failure of a commit (reserve, copy, HDF5, fsync, replace)
-removes ``PATH.tmp``, keeps PATH and the buffer as they were and raises ``RunFileWriteError``,
-one sentence. A new file is built in memory and written with plain writes, for the same reason.
-(Where ``posix_fallocate`` does not exist, macOS and Windows, the free space is checked instead;
-on copy-on-write file systems, ZFS, an allocation is a strong hint rather than a guarantee.)
+Every failure of a commit (reserve, copy, HDF5, fsync, replace) removes ``PATH.tmp``, keeps PATH
+and the buffer as they were and raises ``RunFileWriteError``, one sentence.
 
-Two writers: a writer owns its file for its lifetime through an exclusive ``flock`` on
-``PATH.writer.lock`` (taken by ``create`` / ``reopen``, released by ``close``, by garbage
-collection or at exit; the kernel releases it when the process dies, so a killed writer leaves
-no stuck lock, only a stale unlocked file that the next writer reuses). A second writer, in
-another process, gets ``RunFileBusy`` naming the holder's pid; in the same process, the newer
-writer takes the file over and the older one can no longer commit. Each commit also checks that
-PATH is still the file this writer last wrote. Readers never take the lock.
+A full disk: core/durable.py (space reserved before HDF5 writes, so it never sees a failed write).
+Two writers: core/filelock.py (an ``flock`` on ``PATH.writer.lock``; ``RunFileBusy``).
 """
 
 from __future__ import annotations
 
-import atexit
 import datetime
-import errno
 import io
 import json
 import math
 import os
 import platform
-import shutil
 import socket
 import weakref
 from collections.abc import Iterator, Mapping
@@ -65,13 +47,10 @@ from typing import NamedTuple
 import h5py
 import numpy as np
 
+from . import durable
 from .config import ConfigError
-from .outputs import cannot_write, check_writable, file_kind
-
-try:
-    import fcntl
-except ImportError:  # Windows: no flock; a run's file is then not protected from a second writer
-    fcntl = None
+from .filelock import RunFileBusy, WriterLock, drop_lock, held, lock_path, take_lock
+from .outputs import check_writable, file_kind
 
 _CHUNK_ROWS = 1024
 _JSON_KEYS = "__json__"
@@ -84,88 +63,15 @@ _FILE_SPACE = dict(fs_strategy="fsm", fs_persist=True, fs_threshold=1)
 # timeseries columns, the attributes' text): HDF5's object headers, B-tree nodes and heaps, per
 # new snapshot (2.2 kB measured), per checkpoint entry or column, and once per commit (25 kB
 # measured for a first commit). Bounds, not estimates, so that HDF5 never writes past the space
-# a commit reserves (module docstring); tests/test_storage_faults.py measures commits of many
+# a commit reserves (core/durable.py); tests/test_storage_faults.py measures commits of many
 # shapes against them.
 SNAPSHOT_OVERHEAD_BYTES = 4096
 ENTRY_OVERHEAD_BYTES = 1024
 COMMIT_SLACK_BYTES = 256 * 1024
-_COPY_BUFFER = 1 << 20
 
 
 def _tmp_path(path: Path) -> Path:
     return path.with_name(path.name + ".tmp")
-
-
-def lock_path(path) -> Path:
-    """The lock file of the run file at path, ``PATH.writer.lock`` (present while a writer
-    holds it, or stale after a killed one: harmless, the next writer reuses it). Not
-    ``PATH.lock``: tools/sweep.py holds an flock on that one around each task, and a second
-    flock of one file through another descriptor fails even within one process."""
-    path = Path(path)
-    return path.with_name(path.name + ".writer.lock")
-
-
-def _fsync_path(path: Path, directory: bool = False) -> None:
-    if directory and os.name == "nt":
-        return  # directories cannot be opened for fsync on Windows
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def _remove(path: Path) -> None:
-    try:
-        path.unlink(missing_ok=True)
-    except OSError:
-        pass  # a tmp that cannot be removed is overwritten by the next commit
-
-
-def _reserve(fd: int, size: int, path: Path) -> None:
-    """Allocate ``size`` bytes for the file open at fd now, so that writes within them cannot fail
-    for want of space later (OSError ENOSPC here instead)."""
-    if hasattr(os, "posix_fallocate"):
-        try:
-            os.posix_fallocate(fd, 0, size)
-            return
-        except OSError as e:
-            if e.errno not in (errno.EINVAL, errno.EOPNOTSUPP, errno.ENOSYS):
-                raise
-    # No allocation to be had: at least make sure the room is there now.
-    if shutil.disk_usage(path.parent).free < size:
-        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
-
-
-def _copy_reserved(src: Path, tmp: Path, size: int) -> None:
-    """src's bytes into tmp, in ``size`` bytes reserved first (the rest zeros, which HDF5
-    ignores: the file's end is in its superblock, and it truncates the file to it on close)."""
-    with open(tmp, "w+b") as dst:
-        _reserve(dst.fileno(), size, tmp)
-        with open(src, "rb") as f:
-            shutil.copyfileobj(f, dst, _COPY_BUFFER)
-
-
-def _write_new(tmp: Path, data) -> None:
-    """A new file at tmp holding ``data``, fsynced (plain writes: a failure is a clean OSError)."""
-    with open(tmp, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
-
-
-def _publish(tmp: Path, path: Path) -> None:
-    os.replace(tmp, path)
-    _fsync_path(path.parent, directory=True)
-
-
-def _identity(path: Path) -> tuple | None:
-    """What changes whenever the file at path is replaced or modified."""
-    try:
-        st = os.stat(path)
-    except FileNotFoundError:
-        return None
-    return st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns
 
 
 def _json_default(obj):
@@ -232,14 +138,12 @@ def default_output_path(directory=".", prefix: str = "ringbox") -> Path:
 # --- errors ---------------------------------------------------------------------------------
 
 
+# RunFileBusy, a second writer's error, is the lock's (core/filelock.py).
+
+
 class RunFileError(ConfigError):
     """A file that cannot be read as a run file (not HDF5, truncated, damaged, not ringbox's):
     the message is one sentence."""
-
-
-class RunFileBusy(ConfigError):
-    """The run file is being written by another writer (another process, pid named when known,
-    or a newer writer of this process)."""
 
 
 class RunFileWriteError(OSError):
@@ -261,107 +165,7 @@ class RunFileWriteError(OSError):
                 "last commit.")
 
 
-# --- the writer's lock ----------------------------------------------------------------------
-
-
-class _Lock:
-    """An exclusive ``flock`` on ``PATH.writer.lock``, held by one process; the kernel drops it
-    when the process dies, however it dies."""
-
-    def __init__(self, path: Path):
-        self.path = lock_path(path)
-        self.fd: int | None = None
-        self.pid = os.getpid()
-        self.owner = None  # a weak reference to the RunWriter that holds it
-
-    def acquire(self, run_path: Path) -> _Lock:
-        while True:
-            try:
-                fd = os.open(self.path, os.O_RDWR | os.O_CREAT | getattr(os, "O_CLOEXEC", 0),
-                             0o644)
-            except OSError as e:
-                raise cannot_write(run_path, e, "run file") from None
-            if fcntl is None:
-                break
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                holder = _read_holder(fd)
-                os.close(fd)
-                raise RunFileBusy(f"'{run_path}' is being written by another ringbox process"
-                                  f"{holder}; wait for it to end or stop it, or write another "
-                                  "file.") from None
-            except OSError:
-                break  # a file system without locks (some network mounts): go on unprotected
-            # The last holder may have removed the file between our open and our flock: then
-            # we hold a lock on a name nobody else will find. Only the current file counts.
-            try:
-                current = os.stat(self.path).st_ino
-            except FileNotFoundError:
-                current = None
-            if current == os.fstat(fd).st_ino:
-                break
-            os.close(fd)
-        try:  # who holds it, for the message of a second writer (a courtesy: may fail on a
-            os.ftruncate(fd, 0)  # full disk)
-            os.write(fd, f"{os.getpid()} {socket.gethostname()}\n".encode())
-        except OSError:
-            pass
-        self.fd = fd
-        return self
-
-    def release(self) -> None:
-        fd, self.fd = self.fd, None
-        if fd is None or os.getpid() != self.pid:  # a forked child does not own its parent's
-            return
-        try:  # remove the file while still holding it, so no one locks a name being removed
-            if os.stat(self.path).st_ino == os.fstat(fd).st_ino:
-                os.unlink(self.path)
-        except OSError:
-            pass
-        os.close(fd)
-
-
-def _read_holder(fd: int) -> str:
-    try:
-        pid, host = os.pread(fd, 200, 0).decode().split()
-        int(pid)
-    except (OSError, ValueError, UnicodeDecodeError):
-        return ""
-    return f" (pid {pid}" + ("" if host == socket.gethostname() else f" on {host}") + ")"
-
-
-# The locks this process holds, by the run file's real path. A second writer of a file in the
-# same process takes the lock over from the first (which can then no longer commit).
-_HELD: dict[str, _Lock] = {}
-
-
-def _key(path: Path) -> str:
-    return os.path.realpath(path)
-
-
-def _take_lock(path: Path) -> tuple[_Lock, bool]:
-    """The lock of path for a new writer of this process, and whether it was acquired now."""
-    lock = _HELD.get(_key(path))
-    if lock is not None and lock.fd is not None and lock.pid == os.getpid():
-        return lock, False
-    lock = _Lock(path).acquire(path)
-    _HELD[_key(path)] = lock
-    return lock, True
-
-
-def _drop_lock(path: Path, lock: _Lock) -> None:
-    if _HELD.get(_key(path)) is lock:
-        del _HELD[_key(path)]
-    lock.release()
-
-
-@atexit.register
-def _release_all() -> None:
-    """At a normal exit (sys.exit included), remove the lock files this process holds."""
-    for key, lock in list(_HELD.items()):
-        _HELD.pop(key, None)
-        lock.release()
+# --- the output path ------------------------------------------------------------------------
 
 
 def check_output(path, *, force: bool = False) -> Path:
@@ -371,8 +175,8 @@ def check_output(path, *, force: bool = False) -> Path:
     holds it) or FileExistsError (it exists and ``force`` is false). Leaves nothing behind."""
     path = Path(path)
     _check_names(path)
-    if _HELD.get(_key(path)) is None:  # this process's own writer may replace it
-        lock = _Lock(path).acquire(path)  # a real attempt to make a file beside it
+    if held(path) is None:  # this process's own writer may replace it
+        lock = WriterLock(path).acquire(path)  # a real attempt to make a file beside it
         lock.release()
     if file_kind(path, "run file") and not force:
         raise FileExistsError(f"{path} exists; use --force to overwrite it")
@@ -408,7 +212,7 @@ class RunWriter:
     """
 
     def __init__(self, path, columns: dict[str, np.dtype], next_snapshot: int,
-                 lock: _Lock | None = None):
+                 lock: WriterLock | None = None):
         self.path = Path(path)
         self._columns = columns  # name -> dtype, fixed by the first row ever written
         self._next_snapshot = next_snapshot
@@ -419,7 +223,7 @@ class RunWriter:
         self._lock = lock
         if lock is not None:
             lock.owner = weakref.ref(self)
-        self._identity = _identity(self.path)
+        self._identity = durable.identity(self.path)
 
     @classmethod
     def create(
@@ -427,7 +231,7 @@ class RunWriter:
     ) -> RunWriter:
         path = Path(path)
         _check_names(path)
-        lock, fresh = _take_lock(path)
+        lock, fresh = take_lock(path)
         try:
             if file_kind(path, "run file") and not force:
                 raise FileExistsError(f"{path} exists; use --force to overwrite it")
@@ -441,26 +245,26 @@ class RunWriter:
                     f.create_group(name, track_order=True)
             tmp = _tmp_path(path)
             try:
-                _write_new(tmp, image.getbuffer())
-                _publish(tmp, path)
+                durable.write_new(tmp, image.getbuffer())
+                durable.publish(tmp, path)
             except OSError as e:
-                _remove(tmp)
+                durable.remove(tmp)
                 raise RunFileWriteError(path, e) from e
         except BaseException:
             if fresh:
-                _drop_lock(path, lock)
+                drop_lock(path, lock)
             raise
         return cls(path, {}, 0, lock)
 
     @classmethod
     def reopen(cls, path) -> RunWriter:
         path = Path(path)
-        lock, fresh = _take_lock(path)
+        lock, fresh = take_lock(path)
         try:
             run = Run(path)
         except BaseException:
             if fresh:
-                _drop_lock(path, lock)
+                drop_lock(path, lock)
             raise
         columns = {name: col.dtype for name, col in run.timeseries.items()}
         next_snapshot = max((int(n) for n in run._snapshot_names), default=-1) + 1
@@ -471,13 +275,13 @@ class RunWriter:
     def _owns(self) -> bool:
         lock = self._lock
         return (lock is not None and lock.fd is not None and lock.owner is not None
-                and lock.owner() is self and _HELD.get(_key(self.path)) is lock)
+                and lock.owner() is self and held(self.path) is lock)
 
     def close(self) -> None:
         """Let the file go (the lock; the buffer is kept). Idempotent."""
         lock, self._lock = self._lock, None
         if lock is not None and lock.owner is not None and lock.owner() is self:
-            _drop_lock(self.path, lock)
+            drop_lock(self.path, lock)
 
     def __enter__(self) -> RunWriter:
         return self
@@ -494,13 +298,13 @@ class RunWriter:
     def _hold(self) -> None:
         """Make sure this writer owns its file and that the file is the one it last wrote."""
         if not self._owns():
-            if self._lock is not None or _HELD.get(_key(self.path)) is not None:
+            if self._lock is not None or held(self.path) is not None:
                 raise RunFileBusy(f"Another writer of '{self.path}' was opened in this process; "
                                   "this one can no longer commit to it.")
-            lock, _ = _take_lock(self.path)
+            lock, _ = take_lock(self.path)
             self._lock = lock
             lock.owner = weakref.ref(self)
-        if _identity(self.path) != self._identity:
+        if durable.identity(self.path) != self._identity:
             self.close()
             raise RunFileBusy(f"'{self.path}' changed since this writer last wrote it (another "
                               "writer?); reopen it to go on.")
@@ -588,15 +392,15 @@ class RunWriter:
         next_snapshot = self._next_snapshot
         try:
             size = os.path.getsize(self.path) + self.commit_bound(checkpoint)
-            _copy_reserved(self.path, tmp, size)
+            durable.copy_reserved(self.path, tmp, size)
             with h5py.File(tmp, "r+") as f:
                 self._edit(f, checkpoint)
-            _fsync_path(tmp)
+            durable.fsync_path(tmp)
             os.replace(tmp, self.path)
         except BaseException as e:
             # PATH is untouched and the buffer kept, so the commit can simply be retried.
             self._next_snapshot = next_snapshot
-            _remove(tmp)
+            durable.remove(tmp)
             if isinstance(e, OSError):
                 # The run stops here: let the file go, so that a resume elsewhere (once there
                 # is room) is not refused while this writer lingers; a retry takes it back.
@@ -607,9 +411,9 @@ class RunWriter:
         self._snapshots.clear()
         self._drop_after = None
         self._config = None
-        self._identity = _identity(self.path)
-        try:
-            _fsync_path(self.path.parent, directory=True)  # after the clear: PATH holds the data
+        self._identity = durable.identity(self.path)
+        try:  # after the clear: PATH holds the data
+            durable.fsync_path(self.path.parent, directory=True)
         except OSError as e:
             self.close()
             raise RunFileWriteError(self.path, e, committed=True) from e

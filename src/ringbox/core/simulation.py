@@ -25,7 +25,6 @@ good state and a snapshot of the one that ran away, then ``RunawayError``). Over
 
 from __future__ import annotations
 
-import copy
 import json
 import math
 import warnings
@@ -84,8 +83,6 @@ class Simulation:
         self.state = State(pos, vel, g, jg, ids=np.arange(len(pos), dtype=np.int64), t=t,
                            rng_state=rng_state)
         self.writer: RunWriter | None = None
-        # the run's warnings so far (runaway.warning_record dicts), kept in the file's checkpoint
-        self.warnings: list[dict] = []
         self._committed_steps: int | None = None
 
     def _bind(self, config: RingConfig) -> None:
@@ -107,7 +104,6 @@ class Simulation:
         sim._bind(config)
         sim.state = state
         sim.writer = None
-        sim.warnings = []
         sim._committed_steps = None
         return sim
 
@@ -121,6 +117,7 @@ class Simulation:
     t = property(lambda self: self.state.t)
     n_steps = property(lambda self: self.state.n_steps)
     rng_state = property(lambda self: self.state.rng_state)
+    warnings = property(lambda self: self.state.warnings)
 
     @property
     def n(self) -> int:
@@ -208,10 +205,6 @@ class Simulation:
         """Everything needed to continue bit for bit."""
         return self.state.to_checkpoint()
 
-    def _file_checkpoint(self) -> dict:
-        """The run file's checkpoint: the state's, and the run's warnings up to it."""
-        return {**self.checkpoint(), "warnings": copy.deepcopy(self.warnings)}
-
     @classmethod
     def resume(cls, path) -> Simulation:
         """A simulation restored from the checkpoint of a run file, ready to ``run`` on."""
@@ -220,7 +213,6 @@ class Simulation:
             raise ConfigError(f"{path} holds no checkpoint to resume from.")
         state = State.from_checkpoint(run.checkpoint, source=f"The checkpoint of {path}")
         sim = cls.from_state(run.ring_config(), state)
-        sim.warnings = _checkpoint_warnings(run.checkpoint, state.t, path)
         sim.writer = RunWriter.reopen(path)
         sim.writer.drop_after(sim.t)
         return sim
@@ -273,6 +265,10 @@ class Simulation:
             finally:
                 if bar is not None:
                     bar.close()
+                # let the file go between runs (a notebook's sim must not block a resume
+                # elsewhere); a later run of this sim takes it back at its first commit
+                if self.writer is not None:
+                    self.writer.close()
         return open_run(self.writer.path)
 
     def _stop_on_signal(self, signum: int) -> None:
@@ -283,7 +279,7 @@ class Simulation:
 
     def _commit(self) -> None:
         with self.timers("io"):
-            self.writer.commit(self._file_checkpoint())
+            self.writer.commit(self.checkpoint())
         self._committed_steps = self.state.n_steps
 
     def _next_event(self, t_end: float) -> float:
@@ -394,17 +390,6 @@ def _warnings_shown_by(bar):
 
         warnings.showwarning = show
         yield
-
-
-def _checkpoint_warnings(ck: dict, t: float, path) -> list[dict]:
-    """The warnings a run file's checkpoint holds, those up to its time (a runaway stop's
-    record is later: the step that ran away is run again)."""
-    found = ck.get("warnings", [])
-    if not (isinstance(found, list) and all(isinstance(w, dict) and isinstance(w.get("t"), float)
-                                            and isinstance(w.get("kind"), str) for w in found)):
-        raise ConfigError(f"The checkpoint of {path} holds a malformed warnings list; it cannot "
-                          "be resumed.")
-    return [w for w in found if w["t"] <= t]
 
 
 def _particles(pos, vel):

@@ -38,6 +38,8 @@ class State:
     overlap_since_sample: float = 0.0
     last_dt: float = 0.0
     rng_state: str | None = field(default=None)  # the initial conditions' generator (JSON)
+    # the run's warnings so far (core/runaway.py's records: dicts with at least kind, t, message)
+    warnings: list[dict] = field(default_factory=list)
 
     @property
     def n(self) -> int:
@@ -52,7 +54,7 @@ class State:
                 "coll_since_sample": int(self.coll_since_sample),
                 "overlap_since_sample": float(self.overlap_since_sample),
                 "last_dt": float(self.last_dt),
-                "rng_state": self.rng_state or ""}
+                "rng_state": self.rng_state or "", "warnings": list(self.warnings)}
 
     @classmethod
     def from_checkpoint(cls, ck: dict, source="the checkpoint") -> State:
@@ -93,7 +95,17 @@ class State:
             raise ConfigError(f"{source} holds an rng_state that is not a string; it cannot be "
                               "resumed.")
         return cls(**arrays, ids=ids.astype(np.int64, copy=False), **scalars,
-                   rng_state=rng_state)
+                   rng_state=rng_state, warnings=_warnings(ck, scalars["t"], source))
+
+
+def _warnings(ck: dict, t: float, source: str) -> list[dict]:
+    """The checkpoint's warnings up to its time (a runaway stop's record is later: the step
+    that ran away is taken again on resume); none in a file older than warnings."""
+    found = ck.get("warnings", [])
+    if not (isinstance(found, list) and all(isinstance(w, dict) and isinstance(w.get("t"), float)
+                                            and isinstance(w.get("kind"), str) for w in found)):
+        raise ConfigError(f"{source} holds a malformed warnings list; it cannot be resumed.")
+    return [w for w in found if w["t"] <= t]
 
 
 def _count(value) -> int:
