@@ -209,23 +209,29 @@ def _assert_whole(path):
     return run
 
 
-@pytest.fixture(scope="module")
-def kill_reference(tmp_path_factory):
-    """An uninterrupted reference run, after a short run that fills numba's cache; and the
-    median seconds between its checkpoint commits."""
-    d = tmp_path_factory.mktemp("kill")
-    warm = _complete(_ringbox_cmd("run", *KILL_ARGS, "--orbits", "0.02", "--output",
+def _reference_run(d, args, run_cmd, n_commits):
+    """An uninterrupted run of ``run_cmd`` in d, after a short run of ``args`` that fills
+    numba's cache; checks it made ``n_commits`` commits and returns (the run, the median
+    seconds between its commits)."""
+    warm = _complete(_ringbox_cmd("run", *args, "--orbits", "0.02", "--output",
                                   str(d / "warm.h5")))
     assert warm.returncode == 0, warm.stderr
     path = d / "reference.h5"
-    proc = _start(_run_cmd(path))
+    proc = _start(run_cmd(path))
     times, _ = _watch(path, proc)
     assert proc.wait() == 0
-    # creation, the commit at t = 0, then one per checkpoint: 0.05, ..., 0.25 orbits
-    assert len(times) == 2 + round(KILL_ORBITS / 0.05), times
-    interval = float(np.median(np.diff(times[1:])))
+    assert len(times) == n_commits, times
+    return open_run(path), float(np.median(np.diff(times[1:])))
+
+
+@pytest.fixture(scope="module")
+def kill_reference(tmp_path_factory):
+    """The uninterrupted reference run; and the median seconds between its checkpoint
+    commits: creation, the commit at t = 0, then one per checkpoint (0.05 ... 0.25 orbits)."""
+    run, interval = _reference_run(tmp_path_factory.mktemp("kill"), KILL_ARGS, _run_cmd,
+                                   2 + round(KILL_ORBITS / 0.05))
     print(f"reference: {interval * 1e3:.0f} ms between checkpoints")
-    return open_run(path), interval
+    return run, interval
 
 
 def _checkpoint_orbits(path):
@@ -336,3 +342,19 @@ def test_a_finished_run_lets_its_file_go_and_the_same_sim_goes_on(tmp_path):
     run = sim.run(orbits=0.06)
     _assert_same_run(run, ref)
     _assert_same_checkpoint(run, ref)
+
+
+def test_given_particles_and_resumed_states_pass_the_memory_check(monkeypatch, tmp_path):
+    """Simulation(cfg) is checked by initial_conditions; given particles and resumed states
+    are checked too, before their cell grids and step arrays are allocated."""
+    import ringbox.core.memory as memory
+    from ringbox.core.config import ConfigError
+
+    cfg = RingConfig(n=60, lx=20.0, ly=20.0, integrator="sei")
+    sim = Simulation(cfg)
+    sim.run(orbits=0.01, output=tmp_path / "a.h5")
+    monkeypatch.setattr(memory, "available_bytes", lambda: 1024)
+    with pytest.raises(ConfigError, match="GiB of memory"):
+        Simulation(cfg, pos=sim.pos, vel=sim.vel)
+    with pytest.raises(ConfigError, match="GiB of memory"):
+        Simulation.resume(tmp_path / "a.h5")

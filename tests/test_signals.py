@@ -28,8 +28,8 @@ from test_resume import (
     _assert_same_checkpoint,
     _assert_same_run,
     _assert_whole,
-    _complete,
     _env,
+    _reference_run,
     _resume_to_the_end,
     _ringbox_cmd,
     _start,
@@ -269,18 +269,9 @@ def _sig_run_cmd(path, *extra):
 
 @pytest.fixture(scope="module")
 def signal_reference(tmp_path_factory):
-    """The uninterrupted run, after a short one that fills numba's cache; and the median
-    seconds between its commits."""
-    d = tmp_path_factory.mktemp("signal-cli")
-    warm = _complete(_ringbox_cmd("run", *SIG_ARGS, "--orbits", "0.02", "--output",
-                                  str(d / "warm.h5")))
-    assert warm.returncode == 0, warm.stderr
-    path = d / "reference.h5"
-    proc = _start(_sig_run_cmd(path))
-    times, _ = _watch(path, proc)
-    assert proc.wait() == 0
-    assert len(times) == 2 + round(SIG_ORBITS / 0.02), times
-    return open_run(path), float(np.median(np.diff(times[1:])))
+    """The uninterrupted run; and the median seconds between its commits."""
+    return _reference_run(tmp_path_factory.mktemp("signal-cli"), SIG_ARGS, _sig_run_cmd,
+                          2 + round(SIG_ORBITS / 0.02))
 
 
 def _signal_after_commit(proc, path, k, f, signum):

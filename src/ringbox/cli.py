@@ -354,6 +354,28 @@ def _storage_failed(path: Path, e) -> None:
     sys.exit(STORAGE_EXIT_STATUS)
 
 
+def _run_to_the_end(sim, path: Path, **run_args) -> None:
+    """``sim.run`` with each way it can stop said in one line (a user error, a full disk, a
+    signal, a runaway state), then the picture and the summary."""
+    from .core.config import ConfigError
+    from .core.runfile import RunFileWriteError
+
+    wall0 = time.perf_counter()
+    try:
+        sim.run(progress=True, **run_args)
+    except FileExistsError as e:
+        raise RingboxError(f"{e}.") from None
+    except ConfigError as e:  # runfile.RunFileBusy: a writer that started since the check
+        raise RingboxError(str(e)) from None
+    except RunFileWriteError as e:
+        _storage_failed(path, e)
+    except KeyboardInterrupt as e:
+        _interrupted(path, e)
+    except RunawayError as e:
+        _ran_away(e)
+    _finish(path, time.perf_counter() - wall0)
+
+
 # --- run ------------------------------------------------------------------------------------
 
 
@@ -420,7 +442,7 @@ def run_cmd(config_file, output, force, **flags):
     except ConfigError as e:
         raise RingboxError(str(e)) from None
 
-    from .core.runfile import RunFileWriteError, default_output_path
+    from .core.runfile import default_output_path
 
     path = Path(output) if output is not None else default_output_path()
     _check_run_outputs(path, force)
@@ -435,20 +457,7 @@ def run_cmd(config_file, output, force, **flags):
     click.echo(f"ringbox {__version__}: N = {cfg.n}, tau = {cfg.tau:.4g}, epsilon = "
                f"{cfg.epsilon:g}, rh_ratio = {cfg.rh_ratio:g}, box {cfg.lx:g} x {cfg.ly:g} r_h, "
                f"{cfg.orbits:g} orbits{what} -> {path}")
-    wall0 = time.perf_counter()
-    try:
-        sim.run(output=path, force=force, progress=True)
-    except FileExistsError as e:
-        raise RingboxError(f"{e}.") from None
-    except ConfigError as e:  # runfile.RunFileBusy: a writer that started since the check
-        raise RingboxError(str(e)) from None
-    except RunFileWriteError as e:
-        _storage_failed(path, e)
-    except KeyboardInterrupt as e:
-        _interrupted(path, e)
-    except RunawayError as e:
-        _ran_away(e)
-    _finish(path, time.perf_counter() - wall0)
+    _run_to_the_end(sim, path, output=path, force=force)
 
 
 # --- resume ---------------------------------------------------------------------------------
@@ -490,7 +499,6 @@ def resume_cmd(run_file, orbits):
                    f"{target:g}); nothing to do.")
         return
 
-    from .core.runfile import RunFileWriteError
     from .core.simulation import Simulation
 
     _check_output(_png_path(path), "picture")  # redrawn at the end
@@ -500,18 +508,7 @@ def resume_cmd(run_file, orbits):
         raise RingboxError(str(e)) from None
     click.echo(f"ringbox {__version__}: resuming '{path}' (N = {sim.n}) from t = "
                f"{t / T_ORBIT:.6g} to {target:g} orbits")
-    wall0 = time.perf_counter()
-    try:
-        sim.run(orbits=target, progress=True)
-    except ConfigError as e:
-        raise RingboxError(str(e)) from None
-    except RunFileWriteError as e:
-        _storage_failed(path, e)
-    except KeyboardInterrupt as e:
-        _interrupted(path, e)
-    except RunawayError as e:
-        _ran_away(e)
-    _finish(path, time.perf_counter() - wall0)
+    _run_to_the_end(sim, path, orbits=target)
 
 
 # --- analyze --------------------------------------------------------------------------------

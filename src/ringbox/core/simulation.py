@@ -42,6 +42,7 @@ from .initial import initial_conditions
 from .integrators import make_integrator
 from .kernels.collisions import resolve_collisions
 from .kernels.hill import derivatives
+from .memory import check_memory
 from .progress import RunProgress
 from .runfile import RunWriter, default_output_path, open_run
 from .signals import RunInterrupted, StopSignals, deferred_signals
@@ -73,6 +74,7 @@ class Simulation:
                 pos, vel = _particles(pos, vel)
                 if config.n != len(pos):
                     config = config.replace(n=len(pos))
+                check_memory(config)  # the cell grids and the step's arrays are still to come
             else:
                 pos, vel, rng = initial_conditions(config)
                 rng_state = json.dumps(rng.bit_generator.state)
@@ -99,6 +101,7 @@ class Simulation:
         """A simulation that continues ``state`` exactly (its carried forces included)."""
         if state.n != config.n:
             raise ConfigError(f"The state holds {state.n} particles, the config n = {config.n}.")
+        check_memory(config)
         sim = cls.__new__(cls)
         sim.timers = Timers()
         sim._bind(config)
