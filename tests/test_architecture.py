@@ -101,7 +101,8 @@ def test_every_integrator_keeps_a_free_epicycle(name):
 
 @pytest.mark.parametrize("name", sorted(COLLISION_LAWS))
 def test_every_collision_law_packs_for_the_kernel(name):
-    law = COLLISION_LAWS[name].from_config(RingConfig(epsilon=0.3, restitution=name))
+    law = COLLISION_LAWS[name].from_config(RingConfig(epsilon=0.3, restitution=name,
+                                                      restitution_vc=1.0))
     args = law.kernel_args()
     assert args.dtype == np.float64 and args[0] == law.code
 
@@ -120,7 +121,7 @@ def test_config_names_come_from_the_registries():
     with pytest.raises(ConfigError, match="integrator must be one of hermite, sei"):
         RingConfig(integrator="leapfrog")
     with pytest.raises(ConfigError, match="restitution must be one of constant"):
-        RingConfig(restitution="bridges")
+        RingConfig(restitution="hertz")
 
 
 def test_state_round_trips_through_the_checkpoint(tmp_path):

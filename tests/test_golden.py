@@ -42,6 +42,10 @@ CASES = {f"{i}-{g}{'32' if p == 'float32' else ''}-{'coll' if c else 'nocoll'}":
 # the CLI's default run (DEFAULT_RUN in cli.py), its first 0.2 orbit
 CASES["default-run-0.2"] = dict(n=2460, lx=60.0, ly=60.0, epsilon=0.4, rh_ratio=0.675)
 ORBITS = {"default-run-0.2": 0.2}
+# the timeseries columns when the hashes were recorded: the digest covers these, bit for bit,
+# so a column added since (mean_epsilon) does not change it
+GOLDEN_COLUMNS = ("t", "vx_rms", "vy_rms", "vz_rms", "dt", "n_collisions", "max_overlap",
+                  "n_steps")
 
 
 def _host_cpu() -> str:
@@ -65,7 +69,7 @@ def _record(path: Path) -> dict:
     last = run.snapshot(-1)
     ck = run.checkpoint
     return {
-        "timeseries": _digest([ts[k] for k in sorted(ts)]),
+        "timeseries": _digest([ts[k] for k in sorted(GOLDEN_COLUMNS)]),
         "snapshot": _digest([np.array(last.t), last.pos, last.vel, last.id]),
         "carried": _digest([ck["g"], ck["jg"]]),
         "rows": int(ts.n_rows),

@@ -36,7 +36,8 @@ def _assert_same_run(run, ref):
     assert set(run.timeseries) == set(ref.timeseries)
     for name in ref.timeseries:
         a, b = run.timeseries[name], ref.timeseries[name]
-        assert a.dtype == b.dtype and np.array_equal(a, b), f"timeseries column {name} differs"
+        assert a.dtype == b.dtype and np.array_equal(a, b, equal_nan=a.dtype.kind == "f"), \
+            f"timeseries column {name} differs"
     end, ref_end = run.snapshot(-1), ref.snapshot(-1)
     assert end.t == ref_end.t
     assert np.array_equal(end.pos, ref_end.pos)
@@ -358,3 +359,30 @@ def test_given_particles_and_resumed_states_pass_the_memory_check(monkeypatch, t
         Simulation(cfg, pos=sim.pos, vel=sim.vel)
     with pytest.raises(ConfigError, match="GiB of memory"):
         Simulation.resume(tmp_path / "a.h5")
+
+
+def test_a_file_from_before_a_new_column_resumes_with_it(tmp_path):
+    """A run file written before a timeseries column existed (``mean_epsilon`` here) resumes:
+    the column is added, NaN in the rows written before, and the rest is the run that never
+    stopped."""
+    import h5py
+
+    cfg = RingConfig(n=60, lx=20.0, ly=20.0, integrator="sei", checkpoint_every=0.02,
+                     snapshot_every=0.02, sample_every=0.01)
+    ref = Simulation(cfg).run(orbits=0.04, output=tmp_path / "ref.h5")
+    old = tmp_path / "old.h5"
+    Simulation(cfg).run(orbits=0.02, output=old)
+    with h5py.File(old, "r+") as f:  # as an older ringbox wrote it
+        del f["timeseries/mean_epsilon"]
+        del f["checkpoint"].attrs["eps_since_sample"]
+    n_old = open_run(old).timeseries.n_rows
+    run = Simulation.resume(old).run(orbits=0.04)
+    ts, want = run.timeseries, ref.timeseries
+    assert set(ts) == set(want)
+    for name in want:
+        if name != "mean_epsilon":
+            assert np.array_equal(ts[name], want[name]), name
+    assert np.isnan(ts["mean_epsilon"][:n_old]).all()
+    later = slice(n_old, None)
+    assert np.array_equal(ts["mean_epsilon"][later], want["mean_epsilon"][later], equal_nan=True)
+    assert np.array_equal(run.snapshot(-1).pos, ref.snapshot(-1).pos)

@@ -193,7 +193,7 @@ def test_simulation_with_tree_runs_and_resumes_bit_for_bit(tmp_path):
     Simulation(RingConfig(**SMALL, orbits=0.02)).run(output=path)
     run = Simulation.resume(path).run(orbits=0.04)
     for name in ts:
-        assert np.array_equal(run.timeseries[name], ts[name]), name
+        assert np.array_equal(run.timeseries[name], ts[name], equal_nan=True), name
     assert np.array_equal(run.snapshot(-1).pos, ref.snapshot(-1).pos)
     assert np.array_equal(run.snapshot(-1).vel, ref.snapshot(-1).vel)
     assert np.array_equal(open_run(path).checkpoint["g"], ref.checkpoint["g"])

@@ -19,7 +19,7 @@ except ImportError:  # Python 3.10
     import tomli as tomllib
 
 from . import cadence, units
-from .collision_laws import COLLISION_LAWS
+from .collision_laws import BRIDGES_EXPONENT, COLLISION_LAWS, EXPONENT_RANGE
 from .gravity import GRAVITY_SOLVERS, gravity_choices, precision_choices, solver_class
 from .integrators import INTEGRATORS
 
@@ -72,6 +72,13 @@ INTEGRATOR_CHOICES = tuple(INTEGRATORS)
 GRAVITY_PRECISION_CHOICES = precision_choices()
 RESTITUTION_CHOICES = tuple(COLLISION_LAWS)
 DEFAULT_RESTITUTION = "constant"
+# The speed-dependent laws' parameters (collision_laws.py), in Hill units. v_c has no default
+# in Hill units (Bridges' 0.0077 cm/s needs the ring's r_h Omega): 0 means not given, and
+# "bridges" and "power" refuse it. The power law's exponent defaults to Bridges' 0.234; no floor
+# by default (the laws as published).
+DEFAULT_RESTITUTION_VC = 0.0
+DEFAULT_RESTITUTION_EXPONENT = BRIDGES_EXPONENT
+DEFAULT_RESTITUTION_FLOOR = 0.0
 DERIVED_CHOICES = ("n", "tau", "lx", "ly", "box")
 MIN_BOX_DIAMETERS = 3  # cell lists need at least 3 cells of one diameter per side
 
@@ -172,6 +179,11 @@ _RULES = {
     "integrator": (_choice(INTEGRATOR_CHOICES), None, None),
     "gravity_precision": (_choice(GRAVITY_PRECISION_CHOICES), None, None),
     "restitution": (_choice(RESTITUTION_CHOICES), None, None),
+    "restitution_vc": (_real, ">= 0 (r_h Omega; 0: not given)", lambda x: x >= 0),
+    # (0, 1]: the rebound speed never falls as the impact speed grows (collision_laws.py)
+    "restitution_exponent": (_real, f"in ({EXPONENT_RANGE[0]:g}, {EXPONENT_RANGE[1]:g}]",
+                             lambda x: EXPONENT_RANGE[0] < x <= EXPONENT_RANGE[1]),
+    "restitution_floor": (_real, "in [0, 1]", lambda x: 0 <= x <= 1),
     # below MIN_ALPHA and MIN_ETA_COLL a step is too short to end a run; above 1 it outruns
     # the time scale it is meant to resolve (docs/validation/input_bounds.md)
     "alpha": (_real, f"in [{MIN_ALPHA:g}, 1]", lambda x: MIN_ALPHA <= x <= 1),
@@ -269,6 +281,9 @@ class RingConfig:
     tree_theta: float = DEFAULT_TREE_THETA  # opening angle of gravity="tree" (0: exact)
     gravity_precision: str = DEFAULT_GRAVITY_PRECISION  # float32: direct + sei only
     restitution: str = DEFAULT_RESTITUTION  # the collision law (collision_laws.py): epsilon
+    restitution_vc: float = DEFAULT_RESTITUTION_VC  # bridges, power: v_c, r_h Omega (0: none)
+    restitution_exponent: float = DEFAULT_RESTITUTION_EXPONENT  # power: eps = (v/v_c)^-this
+    restitution_floor: float = DEFAULT_RESTITUTION_FLOOR  # every law: eps >= this
     slab_thickness: float = DEFAULT_SLAB_THICKNESS  # full thickness of the initial slab, in r_p
     max_filling: float = DEFAULT_MAX_FILLING  # largest volume filling factor of that slab
     v_init: float = DEFAULT_V_INIT  # initial peculiar components uniform in [-v_init, v_init]
@@ -299,6 +314,7 @@ class RingConfig:
                 "give v_init > 0 or set q_init_min = 0."
             )
         _check_method(self.gravity, self.gravity_precision, self.integrator)
+        COLLISION_LAWS[self.restitution].from_config(self)  # the law's keys it needs (ConfigError)
         diameter = 2.0 * self.r_p
         if min(self.lx, self.ly) < MIN_BOX_DIAMETERS * diameter:
             raise ConfigError(

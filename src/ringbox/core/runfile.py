@@ -314,6 +314,12 @@ class RunWriter:
     def append_sample(self, row: dict[str, float | int]) -> None:
         if not self._columns:
             self._columns = {k: np.asarray(v).dtype for k, v in row.items()}
+        new = [k for k in row if k not in self._columns]
+        if new and self._columns.keys() <= row.keys() and all(
+                np.asarray(row[k]).dtype.kind == "f" for k in new):
+            # a file written before these float columns existed (resumed by a newer ringbox):
+            # they are added, NaN in its earlier rows (_write_rows)
+            self._columns.update({k: np.asarray(row[k]).dtype for k in new})
         if row.keys() != self._columns.keys():
             raise ValueError(
                 f"timeseries row has columns {sorted(row)}, expected {sorted(self._columns)}"
@@ -449,11 +455,14 @@ class RunWriter:
     def _write_rows(self, ts: h5py.Group) -> None:
         if not self._rows:
             return
+        n_old = max((ds.shape[0] for ds in ts.values()), default=0)  # rows before these
         for name, dtype in self._columns.items():
             values = np.array([r[name] for r in self._rows], dtype=dtype)
             if name not in ts:
+                # a column new to this file: NaN in the rows it already holds
                 ts.create_dataset(
-                    name, shape=(0,), maxshape=(None,), chunks=(_CHUNK_ROWS,), dtype=dtype
+                    name, shape=(n_old,), maxshape=(None,), chunks=(_CHUNK_ROWS,), dtype=dtype,
+                    fillvalue=np.nan if np.dtype(dtype).kind == "f" else 0,
                 )
             ds = ts[name]
             n = ds.shape[0]

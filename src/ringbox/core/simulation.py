@@ -180,10 +180,13 @@ class Simulation:
         with self.timers("boundaries"):
             self.box.wrap(x1, v1, t1)
         if not cfg.collisions:
+            self._step_eps_sum = 0.0
             return 0, 0.0, _NONE_CHANGED, None, None
+        eps_sum = np.zeros(1)  # the kernel's sum of the epsilons it applied
         with self.timers("collisions"):
             out = resolve_collisions(x1, v1, *self.box.kernel_args(t1), 2.0 * cfg.r_p,
-                                     self._law_args, cfg.collision_sweeps)
+                                     self._law_args, cfg.collision_sweeps, eps_sum)
+        self._step_eps_sum = float(eps_sum[0])  # for _step_towards, once the step is taken
         if len(out[2]):
             with self.timers("boundaries"):
                 self.box.wrap(x1, v1, t1)  # overlap removal can push a particle across a face
@@ -193,14 +196,17 @@ class Simulation:
 
     def sample(self) -> dict:
         """One timeseries row: rms peculiar velocities and the step statistics since the last
-        (dt is the step the criteria chose, before landing on a cadence time shortened it)."""
+        (dt is the step the criteria chose, before landing on a cadence time shortened it;
+        mean_epsilon the mean coefficient of restitution of the impacts, NaN when none)."""
         s = self.state
         u = peculiar(s.pos, s.vel)
         rms = np.sqrt(np.mean(u * u, axis=0))
+        mean_eps = s.eps_since_sample / s.coll_since_sample if s.coll_since_sample else math.nan
         return {"t": s.t, "vx_rms": float(rms[0]), "vy_rms": float(rms[1]),
                 "vz_rms": float(rms[2]), "dt": s.last_dt,
                 "n_collisions": int(s.coll_since_sample),
-                "max_overlap": float(s.overlap_since_sample), "n_steps": int(s.n_steps)}
+                "max_overlap": float(s.overlap_since_sample), "n_steps": int(s.n_steps),
+                "mean_epsilon": float(mean_eps)}
 
     # --- checkpoints ------------------------------------------------------------------------
 
@@ -317,6 +323,7 @@ class Simulation:
         if landing:
             s.t = t_next
         s.coll_since_sample += n_coll
+        s.eps_since_sample += self._step_eps_sum
         s.overlap_since_sample = max(s.overlap_since_sample, overlap)
         if overlap > runaway.OVERLAP_WARN and not any(w["kind"] == "overlap"
                                                       for w in self.warnings):
@@ -352,6 +359,7 @@ class Simulation:
                 self.writer.append_sample(self.sample())
                 s.coll_since_sample = 0
                 s.overlap_since_sample = 0.0
+                s.eps_since_sample = 0.0
                 s.i_sample = cadence.next_index(t, cfg.sample_every)
             snap_due = cadence.is_due(t, s.i_snapshot, cfg.snapshot_every)
             if snap_due or force_snapshot or final:

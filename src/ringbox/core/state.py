@@ -36,6 +36,7 @@ class State:
     # what the next timeseries sample reports about the steps since the last
     coll_since_sample: int = 0
     overlap_since_sample: float = 0.0
+    eps_since_sample: float = 0.0  # the sum of those collisions' epsilons (their mean)
     last_dt: float = 0.0
     rng_state: str | None = field(default=None)  # the initial conditions' generator (JSON)
     # the run's warnings so far (core/runaway.py's records: dicts with at least kind, t, message)
@@ -53,6 +54,7 @@ class State:
                 "i_checkpoint": self.i_checkpoint,
                 "coll_since_sample": int(self.coll_since_sample),
                 "overlap_since_sample": float(self.overlap_since_sample),
+                "eps_since_sample": float(self.eps_since_sample),
                 "last_dt": float(self.last_dt),
                 "rng_state": self.rng_state or "", "warnings": list(self.warnings)}
 
@@ -73,6 +75,8 @@ class State:
                            i_checkpoint=_count(ck["i_checkpoint"]),
                            coll_since_sample=_count(ck["coll_since_sample"]),
                            overlap_since_sample=float(ck["overlap_since_sample"]),
+                           # 0 in a file older than the mean epsilon
+                           eps_since_sample=float(ck.get("eps_since_sample", 0.0)),
                            last_dt=float(ck["last_dt"]))
         except (TypeError, ValueError, OverflowError):
             raise ConfigError(f"{source} holds a value of the wrong kind (a number expected); "
@@ -85,7 +89,7 @@ class State:
         # One NaN spreads to every particle within a step (gravity sums over all of them), and
         # the run would go on with exit status 0: refuse it here.
         nonfinite = [k for k, a in arrays.items() if not np.isfinite(a).all()]
-        nonfinite += [k for k in ("t", "overlap_since_sample", "last_dt")
+        nonfinite += [k for k in ("t", "overlap_since_sample", "eps_since_sample", "last_dt")
                       if not np.isfinite(scalars[k])]
         if nonfinite:
             raise ConfigError(f"{source} holds non-finite values (NaN or inf) in "

@@ -1,6 +1,7 @@
 """Self-gravity solvers by name: the registry.
 
-Each solver is one class in its own module, bound to the box once (``solver(config, box)``),
+Each solver is one class in its own module, bound to the box (and the particles' masses) once
+(``solver(config, box, masses=None)``),
 with one call for each thing an integrator asks of gravity (``base.GravitySolver``). A
 RingConfig selects one by its ``gravity`` and ``gravity_precision`` keys; a new solver (a GPU
 sum, say) is a module with a ``GravitySolver`` subclass and one entry here.
@@ -36,12 +37,14 @@ def solver_class(gravity: str, precision: str) -> type[GravitySolver] | None:
     return None
 
 
-def make_gravity(config, box) -> GravitySolver:
+def make_gravity(config, box, masses=None) -> GravitySolver:
+    """The solver RingConfig selects, bound to the box and to per-particle masses (N,) in Hill
+    units (None: every particle has units.MASS; base.GravitySolver)."""
     cls = solver_class(config.gravity, config.gravity_precision)
     if cls is None:
         raise KeyError(f"no gravity solver for gravity = {config.gravity}, precision = "
                        f"{config.gravity_precision}")
-    return cls(config, box)
+    return cls(config, box, masses)
 
 
 __all__ = ["GRAVITY_SOLVERS", "GravitySolver", "gravity_choices", "make_gravity",

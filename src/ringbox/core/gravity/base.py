@@ -6,6 +6,13 @@ velocities) and the time, which fixes the shearing images' offset. Integrators a
 - ``acc``: the acceleration alone (SEI's kick), None when there is no self-gravity;
 - ``update``: acc and jerk brought up to date after collisions changed a few particles.
 The kernels' box arguments come from ``ShearingBox.kernel_args``.
+
+Masses: ``solver(config, box, masses)`` binds per-particle masses (N,), in Hill units (the
+uniform mass is units.MASS); None binds the uniform mass units.MASS. Every kernel call then
+goes through ``self.gm`` and ``self.mass_args``: (G m, ()) for equal masses, today's path and
+bits; (G, (masses,)) for unequal ones, each pair term weighted by its source's mass. An array
+whose entries are all equal takes the equal-mass path with its own m (bit for bit the same
+as None when that m is units.MASS), so a caller may always pass arrays.
 """
 
 from __future__ import annotations
@@ -16,10 +23,30 @@ import numpy as np
 
 from .. import units
 
+
+def bind_masses(masses, n: int) -> tuple[float, tuple]:
+    """(gm, mass_args) for the kernels from per-particle masses: None or all equal, the
+    equal-mass path (G m, ()); else (G, (masses as a contiguous float64 copy,)). Raises
+    ValueError for an array that is not (n,), finite and positive."""
+    if masses is None:
+        return units.G * units.MASS, ()
+    m = np.array(masses, dtype=np.float64, copy=True).reshape(-1)
+    if np.shape(masses) != (n,):
+        raise ValueError(f"masses must have shape ({n},), not {np.shape(masses)}")
+    if not (np.all(np.isfinite(m)) and np.all(m > 0.0)):
+        raise ValueError("masses must be finite and positive")
+    if m.size == 0:
+        return units.G * units.MASS, ()
+    if np.all(m == m[0]):
+        return units.G * float(m[0]), ()
+    m.setflags(write=False)
+    return units.G, (m,)
+
 # Above this fraction of particles changed by collisions in one step, a fresh O(N^2) sum is
 # cheaper than the O(N k) update (measured at N = 2460: the update costs 0.31 of a fresh sum
 # at k/N = 0.12, 0.57 at 0.24, 0.76 at 0.37; benchmarks/bench_delta.py).
 DELTA_MAX_FRACTION = 0.5
+MASS_BYTES = 8  # the solver's own float64 copy of unequal masses, per particle
 
 
 class GravitySolver:
@@ -33,18 +60,26 @@ class GravitySolver:
     jerk_in_precision: ClassVar[bool] = True
     active: ClassVar[bool] = True  # False: no self-gravity (nothing to kick, nothing to update)
 
-    def __init__(self, config, box):
+    def __init__(self, config, box, masses=None):
         self.config = config
         self.box = box
-        self.gm = units.G * units.MASS
+        # gm multiplies every kernel's sum; mass_args, () or (masses,), ends every kernel call
+        self.gm, self.mass_args = bind_masses(masses, config.n)
         from ..kernels.gravity import gravity_delta  # at bind time: the registry stays light
 
         self._gravity_delta = gravity_delta
 
+    @property
+    def masses(self) -> np.ndarray | None:
+        """The per-particle masses the kernels weight by (read-only), None when all are equal
+        (then ``gm`` = G m)."""
+        return self.mass_args[0] if self.mass_args else None
+
     @classmethod
-    def memory_bytes(cls, config) -> float:
-        """Peak memory of this solver's own arrays beyond the particles' (core/memory.py)."""
-        return 0.0
+    def memory_bytes(cls, config, masses: bool = False) -> float:
+        """Peak memory of this solver's own arrays beyond the particles' (core/memory.py);
+        masses: whether it is bound to unequal masses (its copy of them, MASS_BYTES each)."""
+        return float(config.n * MASS_BYTES) if masses else 0.0
 
     def acc_jerk(self, pos, vel, t) -> tuple[np.ndarray, np.ndarray]:
         raise NotImplementedError
@@ -62,6 +97,6 @@ class GravitySolver:
         evaluation."""
         if self.update_is_cheaper(len(changed), len(pos)):
             self._gravity_delta(pos, vel, old_pos, old_vel, changed, *self.box.kernel_args(t),
-                                self.gm, g, jg)
+                                self.gm, g, jg, *self.mass_args)
             return g, jg
         return self.acc_jerk(pos, vel, t)

@@ -14,8 +14,8 @@ class DirectGravity(GravitySolver):
     name = "direct"
     gravity = "direct"
 
-    def __init__(self, config, box):
-        super().__init__(config, box)
+    def __init__(self, config, box, masses=None):
+        super().__init__(config, box, masses)
         from ..kernels import gravity as kernels
 
         self._kernels = kernels
@@ -23,14 +23,16 @@ class DirectGravity(GravitySolver):
     def acc_jerk(self, pos, vel, t):
         g = np.zeros_like(pos)
         jg = np.zeros_like(pos)
-        self._kernels.gravity_direct(pos, vel, *self.box.kernel_args(t), self.gm, g, jg)
+        self._kernels.gravity_direct(pos, vel, *self.box.kernel_args(t), self.gm, g, jg,
+                                     *self.mass_args)
         return g, jg
 
     def acc(self, pos, vel, t):
         # the acceleration-only kernel: 1.1-1.2x faster than acc + jerk at N = 1600-5052, one
         # thread (benchmarks/bench_sei.py)
         g = np.empty_like(pos)
-        self._kernels.gravity_direct_acc(pos, *self.box.kernel_args(t), self.gm, g)
+        self._kernels.gravity_direct_acc(pos, *self.box.kernel_args(t), self.gm, g,
+                                         *self.mass_args)
         return g
 
 
@@ -44,15 +46,19 @@ class DirectGravity32(DirectGravity):
     jerk_in_precision = False
     RANGE_BYTES = 12  # gravity_direct_acc32's buffer: 3 float32 per particle and range
 
+    MASS32_BYTES = 4  # with unequal masses, the kernel's float32 copy of them per particle
+
     @classmethod
-    def memory_bytes(cls, config) -> float:
+    def memory_bytes(cls, config, masses: bool = False) -> float:
         from ..kernels.gravity import ACC32_MAX_RANGES, ACC32_PARTICLES_PER_RANGE
 
         n = config.n
-        return float(n * cls.RANGE_BYTES
-                     * max(1, min(ACC32_MAX_RANGES, n // ACC32_PARTICLES_PER_RANGE)))
+        return (super().memory_bytes(config, masses) + float(n * cls.MASS32_BYTES * masses)
+                + float(n * cls.RANGE_BYTES
+                        * max(1, min(ACC32_MAX_RANGES, n // ACC32_PARTICLES_PER_RANGE))))
 
     def acc(self, pos, vel, t):
         g = np.empty_like(pos)
-        self._kernels.gravity_direct_acc32(pos, *self.box.kernel_args(t), self.gm, g)
+        self._kernels.gravity_direct_acc32(pos, *self.box.kernel_args(t), self.gm, g,
+                                           *self.mass_args)
         return g

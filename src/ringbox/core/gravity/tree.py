@@ -16,29 +16,37 @@ TREE_DELTA_MAX_CHANGED = 1500
 # (docs/validation/input_bounds.md, Memory).
 TREE_LEVEL_BYTES = 128
 TREE_BYTES = 96
+# With unequal masses: the running mass in the split data, 2 axes x float64 per particle and
+# level, and the masses in the tree's order, per particle (kernels/tree_build.py)
+TREE_MASS_LEVEL_BYTES = 16
+TREE_MASS_BYTES = 8
 
 
 class TreeGravity(GravitySolver):
     name = "tree"
     gravity = "tree"
 
-    def __init__(self, config, box):
-        super().__init__(config, box)
+    def __init__(self, config, box, masses=None):
+        super().__init__(config, box, masses)
         from ..kernels.tree import gravity_tree
 
         self._gravity_tree = gravity_tree
         self.theta = config.tree_theta
 
     @classmethod
-    def memory_bytes(cls, config) -> float:
+    def memory_bytes(cls, config, masses: bool = False) -> float:
         from ..kernels.tree_build import split_levels
 
-        return float(config.n * (TREE_BYTES + TREE_LEVEL_BYTES * split_levels(config.tree_theta)))
+        level = TREE_LEVEL_BYTES + TREE_MASS_LEVEL_BYTES * masses
+        return super().memory_bytes(config, masses) + float(
+            config.n * (TREE_BYTES + TREE_MASS_BYTES * masses
+                        + level * split_levels(config.tree_theta)))
 
     def acc_jerk(self, pos, vel, t):
         g = np.zeros_like(pos)
         jg = np.zeros_like(pos)
-        self._gravity_tree(pos, vel, *self.box.kernel_args(t), self.gm, g, jg, self.theta)
+        self._gravity_tree(pos, vel, *self.box.kernel_args(t), self.gm, g, jg, self.theta,
+                           masses=self.masses)
         return g, jg
 
     def update_is_cheaper(self, k: int, n: int) -> bool:

@@ -11,7 +11,9 @@ size in the opening test is the largest of its x, y and z extents). Built from 2
 (21 bits per axis; keys and the gather in parallel, a stable numpy sort), the nodes breadth-first
 by binary searches on the sorted keys (serial: cheap), the leaves' moments in parallel and the
 internal nodes' from their children's, the split data in parallel over nodes. Nodes hold their
-particles' tight bounding box, count, centre of mass and mean velocity (equal masses).
+particles' tight bounding box, count, centre of mass and mean velocity (equal masses); with
+per-particle masses, their mass instead of the count and the mass-weighted centre and velocity
+(the monopole of unequal masses), and every particle term is weighted by its mass.
 
 Walk (prange over groups, the tree's leaves; each group writes only its members' rows, in a
 fixed order, so the result does not depend on the thread count): once per image shift (k, m)
@@ -58,26 +60,30 @@ __all__ = ["EDGE_MARGIN", "TREE_LEAF_SIZE", "TREE_THETA", "build_tree", "gravity
 
 
 def gravity_tree(pos, vel, lx, ly, offset, gm, acc, jerk, theta=TREE_THETA,
-                 leaf_size=TREE_LEAF_SIZE):
+                 leaf_size=TREE_LEAF_SIZE, masses=None):
     """acc[i], jerk[i] = the tree's approximation of gravity_direct's sum (overwrites).
 
-    Same arguments as ``gravity.gravity_direct``, then the opening angle and the leaf size.
+    Same arguments as ``gravity.gravity_direct``, then the opening angle and the leaf size,
+    then the masses (None: equal, gm = G m; else gm = G, as for gravity_direct).
     theta = 0 opens every node: the direct sum, to rounding.
     """
-    tree = build_tree(pos, vel, lx, ly, theta, leaf_size)
+    tree = build_tree(pos, vel, lx, ly, theta, leaf_size, masses)
     _walk(tree, theta, lx, ly, offset, gm, acc, jerk, _NO_STATS)
 
 
 _NO_STATS = np.zeros((1, 5), dtype=np.int64)
 
 
-def tree_stats(pos, vel, lx, ly, offset, theta=TREE_THETA, leaf_size=TREE_LEAF_SIZE):
+def tree_stats(pos, vel, lx, ly, offset, theta=TREE_THETA, leaf_size=TREE_LEAF_SIZE,
+               masses=None):
     """Work per particle of one walk, (N, 5): nodes taken whole, nodes taken split, leaf
     particles visited (pair terms, counted or masked), nodes opened; and the number of
     particles the field counted (whole, split or one by one, itself included), which is N
-    when each is counted exactly once. For the benchmarks and the tests."""
+    when each is counted exactly once. With masses, that last column is the mass the field
+    counted, rounded to an integer: the total mass when each particle is counted exactly once
+    (exact for integer masses). For the benchmarks and the tests."""
     acc, jerk = np.empty_like(pos), np.empty_like(pos)
     stats = np.zeros((len(pos), 5), dtype=np.int64)
-    tree = build_tree(pos, vel, lx, ly, theta, leaf_size)
+    tree = build_tree(pos, vel, lx, ly, theta, leaf_size, masses)
     _walk(tree, theta, lx, ly, offset, 1.0, acc, jerk, stats)
     return stats

@@ -7,16 +7,25 @@ breadth-first by binary searches on the sorted keys (serial: cheap), the leaves'
 parallel and the internal nodes' from their children's, the split data (the particles of the top
 levels' nodes sorted by x and by y, with running sums) in parallel over nodes.
 
+Masses (``masses``, optional): a node's _CNT is then its mass (the sum of its particles'
+masses) instead of its count, its centre and velocity the mass-weighted means, and the split
+data's running sums are of m x, m y, ..., m vz with a seventh column, m; the tree's weights
+``ws`` (the masses in the tree's order, or None) go with it to the walk. Without masses every
+weight helper (kernels/gravity.py, ``_w_at``) is the identity: the code of the equal-mass tree.
+
 Node arrays: node_i (n_nodes, _NI) int64 with columns _START, _END (particle range [start, end)
 in the Morton order), _CHILD (first child, -1: leaf), _NCHILD, _LEVEL; node_f (n_nodes, _NF)
-with columns _CNT (count), _CX.._CZ (centre of mass), _VX.._VZ (mean velocity), _X0.._Z1 (tight
-box), _RC2 (squared opening radius).
+with columns _CNT (count, or mass), _CX.._CZ (centre of mass), _VX.._VZ (mean velocity),
+_X0.._Z1 (tight box), _RC2 (squared opening radius).
 """
 
 import math
 
 import numba as nb
 import numpy as np
+from numba.extending import overload
+
+from .gravity import _uniform, _w_at, _w_mul, _w_val
 
 TREE_THETA = 0.5  # default opening angle: config.DEFAULT_TREE_THETA (tests/test_tree.py checks)
 TREE_LEAF_SIZE = 32  # most particles in a leaf (docs/performance/tree_accuracy.md)
@@ -29,6 +38,35 @@ _NF = 14
 # node_i columns: particle range [start, end), first child (-1: leaf), children, level
 _START, _END, _CHILD, _NCHILD, _LEVEL = range(5)
 _NI = 5
+_PRE = 6  # split data running sums: x, y, z, vx, vy, vz (times m with masses)
+_PRE_M = 6  # with masses, the column of the running sum of m
+
+
+def _pre_columns(ws):
+    """Columns of the split data's running sums: _PRE, or _PRE + 1 with masses."""
+
+
+@overload(_pre_columns, inline="always")
+def _ov_pre_columns(ws):
+    if _uniform(ws):
+        return lambda ws: _PRE
+    return lambda ws: _PRE + 1
+
+
+def _pre_mass(pre, axis, lev, q, run, wp):
+    """With masses, add wp to the running mass run[_PRE_M] and store it; else nothing."""
+
+
+@overload(_pre_mass, inline="always")
+def _ov_pre_mass(pre, axis, lev, q, run, wp):
+    if _uniform(wp):
+        return lambda pre, axis, lev, q, run, wp: None
+
+    def impl(pre, axis, lev, q, run, wp):
+        run[_PRE_M] += wp
+        pre[axis, lev, q, _PRE_M] = run[_PRE_M]
+
+    return impl
 
 
 @nb.njit(inline="always")
@@ -130,12 +168,34 @@ def _topology(keys, leaf_size):
     return node_i[:top].copy(), np.array(level_start, dtype=np.int64)
 
 
+def _clamp_centre(node_f, nd, ws):
+    """With masses, the centre of mass clamped into the node's tight box (where it lies but
+    for rounding); else nothing. A weighted mean m x / m can miss x by an ulp, and a node of
+    one particle would then be a monopole a distance 1e-16 from that particle itself, since
+    its opening radius (size 0, plus that ulp) no longer holds it back: the clamp keeps such
+    a centre on the particle. Equal masses need none: x / 1 is x."""
+
+
+@overload(_clamp_centre, inline="always")
+def _ov_clamp_centre(node_f, nd, ws):
+    if _uniform(ws):
+        return lambda node_f, nd, ws: None
+
+    def impl(node_f, nd, ws):
+        for d in range(3):
+            node_f[nd, _CX + d] = min(max(node_f[nd, _CX + d], node_f[nd, _X0 + 2 * d]),
+                                      node_f[nd, _X1 + 2 * d])
+
+    return impl
+
+
 @nb.njit(inline="always")
-def _finish(node_f, nd, theta):
+def _finish(node_f, nd, theta, ws):
     """Means from sums, and the squared opening radius (s / theta + delta)^2."""
     inv = 1.0 / node_f[nd, _CNT]
     for d in range(6):
         node_f[nd, _CX + d] *= inv
+    _clamp_centre(node_f, nd, ws)
     size = max(node_f[nd, _X1] - node_f[nd, _X0], node_f[nd, _Y1] - node_f[nd, _Y0],
                node_f[nd, _Z1] - node_f[nd, _Z0])
     delta = math.sqrt((node_f[nd, _CX] - 0.5 * (node_f[nd, _X0] + node_f[nd, _X1])) ** 2
@@ -154,8 +214,9 @@ def _empty_moments(node_f, nd):
 
 
 @nb.njit(parallel=True, fastmath=True, cache=True)
-def _moments(s, node_i, theta):
-    """node_f: count, centre of mass, mean velocity, tight box, squared opening radius.
+def _moments(s, node_i, theta, ws):
+    """node_f: count (or mass), centre of mass, mean velocity (mass-weighted with weights ws,
+    the masses in the tree's order; None: equal), tight box, squared opening radius.
     Leaves (all the particle work) in one parallel region; then the internal nodes, children
     before parents (breadth-first order reversed), from their children's moments."""
     n_nodes = node_i.shape[0]
@@ -165,13 +226,14 @@ def _moments(s, node_i, theta):
             continue
         _empty_moments(node_f, nd)
         for p in range(node_i[nd, _START], node_i[nd, _END]):
-            node_f[nd, _CNT] += 1.0
+            wp = _w_at(ws, p)
+            node_f[nd, _CNT] += _w_val(wp)
             for d in range(6):
-                node_f[nd, _CX + d] += s[d, p]
+                node_f[nd, _CX + d] += _w_mul(wp, s[d, p])
             for d in range(3):
                 node_f[nd, _X0 + 2 * d] = min(node_f[nd, _X0 + 2 * d], s[d, p])
                 node_f[nd, _X1 + 2 * d] = max(node_f[nd, _X1 + 2 * d], s[d, p])
-        _finish(node_f, nd, theta)
+        _finish(node_f, nd, theta, ws)
     for nd in range(n_nodes - 1, -1, -1):
         c0 = node_i[nd, _CHILD]
         if c0 < 0:
@@ -185,7 +247,7 @@ def _moments(s, node_i, theta):
             for d in range(3):
                 node_f[nd, _X0 + 2 * d] = min(node_f[nd, _X0 + 2 * d], node_f[c, _X0 + 2 * d])
                 node_f[nd, _X1 + 2 * d] = max(node_f[nd, _X1 + 2 * d], node_f[c, _X1 + 2 * d])
-        _finish(node_f, nd, theta)
+        _finish(node_f, nd, theta, ws)
     return node_f
 
 
@@ -202,16 +264,17 @@ def split_levels(theta):
 
 
 @nb.njit(parallel=True, fastmath=True, cache=True)
-def _split_data(s, node_i, n_levels):
+def _split_data(s, node_i, n_levels, ws):
     """For the nodes of levels 1..n_levels: their particles sorted by x (axis 0) and by y
     (axis 1), perm[axis, level - 1, q] (indices into s), that coordinate in that order,
     coord[axis, level - 1, q] (contiguous, for the binary searches), and the running sums of
     x, y, z, vx, vy, vz along each order within each node, pre[axis, level - 1, q, :]
-    (inclusive)."""
+    (inclusive); with weights ws (masses in the tree's order), of m x, ..., m vz and, in
+    column _PRE_M, of m."""
     n = s.shape[1]
     perm = np.empty((2, n_levels, n), dtype=np.int64)
     coord = np.empty((2, n_levels, n))
-    pre = np.empty((2, n_levels, n, 6))
+    pre = np.empty((2, n_levels, n, _pre_columns(ws)))
     nodes = np.nonzero((node_i[:, _LEVEL] >= 1) & (node_i[:, _LEVEL] <= n_levels))[0]
     for t in nb.prange(2 * nodes.shape[0]):
         axis = t % 2
@@ -219,24 +282,28 @@ def _split_data(s, node_i, n_levels):
         lev = node_i[nd, _LEVEL] - 1
         a, b = node_i[nd, _START], node_i[nd, _END]
         idx = np.argsort(s[axis, a:b])
-        run = np.zeros(6)
+        run = np.zeros(_pre_columns(ws))
         for q in range(b - a):
             p = a + idx[q]
             perm[axis, lev, a + q] = p
             coord[axis, lev, a + q] = s[axis, p]
+            wp = _w_at(ws, p)
             for d in range(6):
-                run[d] += s[d, p]
+                run[d] += _w_mul(wp, s[d, p])
                 pre[axis, lev, a + q, d] = run[d]
+            _pre_mass(pre, axis, lev, a + q, run, wp)
     return perm, coord, pre
 
 
-def build_tree(pos, vel, lx, ly, theta=TREE_THETA, leaf_size=TREE_LEAF_SIZE):
-    """The tree of a state: (order, sorted (6, N) states, node_i, node_f, split data)."""
+def build_tree(pos, vel, lx, ly, theta=TREE_THETA, leaf_size=TREE_LEAF_SIZE, masses=None):
+    """The tree of a state: (order, sorted (6, N) states, node_i, node_f, split data, ws);
+    ws: the masses (float64) in the tree's order, None without masses (equal masses)."""
     keys = _morton_keys(pos, lx, ly)
     order = np.argsort(keys, kind="mergesort")  # stable: ties keep the particles' order
     s = _gather(pos, vel, order)
+    ws = None if masses is None else np.ascontiguousarray(masses, dtype=np.float64)[order]
     node_i, level_start = _topology(keys[order], leaf_size)
-    node_f = _moments(s, node_i, theta)
+    node_f = _moments(s, node_i, theta, ws)
     n_split = min(split_levels(theta), len(level_start) - 2)
-    split = _split_data(s, node_i, n_split)
-    return order, s, node_i, node_f, split
+    split = _split_data(s, node_i, n_split, ws)
+    return order, s, node_i, node_f, split, ws

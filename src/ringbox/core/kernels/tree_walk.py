@@ -8,6 +8,12 @@ interaction list (``_put_leaf``) or on the masked list (``_put_masked``), cut by
 (``_edge_cut``, ``_put_edge``) or opened. The members then sum the lists and their shares of
 the cut nodes (``_member_sums``: ``_sum_list``, ``_sum_masked``, ``_edge_sums``).
 
+Masses: the tree's weights ws (``build_tree``'s last element: the masses in the tree's order,
+or None) weight every term: a node's monopole has its mass (node_f's _CNT), a particle on the
+interaction list its own mass, one on the masked list its mass in a ninth row, a cut node's
+part the mass from the running sums; tree_stats then counts the mass seen instead of the
+particles. Without masses the weight helpers are the identity (kernels/gravity.py).
+
 That case analysis stays inline in _walk_group's loop: a helper returning a case code for the
 loop to dispatch on made the walk 10% slower (measured at N 20000), the branches no longer
 falling through as they do here.
@@ -15,8 +21,9 @@ falling through as they do here.
 
 import numba as nb
 import numpy as np
+from numba.extending import overload
 
-from .gravity import _pair_term
+from .gravity import _pair_term, _uniform, _w_at, _w_mul, _w_val
 from .images import SHEAR, nearest_image
 from .tree_build import (
     _BITS,
@@ -28,6 +35,7 @@ from .tree_build import (
     _END,
     _LEVEL,
     _NCHILD,
+    _PRE_M,
     _RC2,
     _START,
     _VX,
@@ -40,6 +48,7 @@ from .tree_build import (
     _Z0,
     _Z1,
     _lower_bound,
+    _pre_columns,
 )
 
 EDGE_MARGIN = 1e-9  # whole-node window tests keep this fraction of lx + ly from the edges
@@ -47,6 +56,62 @@ EDGE_MARGIN = 1e-9  # whole-node window tests keep this fraction of lx + ly from
 _LIST0 = 1024  # initial interaction and masked list lengths per group (they grow)
 _EDGE0 = 128  # initial edge list length per group
 _STACK = 4 * (_BITS + 2)  # depth-first stack: at most 3 siblings wait per level
+_MASKED = 8  # masked list rows: x, y, z, vx, vy, vz, image k, m (and the mass, with masses)
+_MASKED_M = 8  # the masked list's mass row, with masses
+
+
+def _masked_rows(ws):
+    """Rows of the masked list: _MASKED, or _MASKED + 1 with masses."""
+
+
+@overload(_masked_rows, inline="always")
+def _ov_masked_rows(ws):
+    if _uniform(ws):
+        return lambda ws: _MASKED
+    return lambda ws: _MASKED + 1
+
+
+def _masked_weight(lst, j, ws):
+    """The mass of masked entry j (row _MASKED_M), or None without masses."""
+
+
+@overload(_masked_weight, inline="always")
+def _ov_masked_weight(lst, j, ws):
+    if _uniform(ws):
+        return lambda lst, j, ws: None
+    return lambda lst, j, ws: lst[_MASKED_M, j]
+
+
+def _put_masked_weight(lst, n, ws, p):
+    """With masses, the mass of particle p in row _MASKED_M of entry n; else nothing."""
+
+
+@overload(_put_masked_weight, inline="always")
+def _ov_put_masked_weight(lst, n, ws, p):
+    if _uniform(ws):
+        return lambda lst, n, ws, p: None
+
+    def impl(lst, n, ws, p):
+        lst[_MASKED_M, n] = ws[p]
+
+    return impl
+
+
+def _part_weight(pre, lo, hi, a, ws):
+    """(1 / w, w) of positions lo..hi-1 of a node starting at a: w their count, or their mass
+    from the running sums (column _PRE_M) with masses."""
+
+
+@overload(_part_weight, inline="always")
+def _ov_part_weight(pre, lo, hi, a, ws):
+    if _uniform(ws):
+        return lambda pre, lo, hi, a, ws: (1.0 / (hi - lo), float(hi - lo))
+
+    def impl(pre, lo, hi, a, ws):
+        w = _part_sum(pre, lo, hi, a, _PRE_M)
+        return 1.0 / w, w
+
+    return impl
 
 
 @nb.njit(inline="always")
@@ -86,11 +151,12 @@ def _sum_list(me, lst, n):
 
 
 @nb.njit(inline="always", fastmath=True)
-def _sum_masked(me, lst, n, box):
+def _sum_masked(me, lst, n, box, ws):
     """Pair terms of the first n entries of a masked list (rows x, y, z, vx, vy, vz as stored,
-    image indices k, m) on the member me: each entry counts only if the nearest-image rule
-    itself puts it at image (k, m) seen from the member. Returns the sums and how many entries
-    counted."""
+    image indices k, m; with masses (ws not None), the mass) on the member me: each entry
+    counts only if the nearest-image rule itself puts it at image (k, m) seen from the member,
+    times its mass. Returns the sums and how many entries counted (their mass, with
+    masses)."""
     xi, yi, zi, vxi, vyi, vzi = me
     lx, ly, offset = box
     inv_lx, inv_ly = 1.0 / lx, 1.0 / ly
@@ -101,7 +167,8 @@ def _sum_masked(me, lst, n, box):
                                        inv_ly, offset)
         # the rule's y image index: dy - (dy0 - k offset) is m ly up to rounding
         m = np.rint((dy - (dy0 - k * offset)) * inv_ly)
-        w = 1.0 if (k == lst[6, j] and m == lst[7, j]) else 0.0
+        w = _w_mul(_masked_weight(lst, j, ws), 1.0 if (k == lst[6, j] and m == lst[7, j])
+                   else 0.0)
         px, py, pz, qx, qy, qz = _pair_term(dx, dy, lst[2, j] - zi, lst[3, j] - vxi, dvy,
                                             lst[5, j] - vzi)
         ax += w * px
@@ -128,26 +195,27 @@ def _put(lst, n, x, y, z, vx, vy, vz, w):
 
 
 @nb.njit(inline="always")
-def _put_leaf(lst, n, s, a, b, sx, sy, svy):
-    """Particles a..b-1 on the interaction list at image shift (sx, sy, svy); returns the
-    list and its new length."""
+def _put_leaf(lst, n, s, a, b, sx, sy, svy, ws):
+    """Particles a..b-1 on the interaction list at image shift (sx, sy, svy), each with its
+    weight (1, or its mass); returns the list and its new length."""
     for p in range(a, b):
         lst = _put(lst, n, s[0, p] + sx, s[1, p] + sy, s[2, p], s[3, p], s[4, p] + svy,
-                   s[5, p], 1.0)
+                   s[5, p], _w_val(_w_at(ws, p)))
         n += 1
     return lst, n
 
 
 @nb.njit(inline="always")
-def _put_masked(lst, n, s, a, b, ks, ms):
-    """Particles a..b-1 on the masked list, raw, with the image index (ks, ms); returns the
-    list and its new length."""
+def _put_masked(lst, n, s, a, b, ks, ms, ws):
+    """Particles a..b-1 on the masked list, raw, with the image index (ks, ms) (and the mass,
+    with masses); returns the list and its new length."""
     for p in range(a, b):
         lst = _grown(lst, n)
         for d in range(6):
             lst[d, n] = s[d, p]
         lst[6, n] = ks
         lst[7, n] = ms
+        _put_masked_weight(lst, n, ws, p)
         n += 1
     return lst, n
 
@@ -167,13 +235,14 @@ def _lower_bound_branchless(keys, a, b, value):
 
 
 @nb.njit(inline="always", fastmath=True)
-def _edge_sums(edge, n_edge, gs, ge, s, split, box, marg):
+def _edge_sums(edge, n_edge, gs, ge, s, split, box, marg, ws):
     """Each member's share of the nodes cut by a window edge (the edge list of _put_edge:
     axis, level, node range a..b, band q0..q1, whether the inside lies above the band, image
     k, m): the particles on the inside of the member's own window edge, as one node from the
     running sums, and those within marg of that edge one by one by the nearest-image rule
     (almost always none). Rows of the result, for members gs..ge-1: the six sums, the count
-    taken, how many were tested one by one, how many nodes were taken. Edge entries outside,
+    taken (the mass, with masses ws: the running sums are then of m x, ..., and m), how many
+    were tested one by one, how many nodes were taken. Edge entries outside,
     members inside: each entry's data is read once. The split data is read flattened over
     (axis, level), n particles per level."""
     lx, ly, offset = box
@@ -181,7 +250,8 @@ def _edge_sums(edge, n_edge, gs, ge, s, split, box, marg):
     n = s.shape[1]
     perm, coord, pre = split
     flat = perm.shape[0] * perm.shape[1] * n
-    perm, coord, pre = perm.reshape(flat), coord.reshape(flat), pre.reshape((flat, 6))
+    perm, coord, pre = (perm.reshape(flat), coord.reshape(flat),
+                        pre.reshape((flat, _pre_columns(ws))))
     n_split = coord.shape[0] // (2 * n)
     out = np.zeros((ge - gs, 9))
     for e in range(n_edge):
@@ -206,8 +276,7 @@ def _edge_sums(edge, n_edge, gs, ge, s, split, box, marg):
                 j1 += 1
             lo, hi = (j1, base + b) if hi_in else (base + a, j0)
             if hi > lo:
-                inv = 1.0 / (hi - lo)
-                w = float(hi - lo)
+                inv, w = _part_weight(pre, lo, hi, base + a, ws)
                 px, py, pz, qx, qy, qz = _pair_term(
                     _part_sum(pre, lo, hi, base + a, 0) * inv + sx - xi,
                     _part_sum(pre, lo, hi, base + a, 1) * inv + sy - yi,
@@ -232,13 +301,14 @@ def _edge_sums(edge, n_edge, gs, ge, s, split, box, marg):
                 if k == ks and m == ms:
                     px, py, pz, qx, qy, qz = _pair_term(dx, dy, s[2, pj] - zi, s[3, pj] - vxi,
                                                         dvy, s[5, pj] - vzi)
-                    out[r, 0] += px
-                    out[r, 1] += py
-                    out[r, 2] += pz
-                    out[r, 3] += qx
-                    out[r, 4] += qy
-                    out[r, 5] += qz
-                    out[r, 6] += 1.0
+                    wq = _w_at(ws, pj)
+                    out[r, 0] += _w_mul(wq, px)
+                    out[r, 1] += _w_mul(wq, py)
+                    out[r, 2] += _w_mul(wq, pz)
+                    out[r, 3] += _w_mul(wq, qx)
+                    out[r, 4] += _w_mul(wq, qy)
+                    out[r, 5] += _w_mul(wq, qz)
+                    out[r, 6] += _w_val(wq)
             out[r, 7] += j1 - j0
     return out
 
@@ -322,7 +392,7 @@ def _put_edge(edge, n, coord, cut, a, b, ks, ms):
 
 
 @nb.njit(inline="always")
-def _member_sums(gs, ge, s, order, lists, edge_out, counts, box, gm, out):
+def _member_sums(gs, ge, s, order, lists, edge_out, counts, box, gm, out, ws):
     """Each member's field (rows gs..ge-1 of s, rows order[p] of out = (acc, jerk, stats)):
     the interaction list, the masked list (lists = (lst, n_list, msk, n_msk)) and its share of
     the cut nodes (edge_out of _edge_sums); stats when it has N rows, from the group's
@@ -338,7 +408,7 @@ def _member_sums(gs, ge, s, order, lists, edge_out, counts, box, gm, out):
     for p in range(gs, ge):
         me = (s[0, p], s[1, p], s[2, p], s[3, p], s[4, p], s[5, p])
         ax, ay, az, jx, jy, jz = _sum_list(me, lst, n_list)
-        bx, by, bz, kx, ky, kz, cw = _sum_masked(me, msk, n_msk, box)
+        bx, by, bz, kx, ky, kz, cw = _sum_masked(me, msk, n_msk, box, ws)
         er = edge_out[p - gs]
         ax, ay, az = ax + er[0], ay + er[1], az + er[2]
         jx, jy, jz = jx + er[3], jy + er[4], jz + er[5]
@@ -360,10 +430,11 @@ def _member_sums(gs, ge, s, order, lists, edge_out, counts, box, gm, out):
 
 
 @nb.njit(fastmath=True, cache=True)
-def _walk_group(g, bufs, tree, inv_theta, box, gm, acc, jerk, stats):
+def _walk_group(g, bufs, tree, inv_theta, box, gm, acc, jerk, stats, ws):
     """Rows of the particles of leaf g (the group); bufs = (stack, list, masked list, edge
-    list). The tree is walked once per image shift for the whole group, against the group's
-    tight box; with W the members' windows (shifted into the node's frame):
+    list); ws the tree's weights (masses in the tree's order, or None). The tree is walked
+    once per image shift for the whole group, against the group's tight box; with W the
+    members' windows (shifted into the node's frame):
     - a node outside the union of W is skipped: it is outside every member's window;
     - a node inside the intersection of W is inside every member's window: it goes whole on
       the interaction list if it passes the opening test at the point of the group box
@@ -419,10 +490,10 @@ def _walk_group(g, bufs, tree, inv_theta, box, gm, acc, jerk, stats):
                         g_mono += 1
                         continue
                     if leaf:
-                        lst, n_list = _put_leaf(lst, n_list, s, a, b, sx, sy, svy)
+                        lst, n_list = _put_leaf(lst, n_list, s, a, b, sx, sy, svy, ws)
                         continue
                 elif leaf:  # straddling the band
-                    msk, n_msk = _put_masked(msk, n_msk, s, a, b, ks, ms)
+                    msk, n_msk = _put_masked(msk, n_msk, s, a, b, ks, ms, ws)
                     continue
                 else:  # neither: cut by a window edge?
                     lev = node_i[nd, _LEVEL]
@@ -439,18 +510,19 @@ def _walk_group(g, bufs, tree, inv_theta, box, gm, acc, jerk, stats):
                     stack[top] = c
                     top += 1
     gs, ge = node_i[g, _START], node_i[g, _END]
-    edge_out = _edge_sums(edge, n_edge, gs, ge, s, split, box, marg)
+    edge_out = _edge_sums(edge, n_edge, gs, ge, s, split, box, marg, ws)
     _member_sums(gs, ge, s, order, (lst, n_list, msk, n_msk), edge_out, (g_mono, g_open), box,
-                 gm, (acc, jerk, stats))
+                 gm, (acc, jerk, stats), ws)
     return lst, msk, edge
 
 
 @nb.njit(parallel=True, cache=True)
 def _walk(tree, theta, lx, ly, offset, gm, acc, jerk, stats):
     """acc, jerk (and stats, when it has N rows) of every particle: a prange over the groups
-    (the tree's leaves); tree: build_tree's tuple. A prange body takes no tuple from outside:
-    the tree's arrays and the box go in one by one and are packed again inside."""
-    order, s, node_i, node_f, split = tree
+    (the tree's leaves); tree: build_tree's tuple (its weights ws last). A prange body takes
+    no tuple from outside: the tree's arrays and the box go in one by one and are packed again
+    inside."""
+    order, s, node_i, node_f, split, ws = tree
     perm, coord, pre = split
     inv_theta = 1.0 / theta if theta > 0.0 else np.inf
     leaves = np.nonzero(node_i[:, _CHILD] < 0)[0]
@@ -463,6 +535,6 @@ def _walk(tree, theta, lx, ly, offset, gm, acc, jerk, stats):
         grp = (t % per) * stride + t // per  # a permutation of range(per * stride)
         if grp < n_groups:
             bufs = (np.empty(_STACK, dtype=np.int64), np.empty((7, _LIST0)),
-                    np.empty((8, _LIST0)), np.empty((9, _EDGE0), dtype=np.int64))
+                    np.empty((_masked_rows(ws), _LIST0)), np.empty((9, _EDGE0), dtype=np.int64))
             _walk_group(leaves[grp], bufs, (order, s, node_i, node_f, (perm, coord, pre)),
-                        inv_theta, (lx, ly, offset), gm, acc, jerk, stats)
+                        inv_theta, (lx, ly, offset), gm, acc, jerk, stats, ws)
