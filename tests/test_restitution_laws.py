@@ -134,6 +134,30 @@ def test_the_run_command_takes_the_law_by_name(tmp_path):
     assert not (tmp_path / "r.h5").exists()
 
 
+def test_the_run_command_takes_the_laws_parameters(tmp_path):
+    """--restitution-vc, --restitution-exponent and --restitution-floor reach the run file's
+    config, and a bad one is one line, exit 2."""
+    from click.testing import CliRunner
+
+    from ringbox import open_run
+    from ringbox.cli import cli
+
+    out = tmp_path / "p.h5"
+    res = CliRunner().invoke(cli, ["run", "--n", "40", "--lx", "20", "--ly", "20",
+                                   "--integrator", "sei", "--orbits", "0.004",
+                                   "--restitution", "power", "--restitution-vc", "0.3",
+                                   "--restitution-exponent", "0.5",
+                                   "--restitution-floor", "0.1", "-o", str(out)])
+    assert res.exit_code == 0, res.output
+    cfg = open_run(out).config
+    assert (cfg["restitution"], cfg["restitution_vc"], cfg["restitution_exponent"],
+            cfg["restitution_floor"]) == ("power", 0.3, 0.5, 0.1)
+    bad = CliRunner().invoke(cli, ["run", "--restitution", "power", "--restitution-vc", "0.3",
+                                   "--restitution-floor", "2", "-o", str(tmp_path / "b.h5")])
+    assert bad.exit_code == 2 and "restitution_floor must be in [0, 1]" in bad.output
+    assert not (tmp_path / "b.h5").exists()
+
+
 # --- runs ---------------------------------------------------------------------------------------
 
 def reference_resolve(pos, vel, lx, ly, offset, diameter, eps_of):

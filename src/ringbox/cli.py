@@ -416,7 +416,14 @@ is the same name with .png. Times are in orbits.
 @click.option("--collisions/--no-collisions", default=None, help="Inelastic collisions (on).")
 @click.option("--integrator", type=click.Choice(INTEGRATOR_CHOICES), help="Integrator.")
 @click.option("--restitution", type=click.Choice(RESTITUTION_CHOICES),
-              help="Collision law (constant: epsilon at every impact speed).")
+              help="Collision law (constant: epsilon at every impact speed; bridges, power: "
+                   "falling with the impact speed, min(1, (v_n / v_c)^-exponent)).")
+@click.option("--restitution-vc", "restitution_vc", type=float,
+              help="v_c of the bridges and power laws [r_h Omega].")
+@click.option("--restitution-exponent", "restitution_exponent", type=float,
+              help="Exponent of the power law (0.234, Bridges').")
+@click.option("--restitution-floor", "restitution_floor", type=float,
+              help="Smallest epsilon of any law (0).")
 @click.option("--gravity-precision", "gravity_precision",
               type=click.Choice(GRAVITY_PRECISION_CHOICES),
               help="Pair arithmetic of direct gravity under SEI (float64; float32 is 3-5x "
