@@ -8,7 +8,7 @@ each kernel in turn (interleaved, against the drifts of a busy machine); the med
 quartiles) over REPEATS repeats, ms a call, for N in NS:
 
     git worktree add /tmp/wt HEAD    # the code before the change
-    python validation/collisions_sized_bench.py \
+    python benchmarks/bench_collisions_sized.py \
         --before /tmp/wt/src/ringbox/core/kernels/collisions.py
 
 docs/validation/collisions_sized.md holds the numbers.
