@@ -38,7 +38,7 @@ def count(run, snapshot: int, k: int, orbits: float = 0.1) -> dict:
         # the rest of the step, exactly as Simulation does it; its count is the run's one (it
         # can differ from len(hits) by a few: pairs are resolved one after the other, and an
         # earlier resolution changes a later pair's approach)
-        n_coll, _, _, _, _ = sim._boundaries_and_collisions(x1, v1, t1)
+        n_coll, *_ = sim._boundaries_and_collisions(x1, v1, t1)
         total += n_coll
         sim.state.pos, sim.state.vel, sim.state.t = x1, v1, t1
     per = cfg.n * orbits

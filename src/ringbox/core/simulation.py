@@ -149,23 +149,24 @@ class Simulation:
     def step(self, h: float, prep=None) -> tuple[int, float]:
         """Advance by h: the integrator's step, boundaries, collisions. Returns (collisions,
         deepest overlap)."""
-        n_coll, overlap, new = self._try_step(h, prep)
+        n_coll, overlap, _eps, new = self._try_step(h, prep)
         self._accept(h, *new)
         return n_coll, overlap
 
     def _try_step(self, h: float, prep):
         """The step of ``step`` without touching the state: (collisions, deepest overlap, the
-        new (pos, vel, g, jg, t)). Every array it returns is new, so the state stays the last
-        good one until ``_accept``."""
+        sum of their epsilons, the new (pos, vel, g, jg, t)). Every array it returns is new, so
+        the state stays the last good one until ``_accept``."""
         s = self.state
         if prep is None:
             prep = self.prepare()
         t1 = s.t + h
         x1, v1, g1, jg1 = self.integrator.advance(s, h, prep)
-        n_coll, overlap, changed, old_pos, old_vel = self._boundaries_and_collisions(x1, v1, t1)
+        n_coll, overlap, changed, old_pos, old_vel, eps = self._boundaries_and_collisions(
+            x1, v1, t1)
         g1, jg1 = self.integrator.after_collisions(x1, v1, t1, g1, jg1, changed, old_pos,
                                                    old_vel)
-        return n_coll, overlap, (x1, v1, g1, jg1, t1)
+        return n_coll, overlap, eps, (x1, v1, g1, jg1, t1)
 
     def _accept(self, h: float, x1, v1, g1, jg1, t1) -> None:
         s = self.state
@@ -175,22 +176,21 @@ class Simulation:
 
     def _boundaries_and_collisions(self, x1, v1, t1):
         """Wrap the stepped state at t1, then resolve collisions in place; returns
-        resolve_collisions' (n, overlap, changed, old_pos, old_vel)."""
+        resolve_collisions' (n, overlap, changed, old_pos, old_vel) and the sum of the
+        epsilons it applied."""
         cfg = self.config
         with self.timers("boundaries"):
             self.box.wrap(x1, v1, t1)
         if not cfg.collisions:
-            self._step_eps_sum = 0.0
-            return 0, 0.0, _NONE_CHANGED, None, None
+            return 0, 0.0, _NONE_CHANGED, None, None, 0.0
         eps_sum = np.zeros(1)  # the kernel's sum of the epsilons it applied
         with self.timers("collisions"):
             out = resolve_collisions(x1, v1, *self.box.kernel_args(t1), 2.0 * cfg.r_p,
                                      self._law_args, cfg.collision_sweeps, eps_sum)
-        self._step_eps_sum = float(eps_sum[0])  # for _step_towards, once the step is taken
         if len(out[2]):
             with self.timers("boundaries"):
                 self.box.wrap(x1, v1, t1)  # overlap removal can push a particle across a face
-        return out
+        return (*out, float(eps_sum[0]))
 
     # --- measurements -----------------------------------------------------------------------
 
@@ -311,7 +311,7 @@ class Simulation:
             h = remaining
         elif h > 0.5 * remaining:
             h = 0.5 * remaining
-        n_coll, overlap, new = self._try_step(h, prep)
+        n_coll, overlap, eps, new = self._try_step(h, prep)
         if not _finite(new[0], new[1]):
             self._ran_away(new, runaway.non_finite_error(
                 self.config, new[4], h, s.t, self.writer.path))
@@ -323,7 +323,7 @@ class Simulation:
         if landing:
             s.t = t_next
         s.coll_since_sample += n_coll
-        s.eps_since_sample += self._step_eps_sum
+        s.eps_since_sample += eps
         s.overlap_since_sample = max(s.overlap_since_sample, overlap)
         if overlap > runaway.OVERLAP_WARN and not any(w["kind"] == "overlap"
                                                       for w in self.warnings):
