@@ -26,7 +26,7 @@ def main():
         lx, ly = run.config["lx"], run.config["ly"]
     else:
         cfg = RingConfig(n=2460, lx=60, ly=60, epsilon=0.4, rh_ratio=0.675)
-        pos, vel, _ = initial_conditions(cfg)
+        pos, vel, _, _ = initial_conditions(cfg)
         lx, ly = cfg.lx, cfg.ly
     n = len(pos)
     g, jg = np.zeros_like(pos), np.zeros_like(pos)

@@ -35,7 +35,7 @@ from ringbox_old.core.kernels import tree as old_t  # noqa: E402
 
 for n in a.ns:
     lx = ly = 68.3 * math.sqrt(n / 1600)
-    pos, vel, _ = initial_conditions(RingConfig(n=n, lx=lx, ly=ly, epsilon=0.5, rh_ratio=0.82))
+    pos, vel, _, _ = initial_conditions(RingConfig(n=n, lx=lx, ly=ly, epsilon=0.5, rh_ratio=0.82))
     off, rng = 3.0, np.random.default_rng(1)
     m = np.clip(1.5 * np.exp(rng.normal(0, math.log(100) / 4, n)), 0.15, 15.0)
     acc, jerk = np.empty_like(pos), np.empty_like(pos)

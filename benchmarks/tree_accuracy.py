@@ -61,7 +61,7 @@ def paper_state(n):
     """The paper's initial conditions at tau 0.4 (Table 1's parameters) for N particles."""
     side = 68.3 * math.sqrt(n / 1600)
     cfg = RingConfig(n=n, lx=side, ly=side, epsilon=0.5, rh_ratio=0.82)
-    pos, vel, _ = initial_conditions(cfg)
+    pos, vel, _, _ = initial_conditions(cfg)
     return pos, vel, side, side, 0.0
 
 

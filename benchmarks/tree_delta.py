@@ -28,7 +28,7 @@ KS = (10, 30, 100, 300, 1000, 3000)
 def state(n):
     side = 68.3 * np.sqrt(n / 1600)
     cfg = RingConfig(n=n, lx=side, ly=side, epsilon=0.5, rh_ratio=0.82)
-    pos, vel, _ = initial_conditions(cfg)
+    pos, vel, _, _ = initial_conditions(cfg)
     return pos, vel, side
 
 

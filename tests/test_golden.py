@@ -109,4 +109,11 @@ def test_bit_for_bit(name, tmp_path):
         flavours = [{k: want[k] for k in keys}, data.get("fresh", {}).get(name)]
         assert hashes in flavours, f"{name}: {hashes} is neither recorded flavour {flavours}"
     else:  # another instruction set: the same physics to rounding, not the same bits
-        np.testing.assert_allclose(got["sums"], want["sums"], rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(got["sums"], want["sums"], rtol=_rounding(name), atol=1e-12)
+
+
+def _rounding(name: str) -> float:
+    """How far the recorded sums may move on another CPU: float64 rounding, or float32's for the
+    float32 kernel, whose sums a different vector width adds in a different order (measured on
+    znver4 against the rocketlake record: 5.5e-8 of sum |g|, positions within 1e-9)."""
+    return 1e-6 if "direct32" in name else 1e-9

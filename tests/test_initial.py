@@ -20,7 +20,7 @@ def overlapping_pairs(pos, cfg):
 
 
 def check(cfg):
-    pos, vel, rng = initial_conditions(cfg)
+    pos, vel, _, rng = initial_conditions(cfg)
     assert pos.shape == vel.shape == (cfg.n, 3)
     for a in (pos, vel):
         assert a.dtype == np.float64 and a.flags["C_CONTIGUOUS"]
@@ -88,13 +88,13 @@ def test_shear_is_included():
 
 def test_deterministic_for_a_seed():
     cfg = RingConfig(tau=0.8, lx=40, ly=40)
-    p1, v1, r1 = initial_conditions(cfg)
-    p2, v2, r2 = initial_conditions(cfg)
+    p1, v1, _, r1 = initial_conditions(cfg)
+    p2, v2, _, r2 = initial_conditions(cfg)
     assert p1.tobytes() == p2.tobytes() and v1.tobytes() == v2.tobytes()
     assert r1.bit_generator.state == r2.bit_generator.state
     fresh = np.random.Generator(np.random.PCG64(cfg.seed)).bit_generator.state
     assert r1.bit_generator.state != fresh  # returned after use
-    p3, v3, _ = initial_conditions(cfg.replace(seed=2))
+    p3, v3, _, _ = initial_conditions(cfg.replace(seed=2))
     assert not np.array_equal(p1, p3) and not np.array_equal(v1, v3)
 
 

@@ -33,14 +33,14 @@ def test_plot_timeseries_writes_a_png(tmp_path):
 def test_edge_images_follow_the_shearing_box():
     lx, ly, r_p, t = 10.0, 20.0, 0.5, 0.3
     pos = np.array([[4.8, 9.8, 0.0], [0.0, 0.0, 0.0]])
-    xy = _images_face_on(pos, lx, ly, r_p, t)
+    xy, _ = _images_face_on(pos, lx, ly, r_p, t)
     shifted_y = (9.8 + 1.5 * lx * t + ly / 2) % ly - ly / 2
     expected = {(4.8, 9.8), (4.8, 9.8 - ly), (0.0, 0.0), (4.8 - lx, shifted_y)}
     assert {(round(x, 9), round(y, 9)) for x, y in xy} == {
         (round(x, 9), round(y, 9)) for x, y in expected
     }
     # without t the sheared radial images are unknown, so only the periodic y images are drawn
-    assert len(_images_face_on(pos, lx, ly, r_p, None)) == 3
+    assert len(_images_face_on(pos, lx, ly, r_p, None)[0]) == 3
 
 
 def test_edge_images_use_the_box_offset_reduced_mod_ly():
@@ -51,7 +51,7 @@ def test_edge_images_use_the_box_offset_reduced_mod_ly():
     rng = np.random.default_rng(1)
     pos = np.column_stack([rng.uniform(-lx / 2, lx / 2, 200), rng.uniform(-ly / 2, ly / 2, 200),
                            np.zeros(200)])
-    xy = _images_face_on(pos, lx, ly, r_p, t)
+    xy, _ = _images_face_on(pos, lx, ly, r_p, t)
     x, y = pos[:, 0], pos[:, 1]
     expected = [(a, b) for a, b in zip(x, y, strict=True)]
     for side in (1, -1):
@@ -86,3 +86,15 @@ def test_regions_are_periodic_in_y_only():
     pos = np.array([[10.0, 18.0 + 3.0 - ly, 0.0], [10.0, 18.0 - 6.0, 0.0], [-29.0, 18.0, 0.0]])
     (mask,) = region_members(pos, lx, ly, centres=((0.25, 0.45),), radius=5.0)
     assert mask.tolist() == [True, False, False]
+
+
+def test_edge_images_with_radii_carry_each_particles_own_radius(tmp_path):
+    lx, ly, t = 10.0, 20.0, 0.0
+    # both 0.3 from the top edge: only the big one (radius 0.5) is cut by it
+    pos = np.array([[0.0, 9.7, 0.0], [3.0, 9.7, 0.0]])
+    radii = np.array([0.5, 0.2])
+    xy, r = _images_face_on(pos, lx, ly, radii, t)
+    assert len(xy) == 3 and list(r) == [0.5, 0.2, 0.5]
+    assert tuple(np.round(xy[2], 9)) == (0.0, round(9.7 - ly, 9))
+    fig = plot_snapshot(pos, lx, ly, radii, tmp_path / "sized.png", t=t)
+    _assert_png_with_content(fig)

@@ -97,7 +97,7 @@ def test_laws_from_the_config():
 
 ERRORS = [
     (dict(restitution="bridges"), r"restitution = 'bridges' needs restitution_vc.*0\.0077 "
-                                  r"cm/s.*physical units of a later version"),
+                                  r"cm/s.*taken when the ring is given in SI"),
     (dict(restitution="power"), "restitution = 'power' needs restitution_vc"),
     (dict(restitution="bridges", restitution_vc=-0.1), "restitution_vc must be >= 0"),
     (dict(restitution="power", restitution_vc=math.inf), "restitution_vc must be finite"),

@@ -93,7 +93,7 @@ def run_rebound(case: str) -> None:
         return
     inputs = CASES[case][0]
     cfg = RingConfig(**dict(COMMON, **inputs, seed=1))
-    pos, vel, _ = initial_conditions(cfg)
+    pos, vel, _, _ = initial_conditions(cfg)
     OUT.mkdir(parents=True, exist_ok=True)
     start = OUT / f"{case}_seed1_start.npz"
     np.savez(start, pos=pos, vel=vel)

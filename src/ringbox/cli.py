@@ -36,6 +36,7 @@ from .core.config import (
     GRAVITY_PRECISION_CHOICES,
     INTEGRATOR_CHOICES,
     RESTITUTION_CHOICES,
+    SIZE_CHOICES,
 )
 from .core.runaway import RunawayError
 from .core.units import T_ORBIT
@@ -50,7 +51,10 @@ except ImportError:  # Python 3.10
 DEFAULT_RUN = {"n": 2460, "lx": 60.0, "ly": 60.0, "epsilon": 0.4, "rh_ratio": 0.675,
                "orbits": 10.0}
 # Giving any of these (or a config file) replaces DEFAULT_RUN by RingConfig's own defaults.
-PHYSICS_KEYS = ("tau", "n", "lx", "ly", "epsilon", "rh_ratio")
+# analyze and plot report in Hill units, or in SI for a ring given in SI (its config's scale)
+UNIT_SYSTEMS = ("hill", "si")
+PHYSICS_KEYS = ("tau", "n", "lx", "ly", "epsilon", "rh_ratio", "size_distribution",
+                "size_ratio", "size_index", "physical")
 
 
 class RingboxError(click.ClickException):
@@ -142,7 +146,9 @@ def _read_toml(path: Path) -> dict:
     except RecursionError:  # arrays nested a thousand deep
         raise RingboxError(f"The config file '{path}' is not valid TOML: it nests too "
                            "deeply.") from None
-    valid = _config_keys()
+    from .core.config import PHYSICAL_TABLE
+
+    valid = [*_config_keys(), PHYSICAL_TABLE]
     unknown = [k for k in d if k not in valid]
     if unknown:
         s = "s" if len(unknown) > 1 else ""
@@ -158,13 +164,39 @@ def _uses_default_run(config_file: Path | None, flags: dict) -> bool:
 
 
 def _run_inputs(config_file: Path | None, flags: dict) -> dict:
-    """RingConfig inputs: DEFAULT_RUN or nothing, then the TOML's keys, then the flags given."""
-    given = {k: v for k, v in flags.items() if v is not None}
+    """RingConfig inputs: DEFAULT_RUN or nothing, then the TOML's keys, then the flags given;
+    --physical KEY=VALUE entries go over the TOML's [physical] table (expanded to Hill units
+    by config.expand_physical, which run_cmd calls)."""
+    physical = _physical_flags(flags.pop("physical", None) or ())
+    flags["physical"] = physical or None
+    given = {k: v for k, v in flags.items() if v is not None and k != "physical"}
     inputs = dict(DEFAULT_RUN) if _uses_default_run(config_file, flags) else {}
     if config_file is not None:
         inputs.update(_read_toml(config_file))
     inputs.update(given)
+    if physical:
+        table = inputs.get("physical", {})
+        if not isinstance(table, dict):
+            raise RingboxError("The config file's 'physical' key must be a table of SI values.")
+        inputs["physical"] = {**table, **physical}
     return inputs
+
+
+def _physical_flags(entries) -> dict:
+    """--physical KEY=VALUE entries as a dict, each VALUE read as a TOML value (a number, true,
+    "text"), or as text when it is none (planet=saturn)."""
+    out = {}
+    for entry in entries:
+        key, sep, text = entry.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise RingboxError(f"--physical takes KEY=VALUE (a key of the [physical] table), "
+                               f"got {entry!r}.")
+        try:
+            out[key] = tomllib.loads(f"v = {text.strip()}")["v"]
+        except (tomllib.TOMLDecodeError, RecursionError):
+            out[key] = text.strip()
+    return out
 
 
 def _png_path(run_path: Path) -> Path:
@@ -428,6 +460,16 @@ is the same name with .png. Times are in orbits.
               type=click.Choice(GRAVITY_PRECISION_CHOICES),
               help="Pair arithmetic of direct gravity under SEI (float64; float32 is 3-5x "
                    "faster, docs/validation/accuracy.md).")
+@click.option("--size-distribution", "size_distribution", type=click.Choice(SIZE_CHOICES),
+              help="Particle sizes: equal (the paper's), or power (dN/dr ~ r^-q).")
+@click.option("--size-ratio", "size_ratio", type=float,
+              help="r_max / r_min of the power law (r_max = 1 / (2 rh_ratio) r_h).")
+@click.option("--size-index", "size_index", type=float, help="q of the power law (3).")
+@click.option("--physical", "physical", multiple=True, metavar="KEY=VALUE",
+              help="A ring in SI, one key of the [physical] table each (repeat it): planet, "
+                   "a [m], density [kg/m^3], radius or r_min, r_max [m], size_index, tau or "
+                   "sigma [kg/m^2], lx, ly [m] or lx_lambda_cr, ly_lambda_cr, restitution, "
+                   "epsilon, v_c [m/s], exponent, floor (README: physical units).")
 @click.option("--snapshot-every", "snapshot_every", type=float,
               help="Snapshot cadence [orbits].")
 @click.option("--checkpoint-every", "checkpoint_every", type=float,
@@ -438,12 +480,12 @@ is the same name with .png. Times are in orbits.
               help="Run file to write (default: a new timestamped name).")
 @click.option("--force", is_flag=True, help="Overwrite an existing output file.")
 def run_cmd(config_file, output, force, **flags):
-    from .core.config import ConfigError, RingConfig
+    from .core.config import ConfigError, RingConfig, expand_physical
 
     inputs = _run_inputs(config_file, flags)
     is_default = _uses_default_run(config_file, flags)
     try:
-        cfg = RingConfig(**inputs)
+        cfg = RingConfig(**expand_physical(inputs))
         from .core.memory import check_memory
         check_memory(cfg)  # before any output is touched or any array allocated
     except ConfigError as e:
@@ -461,10 +503,26 @@ def run_cmd(config_file, output, force, **flags):
     except ConfigError as e:
         raise RingboxError(str(e)) from None
     what = " (the default run: Daisaka & Ida 1999, Table 3, row 1)" if is_default else ""
-    click.echo(f"ringbox {__version__}: N = {cfg.n}, tau = {cfg.tau:.4g}, epsilon = "
-               f"{cfg.epsilon:g}, rh_ratio = {cfg.rh_ratio:g}, box {cfg.lx:g} x {cfg.ly:g} r_h, "
-               f"{cfg.orbits:g} orbits{what} -> {path}")
+    sizes = ("" if cfg.sizes.uniform else f", radii {cfg.r_min:.3g}-{cfg.r_p:.3g} r_h "
+             f"(q = {cfg.size_index:g})")
+    law = (f"epsilon = {cfg.epsilon:g}" if cfg.restitution == "constant"
+           else f"restitution {cfg.restitution}")
+    click.echo(f"ringbox {__version__}: N = {cfg.n}, tau = {cfg.tau:.4g}, {law}, rh_ratio = "
+               f"{cfg.rh_ratio:g}{sizes}, box {cfg.lx:g} x {cfg.ly:g} r_h, {cfg.orbits:g} "
+               f"orbits{what} -> {path}")
+    if cfg.scale is not None:
+        click.echo(f"  in SI: {_scale_line(cfg)}")
     _run_to_the_end(sim, path, output=path, force=force)
+
+
+def _scale_line(cfg) -> str:
+    """The Hill units of a ring given in SI, in one line."""
+    from .core.units import PhysicalScale
+
+    sc = PhysicalScale.from_dict(cfg.scale)
+    return (f"r_h = {sc.r_h:.4g} m, 1/Omega = {sc.time_unit:.4g} s (orbit {sc.orbit_s / 3600:.4g}"
+            f" h), r_h Omega = {1e3 * sc.velocity_unit:.4g} mm/s, box {sc.length_m(cfg.lx):.4g} x "
+            f"{sc.length_m(cfg.ly):.4g} m, Sigma = {sc.surface_density_si(cfg.sigma):.4g} kg/m^2")
 
 
 # --- resume ---------------------------------------------------------------------------------
@@ -539,7 +597,7 @@ _SECTIONS = {"t_min": "equilibrium (timeseries)", "Q": "stability", "spectrum_pe
              "ellipse_period": "velocity ellipse (Fig. 8b)", "n_snapshots_used": "sampling"}
 
 
-def _print_table(path: Path, d: dict) -> None:
+def _print_table(path: Path, d: dict, unit_of: dict | None = None) -> None:
     import io
 
     from rich.console import Console
@@ -561,7 +619,8 @@ def _print_table(path: Path, d: dict) -> None:
     for key, unit, meaning in QUANTITIES:
         if key in _SECTIONS:
             table.add_section()
-        table.add_row(key, _format_value(key, d.get(key)), unit, meaning)
+        table.add_row(key, _format_value(key, d.get(key)), (unit_of or {}).get(key, unit),
+                      meaning)
     console.print(table)
     notes = d.get("notes") or {}
     for key, why in notes.items():
@@ -577,20 +636,26 @@ def _print_table(path: Path, d: dict) -> None:
 @click.option("--t-min", "t_min", type=float,
               help="Start of the equilibrium averages [orbits] (default: the relaxation time "
                    "of vx_rms, by MSER).")
-def analyze_cmd(run_file, as_json, t_min):
+@click.option("--units", "unit_system", type=click.Choice(UNIT_SYSTEMS), default="hill",
+              show_default=True,
+              help="hill: r_h, r_h Omega, orbits; si: m, mm/s, hours (a ring given in SI).")
+def analyze_cmd(run_file, as_json, t_min, unit_system):
     """A summary of a run in the paper's quantities: equilibrium dispersions, Q, wavelengths,
     the spectral period, Gaussianity, bulk and local dispersions, wakes, the velocity ellipse.
 
     Hill units (r_h, 1/Omega, r_h Omega); times and periods in orbits (t_K); angles in degrees.
+    With --units si (a run whose ring was given in SI), lengths in m, speeds in mm/s, times in
+    hours, the surface density in kg/m^2.
     A quantity that does not apply to the run is '—' (null in --json), with the reason below
     the table (under "notes" in --json).
     """
     import json
 
     path = Path(run_file)
-    _open(path)
+    run = _open(path)
+    scale = _si_scale(run, path) if unit_system == "si" else None
     from .core.config import ConfigError
-    from .paper.summary import AnalysisError, summarize
+    from .paper.summary import AnalysisError, in_si, summarize
 
     show = sys.stderr.isatty()
 
@@ -605,10 +670,32 @@ def analyze_cmd(run_file, as_json, t_min):
         raise RingboxError(str(e)) from None
     except (OSError, KeyError) as e:
         raise RingboxError(f"Cannot analyse '{path}' ({e}).") from None
+    unit_of = None
+    if scale is not None:
+        d, unit_of = in_si(d, scale)
+        d["units"] = unit_of
     if as_json:
         click.echo(json.dumps(d, allow_nan=False))
     else:
-        _print_table(path, d)
+        _print_table(path, d, unit_of)
+
+
+def _si_scale(run, path: Path) -> dict:
+    """The run's physical scale (its config's ``scale``), or a RingboxError: --units si needs
+    a ring given in SI."""
+    from .core.config import ConfigError
+    from .core.units import PhysicalScale
+
+    scale = run.config.get("scale")
+    if scale is None:
+        raise RingboxError(f"'{path}' was set up in Hill units and holds no physical scale; "
+                           "--units si needs a ring given in SI (a [physical] table or "
+                           "--physical).")
+    try:
+        PhysicalScale.from_dict(scale)
+    except ConfigError as e:
+        raise RingboxError(f"The physical scale of '{path}' is damaged: {e}") from None
+    return scale
 
 
 # --- plot -----------------------------------------------------------------------------------
@@ -696,14 +783,20 @@ spectrum, say) is skipped with a note on stderr.
 @click.option("--movie", "with_movie", is_flag=True, help="With --kind all, make the movie too.")
 @click.option("--output", "-o", type=click.Path(dir_okay=False, path_type=Path),
               help="File to write (one kind only; default RUN-<kind>.png, RUN-movie.gif).")
-def plot_cmd(run_file, kind, index, ids, t_min, with_movie, output):
+@click.option("--units", "unit_system", type=click.Choice(UNIT_SYSTEMS), default="hill",
+              show_default=True,
+              help="si: the snapshot in metres, the timeseries in mm/s, for a ring given in SI "
+                   "(the other kinds stay in Hill units).")
+def plot_cmd(run_file, kind, index, ids, t_min, with_movie, output, unit_system):
     if output is not None and kind == "all":
         raise RingboxError("--output names one file; give one --kind, not all.")
     if output is not None:  # before reading anything: the format, then a real attempt
         _check_figure_output(output, "--output", MOVIE_FORMATS if kind == "movie" else None)
-    opts = {"index": index, "ids": _parse_ids(ids), "t_min": t_min}
+    opts = {"index": index, "ids": _parse_ids(ids), "t_min": t_min, "units": unit_system}
     path = Path(run_file)
     run = _open(path)
+    if unit_system == "si":
+        _si_scale(run, path)
     from .core.config import ConfigError
     from .paper.summary import AnalysisError
 

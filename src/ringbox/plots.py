@@ -83,7 +83,8 @@ def save(fig: Figure, path) -> Path:
 
 
 def _images_face_on(pos, lx, ly, r_p, t):
-    """x, y of the particles plus the images that complete circles cut by the box's edges.
+    """x, y of the particles plus the images that complete circles cut by the box's edges, and
+    the radius of each (``r_p``: one radius, or the (N,) radii).
 
     Across the radial edges the images are the shearing box's (``ShearingBox.image``: the image
     at radial index k sits at x + k lx, y - k offset(t)), so those are drawn only when t is
@@ -93,34 +94,43 @@ def _images_face_on(pos, lx, ly, r_p, t):
 
     box = ShearingBox(lx, ly)
     xy = np.asarray(pos, dtype=float)[:, :2]
-    parts = [xy]
+    r = np.broadcast_to(np.asarray(r_p, dtype=float), (len(xy),))
+    parts, radii = [xy], [r]
     if t is not None:
         for k in (-1, 1):  # a circle cut by +lx/2 is completed from the image at -lx, and back
-            near = -k * xy[:, 0] > lx / 2 - r_p
+            near = -k * xy[:, 0] > lx / 2 - r
             parts.append(box.image(xy[near], k, t))
+            radii.append(r[near])
     x, y = np.concatenate(parts).T
+    r = np.concatenate(radii)
     y = box.wrap_y(y)
-    near_top, near_bottom = y > ly / 2 - r_p, y < -ly / 2 + r_p
+    near_top, near_bottom = y > ly / 2 - r, y < -ly / 2 + r
     x = np.concatenate([x, x[near_top], x[near_bottom]])
     y = np.concatenate([y, y[near_top] - ly, y[near_bottom] + ly])
-    return np.column_stack([x, y])
+    r = np.concatenate([r, r[near_top], r[near_bottom]])
+    return np.column_stack([x, y]), r
 
 
 def _circles(ax, offsets, r_p, **style):
-    """Circles of true radius r_p in data units (a scatter's marker size ignores the zoom)."""
+    """Circles of true radius r_p (one, or one each) in data units (a scatter's marker size
+    ignores the zoom)."""
     from matplotlib.collections import EllipseCollection
 
+    d = 2 * np.broadcast_to(np.asarray(r_p, dtype=float), (len(offsets),))
     circles = EllipseCollection(
-        2 * r_p, 2 * r_p, 0.0, units="xy", offsets=offsets, offset_transform=ax.transData,
+        d, d, 0.0, units="xy", offsets=offsets, offset_transform=ax.transData,
         edgecolors="none", **style,
     )
     ax.add_collection(circles, autolim=False)
 
 
-def draw_snapshot(pos, lx, ly, r_p, *, t=None, title=None) -> Figure:
+def draw_snapshot(pos, lx, ly, r_p, *, t=None, title=None, unit=r"r_h") -> Figure:
     """Face-on (x radial, y azimuthal) and edge-on (x, z) views of one state, like Fig. 2.
 
-    Every particle is a disc of its true radius; t is in 1/Omega and shown in orbits. An edge-on
+    Every particle is a disc of its true radius (``r_p``: one radius, or the (N,) radii of a
+    size distribution); lengths are in ``unit`` (the axis labels' name of it, TeX: r_h, or m
+    for a run in SI, its lengths converted by the caller); t is in 1/Omega and shown in
+    orbits. An edge-on
     view taller than ``EDGE_MAX_ASPECT`` times the box's width (a slab of 1e6 radii, velocities
     of 1e6: a true-scale panel would be millions of pixels tall) is squeezed to that height and
     drawn as dots, its z axis marked as not to scale. Particles with a non-finite position are
@@ -129,8 +139,10 @@ def draw_snapshot(pos, lx, ly, r_p, *, t=None, title=None) -> Figure:
     pos = np.asarray(pos, dtype=float)
     finite = np.isfinite(pos).all(axis=1)
     n_all, pos = len(pos), pos[finite]
+    radii = np.broadcast_to(np.asarray(r_p, dtype=float), (n_all,))[finite]
+    r_max = float(radii.max(initial=0.0))
     z = pos[:, 2]
-    z_half = max(10 * r_p, float(np.abs(z).max(initial=0.0)) + r_p)
+    z_half = max(10 * r_max, float(np.abs(z).max(initial=0.0)) + r_max)
     squeezed = 2 * z_half > EDGE_MAX_ASPECT * lx
 
     # Both panels share the x scale at equal aspect, so the layout is fixed in inches here: a
@@ -147,22 +159,23 @@ def draw_snapshot(pos, lx, ly, r_p, *, t=None, title=None) -> Figure:
         (left / fig_w, (bottom + edge_h + gap) / fig_h, width / fig_w, face_h / fig_h),
         sharex=edge,
     )
-    _circles(face, _images_face_on(pos, lx, ly, r_p, t), r_p, facecolors=_PARTICLE_COLOR)
-    face.set(xlim=(-lx / 2, lx / 2), ylim=(-ly / 2, ly / 2), ylabel=r"$y\ [r_h]$")
+    _circles(face, *_images_face_on(pos, lx, ly, radii, t), facecolors=_PARTICLE_COLOR)
+    face.set(xlim=(-lx / 2, lx / 2), ylim=(-ly / 2, ly / 2), ylabel=rf"$y\ [{unit}]$")
     # Edge-on, particles pile up along the line of sight: translucency shows the density.
-    near = np.abs(pos[:, 0]) > lx / 2 - r_p
+    near = np.abs(pos[:, 0]) > lx / 2 - radii
     x_images = np.concatenate([pos[:, 0], pos[near, 0] - np.sign(pos[near, 0]) * lx])
     z_images = np.concatenate([z, z[near]])
+    r_images = np.concatenate([radii, radii[near]])
     if squeezed:  # discs of true size would be flat lines here: dots instead
         edge.scatter(x_images, z_images, s=6.0, color=_PARTICLE_COLOR, alpha=0.5,
                      linewidths=0)
         # z of 1e5 r_h: a power of ten above the axis, so the labels fit the left margin
         edge.ticklabel_format(axis="y", style="sci", scilimits=(-3, 3))
     else:
-        _circles(edge, np.column_stack([x_images, z_images]), r_p,
+        _circles(edge, np.column_stack([x_images, z_images]), r_images,
                  facecolors=_PARTICLE_COLOR, alpha=0.25)
-    edge.set(ylim=(-z_half, z_half), xlabel=r"$x\ [r_h]$",
-             ylabel=r"$z\ [r_h]$" + (" (not to scale)" if squeezed else ""))
+    edge.set(ylim=(-z_half, z_half), xlabel=rf"$x\ [{unit}]$",
+             ylabel=rf"$z\ [{unit}]$" + (" (not to scale)" if squeezed else ""))
     face.set_aspect("equal")
     if not squeezed:
         edge.set_aspect("equal")
@@ -180,12 +193,18 @@ def draw_snapshot(pos, lx, ly, r_p, *, t=None, title=None) -> Figure:
 
 
 def draw_timeseries(t, vx_rms, *, vy_rms=None, vz_rms=None, t_min=None,
-                    vx_mean=None) -> Figure:
+                    vx_mean=None, scale=None) -> Figure:
     """Velocity dispersions against time in orbits, like Fig. 4 (t in 1/Omega).
 
     ``t_min`` (1/Omega), when given, marks the start of the equilibrium average, and
-    ``vx_mean`` the equilibrium vx_rms drawn from there on.
+    ``vx_mean`` the equilibrium vx_rms drawn from there on. With ``scale`` (a
+    units.PhysicalScale) the velocities are drawn in mm/s and the orbits are labelled in hours
+    too.
     """
+    if scale is not None:
+        mm_s = 1e3 * scale.velocity_unit
+        vx_rms, vy_rms, vz_rms, vx_mean = (None if v is None else np.asarray(v) * mm_s
+                                           for v in (vx_rms, vy_rms, vz_rms, vx_mean))
     orbits = np.asarray(t, dtype=float) / T_ORBIT
     fig = _new_figure(figsize=(6.0, 3.6), layout="constrained")
     ax = fig.subplots()
@@ -199,6 +218,10 @@ def draw_timeseries(t, vx_rms, *, vy_rms=None, vz_rms=None, t_min=None,
                     ls="--", lw=1.0, label=f"mean $v_x$ after {t_min / T_ORBIT:.3g} orbits: "
                     f"{vx_mean:.3g}")
     ax.set(xlabel=r"$t\ [T_K]$", ylabel=r"velocity dispersion $[r_h\Omega]$")
+    if scale is not None:
+        hours = scale.orbit_s / 3600.0
+        ax.set(xlabel=rf"$t\ [T_K = {hours:.3g}\ \mathrm{{h}}]$",
+               ylabel=r"velocity dispersion $[\mathrm{mm\,s^{-1}}]$")
     ax.set_xlim(orbits.min(initial=0.0), orbits.max(initial=1.0))
     ax.set_ylim(bottom=0)
     ax.tick_params(direction="in", top=True, right=True)
@@ -554,7 +577,7 @@ def plot_movie(frames, lx, ly, r_p, path, *, fps: float = 5.0, title=None) -> Pa
         for t, pos in frames:
             ax.cla()
             pos = np.asarray(pos, dtype=float)
-            _circles(ax, _images_face_on(pos, lx, ly, r_p, t), r_p, facecolors=_PARTICLE_COLOR)
+            _circles(ax, *_images_face_on(pos, lx, ly, r_p, t), facecolors=_PARTICLE_COLOR)
             ax.set(xlim=(-lx / 2, lx / 2), ylim=(-ly / 2, ly / 2), xlabel=r"$x\ [r_h]$",
                    ylabel=r"$y\ [r_h]$")
             ax.set_aspect("equal")
@@ -680,19 +703,41 @@ def _thinned(n: int, most: int) -> range:
     return range(0, n, max(1, math.ceil(n / most)))
 
 
-def figure_snapshot(run: Run, index: int = -1) -> Figure:
-    """Face-on and edge-on view of snapshot ``index`` of the run (Fig. 2)."""
+def figure_snapshot(run: Run, index: int = -1, units: str = "hill") -> Figure:
+    """Face-on and edge-on view of snapshot ``index`` of the run (Fig. 2), each particle at its
+    true size; ``units`` "si" draws a ring given in SI in metres (its config's scale)."""
     snap = run.snapshot(_snapshot_index(run, index))
     cfg = run.config
-    title = (f"tau = {cfg['tau']:.3g}, epsilon = {cfg['epsilon']:.3g}, "
-             f"r_h/2r_p = {cfg['rh_ratio']:.3g}")
-    return draw_snapshot(snap.pos, cfg["lx"], cfg["ly"], particle_radius(cfg["rh_ratio"]),
-                         t=snap.t, title=title)
+    radius = particle_radius(cfg["rh_ratio"]) if snap.radius is None else snap.radius
+    pos, lx, ly, unit = snap.pos, cfg["lx"], cfg["ly"], "r_h"
+    if units == "si":
+        r_h = _scale(run).r_h
+        pos, lx, ly, radius, unit = pos * r_h, lx * r_h, ly * r_h, radius * r_h, r"\mathrm{m}"
+    law = cfg.get("restitution", "constant")
+    restitution = (f"epsilon = {cfg['epsilon']:.3g}" if law == "constant"
+                   else f"restitution {law}")
+    title = f"tau = {cfg['tau']:.3g}, {restitution}, r_h/2r_p = {cfg['rh_ratio']:.3g}"
+    if snap.radius is not None:
+        title += f", radii {radius.min():.3g}-{radius.max():.3g} {'m' if units == 'si' else 'r_h'}"
+    return draw_snapshot(pos, lx, ly, radius, t=snap.t, title=title, unit=unit)
 
 
-def figure_timeseries(run: Run, *, t_min: float | None = None) -> Figure:
+def _scale(run: Run):
+    """The run's units.PhysicalScale (its config's scale), or PlotOptionError: SI needs a ring
+    given in SI."""
+    from .core.units import PhysicalScale
+
+    if run.config.get("scale") is None:
+        raise PlotOptionError(f"'{run.path}' was set up in Hill units and holds no physical "
+                              "scale; --units si needs a ring given in SI", "units")
+    return PhysicalScale.from_dict(run.config["scale"])
+
+
+def figure_timeseries(run: Run, *, t_min: float | None = None, units: str = "hill") -> Figure:
     """Velocity dispersions in time (Fig. 4), the start of the equilibrium and vx_rms's mean
-    after it marked; ``t_min`` in orbits (default: the relaxation time of vx_rms)."""
+    after it marked; ``t_min`` in orbits (default: the relaxation time of vx_rms); ``units``
+    "si": in mm/s (a ring given in SI)."""
+    scale = _scale(run) if units == "si" else None
     from . import analysis
     from .paper import summary
 
@@ -704,7 +749,7 @@ def figure_timeseries(run: Run, *, t_min: float | None = None) -> Figure:
     if start is not None and np.any(ts.t >= start):
         mean = analysis.equilibrium(ts.t, ts.vx_rms, start).mean
     return draw_timeseries(ts.t, ts.vx_rms, vy_rms=ts.get("vy_rms"), vz_rms=ts.get("vz_rms"),
-                           t_min=start, vx_mean=mean)
+                           t_min=start, vx_mean=mean, scale=scale)
 
 
 def figure_spectrum(run: Run, *, t_min: float | None = None) -> Figure:
@@ -880,26 +925,31 @@ def write_movie(run: Run, path, *, max_frames: int = MAX_MOVIE_FRAMES) -> Path:
     cfg = run.config
     frames = ((s.t, s.pos) for s in (run.snapshot(i)
                                      for i in _thinned(run.n_snapshots, max_frames)))
-    return plot_movie(frames, cfg["lx"], cfg["ly"], particle_radius(cfg["rh_ratio"]), path,
+    # a size distribution's radii, in the snapshots' order (which a run never changes)
+    radius = run.snapshot(0).radius
+    return plot_movie(frames, cfg["lx"], cfg["ly"],
+                      particle_radius(cfg["rh_ratio"]) if radius is None else radius, path,
                       title=f"tau = {cfg['tau']:.3g}")
 
 
 def _kind(figure: Callable[..., Figure], *options: str) -> Callable[..., Figure]:
     """``figure`` as an entry of FIGURES, called as (run, *, index, ids, t_min) and passing on
     the options that ``figure`` takes."""
-    def entry(run: Run, *, index: int = -1, ids=None, t_min: float | None = None) -> Figure:
-        given = {"index": index, "ids": ids, "t_min": t_min}
+    def entry(run: Run, *, index: int = -1, ids=None, t_min: float | None = None,
+              units: str = "hill") -> Figure:
+        given = {"index": index, "ids": ids, "t_min": t_min, "units": units}
         return figure(run, **{name: given[name] for name in options})
 
     entry.__name__, entry.__doc__ = figure.__name__, figure.__doc__
     return entry
 
 
-# kind -> function(run, *, index=-1, ids=None, t_min=None) -> Figure, in the order of
+# kind -> function(run, *, index=-1, ids=None, t_min=None, units="hill") -> Figure, in the
+# order of
 # ``ringbox plot --kind all``; the movie, a file of many frames, is write_movie
 FIGURES: dict[str, Callable[..., Figure]] = {
-    "snapshot": _kind(figure_snapshot, "index"),
-    "timeseries": _kind(figure_timeseries, "t_min"),
+    "snapshot": _kind(figure_snapshot, "index", "units"),
+    "timeseries": _kind(figure_timeseries, "t_min", "units"),
     "spectrum": _kind(figure_spectrum, "t_min"),
     "velocity": _kind(figure_velocity, "index"),
     "ks": _kind(figure_ks, "index"),

@@ -88,10 +88,10 @@ def _need_vc(law: str, config) -> float:
     from .config import ConfigError  # config imports this module
 
     if not config.restitution_vc > 0:
-        hint = {"bridges": ": its physical default, 0.0077 cm/s (Bridges et al. 1984), waits for "
-                           "the physical units of a later version, so give it as 0.0077 cm/s "
-                           "over your ring's r_h Omega (about 0.27 for 1 m, 900 kg m^-3 "
-                           "particles of the A ring at 1.3e8 m)"}.get(law, "")
+        hint = {"bridges": ": its physical default, 0.0077 cm/s (Bridges et al. 1984), is "
+                           "taken when the ring is given in SI (a [physical] table or "
+                           "--physical), else give 0.0077 cm/s over your ring's r_h Omega "
+                           "(about 0.27 for 1 m, 900 kg m^-3 particles at 1.3e8 m)"}.get(law, "")
         raise ConfigError(f"restitution = {law!r} needs restitution_vc, its velocity scale v_c "
                           f"in r_h Omega (> 0){hint}.")
     return config.restitution_vc

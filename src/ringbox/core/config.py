@@ -22,6 +22,13 @@ from . import cadence, units
 from .collision_laws import BRIDGES_EXPONENT, COLLISION_LAWS, EXPONENT_RANGE
 from .gravity import GRAVITY_SOLVERS, gravity_choices, precision_choices, solver_class
 from .integrators import INTEGRATORS
+from .sizes import (
+    DEFAULT_SIZE_INDEX,
+    MAX_SIZE_RATIO,
+    SIZE_DISTRIBUTIONS,
+    SIZE_INDEX_RANGE,
+    make_distribution,
+)
 
 # Defaults of the user-facing parameters; the numerics are provisional until the convergence
 # study fixes them.
@@ -79,6 +86,11 @@ DEFAULT_RESTITUTION = "constant"
 DEFAULT_RESTITUTION_VC = 0.0
 DEFAULT_RESTITUTION_EXPONENT = BRIDGES_EXPONENT
 DEFAULT_RESTITUTION_FLOOR = 0.0
+# Particle sizes (sizes.py): equal spheres of radius r_p = 1 / (2 rh_ratio), the paper's, unless
+# size_distribution = "power" (dN/dr ~ r^-size_index from r_p / size_ratio to r_p).
+SIZE_CHOICES = tuple(SIZE_DISTRIBUTIONS)
+DEFAULT_SIZE_DISTRIBUTION = "equal"
+DEFAULT_SIZE_RATIO = 1.0
 DERIVED_CHOICES = ("n", "tau", "lx", "ly", "box")
 MIN_BOX_DIAMETERS = 3  # cell lists need at least 3 cells of one diameter per side
 
@@ -184,6 +196,11 @@ _RULES = {
     "restitution_exponent": (_real, f"in ({EXPONENT_RANGE[0]:g}, {EXPONENT_RANGE[1]:g}]",
                              lambda x: EXPONENT_RANGE[0] < x <= EXPONENT_RANGE[1]),
     "restitution_floor": (_real, "in [0, 1]", lambda x: 0 <= x <= 1),
+    "size_distribution": (_choice(SIZE_CHOICES), None, None),
+    "size_ratio": (_real, f"in [1, {MAX_SIZE_RATIO:g}] (r_max / r_min)",
+                   lambda x: 1 <= x <= MAX_SIZE_RATIO),
+    "size_index": (_real, f"in [{SIZE_INDEX_RANGE[0]:g}, {SIZE_INDEX_RANGE[1]:g}]",
+                   lambda x: SIZE_INDEX_RANGE[0] <= x <= SIZE_INDEX_RANGE[1]),
     # below MIN_ALPHA and MIN_ETA_COLL a step is too short to end a run; above 1 it outruns
     # the time scale it is meant to resolve (docs/validation/input_bounds.md)
     "alpha": (_real, f"in [{MIN_ALPHA:g}, 1]", lambda x: MIN_ALPHA <= x <= 1),
@@ -284,6 +301,12 @@ class RingConfig:
     restitution_vc: float = DEFAULT_RESTITUTION_VC  # bridges, power: v_c, r_h Omega (0: none)
     restitution_exponent: float = DEFAULT_RESTITUTION_EXPONENT  # power: eps = (v/v_c)^-this
     restitution_floor: float = DEFAULT_RESTITUTION_FLOOR  # every law: eps >= this
+    size_distribution: str = DEFAULT_SIZE_DISTRIBUTION  # sizes.py: "equal" or "power"
+    size_ratio: float = DEFAULT_SIZE_RATIO  # power: r_max / r_min (r_max = r_p)
+    size_index: float = DEFAULT_SIZE_INDEX  # power: q in dN/dr ~ r^-q
+    # the SI values of the Hill units (units.PhysicalScale.to_dict()), None for a ring given in
+    # Hill units; set by the physical front end (physical.py), read by analyze --units si
+    scale: dict | None = None
     slab_thickness: float = DEFAULT_SLAB_THICKNESS  # full thickness of the initial slab, in r_p
     max_filling: float = DEFAULT_MAX_FILLING  # largest volume filling factor of that slab
     v_init: float = DEFAULT_V_INIT  # initial peculiar components uniform in [-v_init, v_init]
@@ -299,6 +322,7 @@ class RingConfig:
         for name in _RULES:
             if name not in _SET:
                 object.__setattr__(self, name, _check(name, getattr(self, name)))
+        self._check_sizes()
         r_p = units.particle_radius(self.rh_ratio)
         if not (_positive_finite(r_p) and _positive_finite(_or_inf(lambda: math.pi * r_p**3))):
             raise ConfigError(
@@ -339,6 +363,25 @@ class RingConfig:
                 "the particles, above it, beyond the A ring, self-gravity binds aggregates that "
                 "hard spheres model badly; docs/validation/input_bounds.md).",
                 RingboxWarning, stacklevel=3)
+
+    def _check_sizes(self) -> None:
+        """The size keys agree with each other; the scale, if any, is a PhysicalScale's dict
+        and gives this rh_ratio."""
+        if self.size_distribution == "equal" and self.size_ratio != 1.0:
+            raise ConfigError(
+                f"size_ratio = {self.size_ratio:.6g} needs size_distribution = power (with "
+                "equal sizes every particle has radius r_p); set it, or leave size_ratio out."
+            )
+        if self.scale is None:
+            return
+        scale = units.PhysicalScale.from_dict(self.scale)  # ConfigError when malformed
+        object.__setattr__(self, "scale", scale.to_dict())
+        if not math.isclose(scale.rh_ratio, self.rh_ratio, rel_tol=1e-9):
+            raise ConfigError(
+                f"rh_ratio = {self.rh_ratio:.6g} disagrees with the physical scale's "
+                f"{scale.rh_ratio:.6g} (Eq. 6 from its a0, density and planet); leave rh_ratio "
+                "out of a ring given in SI."
+            )
 
     def _check_derived(self) -> None:
         """Every derived quantity finite and in range (none overflowed or underflowed)."""
@@ -397,7 +440,7 @@ class RingConfig:
             ) from None
 
     def _derive(self, given: dict, nones: set) -> dict:
-        area_p = math.pi * self.r_p**2
+        area_p = math.pi * self.r_p**2 * self.size_moment(2)  # a particle's mean area
         if "n" in given and "tau" in given:
             n, tau = given["n"], given["tau"]
             if "lx" in given:
@@ -426,24 +469,41 @@ class RingConfig:
         ly = given.get("ly", lx)
         if "n" in given:
             n = given["n"]
-            tau = units.optical_depth(n, lx, ly, self.rh_ratio)
+            tau = units.optical_depth(n, lx, ly, self.rh_ratio) * self.size_moment(2)
             return dict(n=n, tau=tau, lx=lx, ly=ly, derived="tau", tau_requested=None)
         tau_requested = given.get("tau", DEFAULT_TAU)
-        n_real = units.n_for_tau(tau_requested, lx, ly, self.rh_ratio)
+        n_real = units.n_for_tau(tau_requested, lx, ly, self.rh_ratio) / self.size_moment(2)
         if not n_real <= MAX_N:  # also NaN and inf
             raise ConfigError(
                 f"tau = {tau_requested:.6g} in a {lx:.6g} x {ly:.6g} box with rh_ratio = "
                 f"{self.rh_ratio:.6g} needs n = {n_real:.3g} particles, more than 2**53."
             )
         n = max(1, round(n_real))
-        tau = units.optical_depth(n, lx, ly, self.rh_ratio)
+        tau = units.optical_depth(n, lx, ly, self.rh_ratio) * self.size_moment(2)
         return dict(n=n, tau=tau, lx=lx, ly=ly, derived="n", tau_requested=tau_requested)
 
     # --- derived quantities -------------------------------------------------------------------
 
     @property
     def r_p(self) -> float:
+        """The particle radius, r_h; with a size distribution the largest (r_max), whose mass
+        is units.MASS (sizes.py)."""
         return float(units.particle_radius(self.rh_ratio))
+
+    @property
+    def r_min(self) -> float:
+        """The smallest particle radius, r_h (r_p for equal sizes)."""
+        return self.r_p / self.size_ratio
+
+    @property
+    def sizes(self):
+        """The size distribution (sizes.py) this config selects."""
+        return make_distribution(self)
+
+    def size_moment(self, k: float) -> float:
+        """The mean of (r / r_p)^k over the size distribution (1 for equal sizes): tau and
+        the filling factor use k = 2 and 3, the surface density k = 3."""
+        return self.sizes.moment(k)
 
     @property
     def mass(self) -> float:
@@ -455,13 +515,14 @@ class RingConfig:
 
     @property
     def sigma(self) -> float:
-        return float(units.surface_density(self.n, self.lx, self.ly))
+        """Surface density, the expected sum of masses over the area (Hill units)."""
+        return float(units.surface_density(self.n, self.lx, self.ly)) * self.size_moment(3)
 
     @property
     def filling_factor(self) -> float:
         """Volume filling factor of the initial slab."""
         volume = self.area * self.slab_thickness * self.r_p
-        return self.n * (4.0 / 3.0 * math.pi * self.r_p**3) / volume
+        return self.n * (4.0 / 3.0 * math.pi * self.r_p**3) * self.size_moment(3) / volume
 
     # --- conversions --------------------------------------------------------------------------
 
@@ -498,7 +559,7 @@ class RingConfig:
 
     def to_toml(self) -> str:
         """The inputs as TOML (the derived quantity is left out, so it is derived again)."""
-        return tomli_w.dumps(self.inputs())
+        return tomli_w.dumps({k: v for k, v in self.inputs().items() if v is not None})
 
     @classmethod
     def from_toml(cls, source: str | os.PathLike) -> RingConfig:
@@ -510,8 +571,9 @@ class RingConfig:
         )
         text = read_config_text(source) if is_path else source
         where = f"The config file '{os.fspath(source)}'" if is_path else "The config"
-        _reject_unknown(d := parse_toml(text, where), [f.name for f in fields(cls) if f.init])
-        return cls(**d)
+        d = parse_toml(text, where)
+        _reject_unknown(d, [*(f.name for f in fields(cls) if f.init), PHYSICAL_TABLE])
+        return cls(**expand_physical(d))
 
     def replace(self, **changes) -> RingConfig:
         """A new config from this one's inputs with ``changes`` applied, then resolved again.
@@ -608,6 +670,31 @@ def _check_method(gravity: str, precision: str, integrator: str) -> None:
         f"gravity_precision = {precision} is implemented for {' or '.join(ok) or 'nothing'} "
         f"only (got gravity = {gravity}, integrator = {integrator}); use float64."
     )
+
+
+PHYSICAL_TABLE = "physical"  # the config file's table of a ring given in SI (physical.py)
+
+
+def expand_physical(d: Mapping) -> dict:
+    """RingConfig inputs from ``d``, whose ``physical`` entry, if any, is a ring in SI
+    (physical.PhysicalRing's keys): that entry becomes its Hill-unit inputs, the scale among
+    them. A key that the table sets and ``d`` also gives is a ConfigError (two values of one
+    quantity)."""
+    d = dict(d)
+    table = d.pop(PHYSICAL_TABLE, None)
+    if table is None:
+        return d
+    from .physical import PhysicalRing  # it imports this module
+
+    ring = PhysicalRing.from_mapping(table).config_inputs()
+    both = [k for k in ring if k in d]
+    if both:
+        raise ConfigError(
+            f"{', '.join(both)} {'is' if len(both) == 1 else 'are'} given both in the "
+            f"[{PHYSICAL_TABLE}] table (in SI) and in Hill units; give "
+            f"{'it' if len(both) == 1 else 'them'} one way."
+        )
+    return {**d, **ring}
 
 
 def _reject_unknown(d, valid):

@@ -1,4 +1,10 @@
-"""Initial conditions (Sec. 2.1): non-overlapping random positions in a slab, random velocities."""
+"""Initial conditions (Sec. 2.1): non-overlapping random positions in a slab, random velocities;
+with a size distribution (sizes.py) the radii are drawn first, and placed largest first.
+
+The placement's pair test is written once for both cases, through kernels.collisions.contact:
+given the diameter (a float) it is the equal-sphere test, bit for bit; given the (N,) radii in
+placement order, the contact distance of the candidate and each placed sphere.
+"""
 
 from __future__ import annotations
 
@@ -7,6 +13,7 @@ import numpy as np
 
 from . import units
 from .config import ConfigError, RingConfig
+from .kernels.collisions import contact
 from .kernels.images import nearest_image_xy
 from .memory import check_memory
 
@@ -20,8 +27,9 @@ INITIAL_CELLS_PER_PARTICLE = 8
 
 
 @numba.njit(cache=True)
-def _overlaps(x, y, z, pos, head, nxt, ix, iy, iz, ncx, ncy, ncz, lx, ly, d2):
-    # Cells are at least one diameter wide, so any overlapping sphere is in the 27 around.
+def _overlaps(x, y, z, k, pos, head, nxt, ix, iy, iz, ncx, ncy, ncz, lx, ly, size):
+    # Cells are at least the largest contact distance wide, so any overlapping sphere is in the
+    # 27 around; k is the candidate's index (its radius, with sizes).
     for dx in range(-1, 2):
         jx = (ix + dx + ncx) % ncx
         for dy in range(-1, 2):
@@ -36,7 +44,8 @@ def _overlaps(x, y, z, pos, head, nxt, ix, iy, iz, ncx, ncy, ncz, lx, ly, d2):
                     rx, ry, _k = nearest_image_xy(x - pos[j, 0], y - pos[j, 1], lx, ly,
                                                   1.0 / lx, 1.0 / ly, 0.0)
                     rz = z - pos[j, 2]
-                    if rx * rx + ry * ry + rz * rz <= d2:
+                    c = contact(size, k, j)
+                    if rx * rx + ry * ry + rz * rz <= c * c:
                         return True
                     j = nxt[j]
     return False
@@ -60,19 +69,19 @@ def _floor_count(length: float, width: float) -> int:
 
 
 @numba.njit(cache=True)
-def _add_spheres(cand, pos, placed, fails, max_tries, head, nxt, lx, ly, h, diameter, ncx, ncy,
+def _add_spheres(cand, pos, placed, fails, max_tries, head, nxt, lx, ly, h, size, ncx, ncy,
                  ncz):
     """Random sequential addition of spheres from candidates ``cand`` (k, 3) uniform in [0, 1),
     into the cell grid (ncx, ncy, ncz) of ``initial_grid`` (``head``, ``nxt``: its lists).
 
-    Fills ``pos`` from row ``placed`` on; returns the new count and the current run of rejected
+    ``size``: the diameter, or the (N,) radii in row order. Fills ``pos`` from row ``placed``
+    on; returns the new count and the current run of rejected
     candidates, which stops the fill when it reaches ``max_tries``.
     """
     n = pos.shape[0]
     cx = lx / ncx
     cy = ly / ncy
     cz = h / ncz
-    d2 = diameter * diameter
     k = 0
     while placed < n and k < cand.shape[0] and fails < max_tries:
         x = (cand[k, 0] - 0.5) * lx
@@ -90,7 +99,7 @@ def _add_spheres(cand, pos, placed, fails, max_tries, head, nxt, lx, ly, h, diam
         ix = min(int((x + 0.5 * lx) / cx), ncx - 1)
         iy = min(int((y + 0.5 * ly) / cy), ncy - 1)
         iz = min(int((z + 0.5 * h) / cz), ncz - 1)
-        if _overlaps(x, y, z, pos, head, nxt, ix, iy, iz, ncx, ncy, ncz, lx, ly, d2):
+        if _overlaps(x, y, z, placed, pos, head, nxt, ix, iy, iz, ncx, ncy, ncz, lx, ly, size):
             fails += 1
             continue
         pos[placed, 0] = x
@@ -104,10 +113,11 @@ def _add_spheres(cand, pos, placed, fails, max_tries, head, nxt, lx, ly, h, diam
     return placed, fails
 
 
-def random_positions(cfg: RingConfig, rng: np.random.Generator) -> np.ndarray:
+def random_positions(cfg: RingConfig, rng: np.random.Generator, radius=None) -> np.ndarray:
     """Positions uniform in the box and the slab |z| < slab_thickness r_p / 2, no two spheres
-    closer than 2 r_p (nearest image in x and y: the box is plain periodic at t = 0)."""
-    diameter = 2.0 * cfg.r_p
+    closer than 2 r_p, or r_i + r_j for ``radius`` (N,) (nearest image in x and y: the box is
+    plain periodic at t = 0)."""
+    size = 2.0 * cfg.r_p if radius is None else np.ascontiguousarray(radius, dtype=np.float64)
     h = cfg.slab_thickness * cfg.r_p
     ncx, ncy, ncz = initial_grid(cfg)
     head = np.full(ncx * ncy * ncz, -1, dtype=np.int64)
@@ -117,16 +127,31 @@ def random_positions(cfg: RingConfig, rng: np.random.Generator) -> np.ndarray:
     while placed < cfg.n:
         cand = rng.random((max(4096, 2 * (cfg.n - placed)), 3))
         placed, fails = _add_spheres(
-            cand, pos, placed, fails, MAX_TRIES, head, nxt, cfg.lx, cfg.ly, h, diameter, ncx,
+            cand, pos, placed, fails, MAX_TRIES, head, nxt, cfg.lx, cfg.ly, h, size, ncx,
             ncy, ncz
         )
         if fails >= MAX_TRIES:
             raise ConfigError(
                 f"Could not place particle {placed + 1} of n = {cfg.n} without overlap after "
                 f"{MAX_TRIES} tries (filling factor {cfg.filling_factor:.3g}, slab_thickness = "
-                f"{cfg.slab_thickness:.4g}); raise slab_thickness or lower tau."
+                f"{cfg.slab_thickness:.4g}{_sizes_text(cfg)}); raise slab_thickness or lower tau."
             )
     return pos
+
+
+def _sizes_text(cfg: RingConfig) -> str:
+    if cfg.sizes.uniform:
+        return ""
+    return (f", radii {cfg.r_min:.3g}-{cfg.r_p:.3g} r_h with size_index = "
+            f"{cfg.size_index:.3g}")
+
+
+def initial_radii(cfg: RingConfig, rng: np.random.Generator):
+    """The particles' radii (r_h), largest first, drawn from the config's size distribution;
+    None for equal sizes (which draw nothing, so their runs keep their bits)."""
+    if cfg.sizes.uniform:
+        return None
+    return cfg.r_p * cfg.sizes.fractions(cfg.n, rng)
 
 
 def random_velocities(cfg: RingConfig, rng: np.random.Generator) -> np.ndarray:
@@ -147,16 +172,18 @@ def random_velocities(cfg: RingConfig, rng: np.random.Generator) -> np.ndarray:
 
 
 def initial_conditions(cfg: RingConfig):
-    """Initial particles for ``cfg``: ``(pos, vel, rng)``.
+    """Initial particles for ``cfg``: ``(pos, vel, radius, rng)``.
 
     ``pos`` and ``vel`` are C-contiguous float64 (n, 3) arrays; ``vel`` is the full
-    rotating-frame velocity (peculiar plus shear, vy = vy_pec - 1.5 x). ``rng`` is the
+    rotating-frame velocity (peculiar plus shear, vy = vy_pec - 1.5 x). ``radius`` is the (n,)
+    radii in r_h (``initial_radii``: largest first), None for equal sizes. ``rng`` is the
     generator (PCG64 seeded with ``cfg.seed``) after use, so its state can be stored. The same
     seed gives the same arrays bit for bit.
     """
     check_memory(cfg)  # before anything is allocated
     rng = np.random.Generator(np.random.PCG64(cfg.seed))
-    pos = random_positions(cfg, rng)
+    radius = initial_radii(cfg, rng)
+    pos = random_positions(cfg, rng, radius)
     vel = random_velocities(cfg, rng)
     vel[:, 1] -= units.SHEAR * units.OMEGA * pos[:, 0]
-    return np.ascontiguousarray(pos), np.ascontiguousarray(vel), rng
+    return np.ascontiguousarray(pos), np.ascontiguousarray(vel), radius, rng

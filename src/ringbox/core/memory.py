@@ -27,6 +27,9 @@ PROCESS_BYTES = 256 * 2**20
 # The collision kernel's 2-D grid (_cell_grid: count, start, fill, int64) and the initial
 # conditions' 3-D grid (head, int64), per cell.
 COLLISION_CELL_BYTES = 24
+# With a size distribution: radius and mass (float64) in the state, their copies in the
+# checkpoint being written and in the run file's /particles, per particle.
+SIZED_BYTES = 48
 INITIAL_CELL_BYTES = 8
 # A buffered snapshot (pos, vel float64 and id int64 copies) per particle, and a buffered
 # timeseries row (a dict of 8 Python numbers) and a row read back at the end.
@@ -55,9 +58,12 @@ def estimate(cfg: RingConfig) -> dict[str, float]:
     parts = {"process": float(PROCESS_BYTES),
              "particles": float(n * INTEGRATORS[cfg.integrator].bytes_per_particle)}
     solver = solver_class(cfg.gravity, cfg.gravity_precision)
-    own = solver.memory_bytes(cfg) if solver is not None else 0.0
+    sized = not cfg.sizes.uniform
+    own = solver.memory_bytes(cfg, masses=sized) if solver is not None else 0.0
     if own:
         parts[f"gravity {solver.name}"] = own
+    if sized:  # the state's radius and mass, the checkpoint's and the run file's copies
+        parts["radii and masses"] = float(n * SIZED_BYTES)
     if cfg.collisions:
         parts["collision cells"] = COLLISION_CELL_BYTES * collision_cells(cfg)
     ncx, ncy, ncz = initial_grid(cfg)

@@ -8,6 +8,9 @@ Layout::
     /timeseries/NAME  equal-length 1-D datasets (resizable, chunked), one per column
     /snapshots/000012 pos (N, 3) f8, vel (N, 3) f8 (full rotating-frame velocities), id (N,) i8;
                       attr t (1/Omega); names are zero-padded indices in time order
+    /particles        with a size distribution only: id (N,) i8, radius (N,) f8 (r_h), mass (N,)
+                      f8 (Hill units: the largest particle's is 3/2), each with attr units; fixed
+                      for the run, so snapshots stay pos, vel and id
     /checkpoint       the latest restartable state: arrays as datasets, scalars and strings as
                       attributes (dicts and lists as JSON strings, named in attr ``__json__``)
 
@@ -227,8 +230,11 @@ class RunWriter:
 
     @classmethod
     def create(
-        cls, path, config: dict, *, force: bool = False, extra_attrs: dict | None = None
+        cls, path, config: dict, *, force: bool = False, extra_attrs: dict | None = None,
+        particles: dict | None = None
     ) -> RunWriter:
+        """A new run file; ``particles``: {"id", "radius", "mass"} arrays (N,), the /particles
+        group of a run with a size distribution."""
         path = Path(path)
         _check_names(path)
         lock, fresh = take_lock(path)
@@ -243,6 +249,8 @@ class RunWriter:
                 f.attrs.update(attrs)
                 for name in ("timeseries", "snapshots", "checkpoint"):
                     f.create_group(name, track_order=True)
+                if particles is not None:
+                    _write_particles(f.create_group("particles"), particles)
             tmp = _tmp_path(path)
             try:
                 durable.write_new(tmp, image.getbuffer())
@@ -477,6 +485,17 @@ class RunWriter:
             self._next_snapshot += 1
 
 
+# the /particles group's datasets: name -> (dtype, units)
+_PARTICLE_FIELDS = {"id": (np.int64, "1"), "radius": (np.float64, "r_h"),
+                    "mass": (np.float64, "G m / (r_h^3 Omega^2) (Hill units)")}
+
+
+def _write_particles(g: h5py.Group, particles: dict) -> None:
+    for name, (dtype, unit) in _PARTICLE_FIELDS.items():
+        g.create_dataset(name, data=np.asarray(particles[name], dtype=dtype))
+        g[name].attrs["units"] = unit
+
+
 def _check_checkpoint(checkpoint: dict) -> None:
     allowed = (np.ndarray, np.generic, int, float, str, bool, dict, list, tuple)
     for key, value in checkpoint.items():
@@ -516,6 +535,28 @@ def _read_checkpoint(g: h5py.Group, where: str = "the run file") -> dict:
             raise RunFileError(f"The checkpoint of {where} holds a group '{key}' where a "
                                "dataset belongs; the file is damaged.")
         out[key] = ds[...]
+    return out
+
+
+def _read_particles(g, where: str) -> dict | None:
+    """The /particles group as arrays, with ``row_of_id`` (id -> row, -1 where absent); None
+    when there is none (equal spheres)."""
+    if g is None:
+        return None
+    try:
+        out = {name: g[name][...] for name in _PARTICLE_FIELDS}
+    except (KeyError, TypeError):
+        raise RunFileError(f"The /particles group of {where} lacks one of "
+                           f"{', '.join(_PARTICLE_FIELDS)}; the file is damaged.") from None
+    ids = out["id"]
+    n = len(ids)
+    if (any(out[k].shape != (n,) for k in _PARTICLE_FIELDS) or (n and ids.min() < 0)
+            or not (np.isfinite(out["radius"]).all() and np.isfinite(out["mass"]).all())):
+        raise RunFileError(f"The /particles group of {where} holds arrays of unequal shapes, "
+                           "negative ids or non-finite values; the file is damaged.")
+    row_of_id = np.full(int(ids.max()) + 1 if n else 0, -1, dtype=np.int64)
+    row_of_id[ids] = np.arange(n)
+    out["row_of_id"] = row_of_id
     return out
 
 
@@ -565,6 +606,10 @@ class Snapshot(NamedTuple):
     pos: np.ndarray
     vel: np.ndarray
     id: np.ndarray
+    # with a size distribution, each particle's radius (r_h) and mass (Hill units), in the
+    # snapshot's order; None for equal spheres (radius r_p, mass 3/2)
+    radius: np.ndarray | None = None
+    mass: np.ndarray | None = None
 
 
 class Timeseries(Mapping):
@@ -663,6 +708,7 @@ class Run:
         for name in self._snapshot_names:
             times.append(_snapshot_time(snaps, name, where))
         self.snapshot_times = np.array(times, dtype=np.float64)
+        self.particles: dict | None = _read_particles(f.get("particles"), where)
         # Read with the timeseries, from the same version of the file, so the two agree.
         g = f.get("checkpoint")
         has_checkpoint = isinstance(g, h5py.Group) and (len(g) or len(g.attrs))
@@ -683,7 +729,8 @@ class Run:
         from .simulation import Simulation
 
         snap = self.snapshot(i)
-        sim = Simulation(self.ring_config(), pos=snap.pos, vel=snap.vel, t=snap.t)
+        sim = Simulation(self.ring_config(), pos=snap.pos, vel=snap.vel, t=snap.t,
+                         radius=snap.radius)
         sim.state.ids = np.array(snap.id, dtype=np.int64)
         return sim
 
@@ -696,10 +743,20 @@ class Run:
         try:
             with h5py.File(self.path, "r") as f:
                 g = f["snapshots"][name]
-                return Snapshot(float(g.attrs["t"]), g["pos"][...], g["vel"][...], g["id"][...])
+                snap = Snapshot(float(g.attrs["t"]), g["pos"][...], g["vel"][...], g["id"][...])
         except (OSError, KeyError) as e:
             raise RunFileError(f"Cannot read snapshot {name} of '{self.path}': "
                                f"{_h5_reason(e)}.") from None
+        if self.particles is None:
+            return snap
+        at = self.particles["row_of_id"]
+        ids = snap.id
+        if ids.size and (ids.min() < 0 or ids.max() >= len(at) or (at[ids] < 0).any()):
+            raise RunFileError(f"Snapshot {name} of '{self.path}' holds ids that its /particles "
+                               "group does not; the file is damaged.")
+        rows = at[ids]
+        return snap._replace(radius=self.particles["radius"][rows],
+                             mass=self.particles["mass"][rows])
 
     def iter_snapshots(self) -> Iterator[Snapshot]:
         for i in range(self.n_snapshots):

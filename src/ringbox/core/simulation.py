@@ -8,6 +8,7 @@ works. One step::
     prep = integrator.prepare(state); h = integrator.timestep(state, prep)
     x1, v1, g1, jg1 = integrator.advance(state, h, prep)     # asks the solver for gravity
     box.wrap(x1, v1, t1); resolve_collisions(x1, v1, ..., law)  # the loop's own work
+                                                    # (resolve_collisions_sized with radii)
     g1, jg1 = integrator.after_collisions(...)                # e.g. Hermite's gravity update
 
 Everything that happens on a cadence (timeseries samples, snapshots, checkpoints, the end)
@@ -40,12 +41,13 @@ from .config import ConfigError, RingConfig
 from .gravity import make_gravity
 from .initial import initial_conditions
 from .integrators import make_integrator
-from .kernels.collisions import resolve_collisions
+from .kernels.collisions import resolve_collisions, resolve_collisions_sized
 from .kernels.hill import derivatives
 from .memory import check_memory
 from .progress import RunProgress
 from .runfile import RunWriter, default_output_path, open_run
 from .signals import RunInterrupted, StopSignals, deferred_signals
+from .sizes import masses_of
 from .state import State
 from .timers import Timers
 
@@ -55,14 +57,21 @@ _NONE_CHANGED = np.empty(0, dtype=np.int64)
 class Simulation:
     """A shearing-box ring simulation (docs/design.md: the architecture).
 
-    ``Simulation(cfg)`` draws initial conditions from ``cfg.seed``; ``Simulation(cfg, pos=...,
-    vel=...)`` starts from given particles (full velocities, shear included), and n is then
-    their number; ``t`` is the start time (the shearing images' offset depends on it).
+    ``Simulation(cfg)`` draws initial conditions from ``cfg.seed`` (radii too, with a size
+    distribution); ``Simulation(cfg, pos=..., vel=...)`` starts from given particles (full
+    velocities, shear included), and n is then their number; ``radius`` (N,) gives them their
+    own radii in r_h, at most cfg.r_p (the largest, which defines the unit of mass: masses are
+    3/2 (r / r_p)^3, sizes.py), else they are equal spheres of radius cfg.r_p. ``t`` is the
+    start time (the shearing images' offset depends on it).
     """
 
-    def __init__(self, config: RingConfig, pos=None, vel=None, *, t: float = 0.0):
+    def __init__(self, config: RingConfig, pos=None, vel=None, *, t: float = 0.0,
+                 radius=None):
         if (pos is None) != (vel is None):
             raise ConfigError("Give both pos and vel, or neither.")
+        if radius is not None and pos is None:
+            raise ConfigError("radius goes with given particles (pos and vel); drawn ones "
+                              "take theirs from the config's size distribution.")
         rng_state = None
         t = float(t)
         if not np.isfinite(t):
@@ -74,25 +83,28 @@ class Simulation:
                 pos, vel = _particles(pos, vel)
                 if config.n != len(pos):
                     config = config.replace(n=len(pos))
+                radius = _radii(radius, len(pos), config)
                 check_memory(config)  # the cell grids and the step's arrays are still to come
             else:
-                pos, vel, rng = initial_conditions(config)
+                pos, vel, radius, rng = initial_conditions(config)
                 rng_state = json.dumps(rng.bit_generator.state)
+            mass = None if radius is None else masses_of(radius, config.r_p)
             self.timers = Timers()
-            self._bind(config)
+            self._bind(config, radius, mass)
             self.box.wrap(pos, vel, t)
             g, jg = self.gravity.acc_jerk(pos, vel, t)
         self.state = State(pos, vel, g, jg, ids=np.arange(len(pos), dtype=np.int64), t=t,
-                           rng_state=rng_state)
+                           rng_state=rng_state, radius=radius, mass=mass)
         self.writer: RunWriter | None = None
         self._committed_steps: int | None = None
 
-    def _bind(self, config: RingConfig) -> None:
-        """Choose the parts by name for this config; the box is bound to the solver once."""
+    def _bind(self, config: RingConfig, radius=None, mass=None) -> None:
+        """Choose the parts by name for this config; the box (and the particles' masses, None
+        for equal ones) is bound to the solver once."""
         self.config = config
         self.box = ShearingBox(config.lx, config.ly)
-        self.gravity = make_gravity(config, self.box)
-        self.integrator = make_integrator(config, self.gravity, self.timers)
+        self.gravity = make_gravity(config, self.box, mass)
+        self.integrator = make_integrator(config, self.gravity, self.timers, radius)
         self.law = make_law(config)
         self._law_args = self.law.kernel_args()
 
@@ -104,7 +116,7 @@ class Simulation:
         check_memory(config)
         sim = cls.__new__(cls)
         sim.timers = Timers()
-        sim._bind(config)
+        sim._bind(config, state.radius, state.mass)
         sim.state = state
         sim.writer = None
         sim._committed_steps = None
@@ -121,6 +133,8 @@ class Simulation:
     n_steps = property(lambda self: self.state.n_steps)
     rng_state = property(lambda self: self.state.rng_state)
     warnings = property(lambda self: self.state.warnings)
+    radius = property(lambda self: self.state.radius)  # None: equal spheres of radius r_p
+    mass = property(lambda self: self.state.mass)  # None: equal masses units.MASS
 
     @property
     def n(self) -> int:
@@ -184,9 +198,15 @@ class Simulation:
         if not cfg.collisions:
             return 0, 0.0, _NONE_CHANGED, None, None, 0.0
         eps_sum = np.zeros(1)  # the kernel's sum of the epsilons it applied
+        s = self.state
         with self.timers("collisions"):
-            out = resolve_collisions(x1, v1, *self.box.kernel_args(t1), 2.0 * cfg.r_p,
-                                     self._law_args, cfg.collision_sweeps, eps_sum)
+            if s.sized:
+                out = resolve_collisions_sized(x1, v1, *self.box.kernel_args(t1), s.radius,
+                                               s.mass, self._law_args, cfg.collision_sweeps,
+                                               eps_sum)
+            else:
+                out = resolve_collisions(x1, v1, *self.box.kernel_args(t1), 2.0 * cfg.r_p,
+                                         self._law_args, cfg.collision_sweeps, eps_sum)
         if len(out[2]):
             with self.timers("boundaries"):
                 self.box.wrap(x1, v1, t1)  # overlap removal can push a particle across a face
@@ -195,18 +215,22 @@ class Simulation:
     # --- measurements -----------------------------------------------------------------------
 
     def sample(self) -> dict:
-        """One timeseries row: rms peculiar velocities and the step statistics since the last
-        (dt is the step the criteria chose, before landing on a cadence time shortened it;
-        mean_epsilon the mean coefficient of restitution of the impacts, NaN when none)."""
+        """One timeseries row: rms peculiar velocities, number-weighted (vx_rms, ...) and
+        mass-weighted (vx_rms_m, ...: sqrt(sum m u^2 / sum m), the same for equal masses), and
+        the step statistics since the last (dt is the step the criteria chose, before landing
+        on a cadence time shortened it; mean_epsilon the mean coefficient of restitution of the
+        impacts, NaN when none)."""
         s = self.state
         u = peculiar(s.pos, s.vel)
         rms = np.sqrt(np.mean(u * u, axis=0))
+        rms_m = rms if not s.sized else np.sqrt(s.mass @ (u * u) / np.sum(s.mass))
         mean_eps = s.eps_since_sample / s.coll_since_sample if s.coll_since_sample else math.nan
         return {"t": s.t, "vx_rms": float(rms[0]), "vy_rms": float(rms[1]),
                 "vz_rms": float(rms[2]), "dt": s.last_dt,
                 "n_collisions": int(s.coll_since_sample),
                 "max_overlap": float(s.overlap_since_sample), "n_steps": int(s.n_steps),
-                "mean_epsilon": float(mean_eps)}
+                "mean_epsilon": float(mean_eps), "vx_rms_m": float(rms_m[0]),
+                "vy_rms_m": float(rms_m[1]), "vz_rms_m": float(rms_m[2])}
 
     # --- checkpoints ------------------------------------------------------------------------
 
@@ -248,7 +272,7 @@ class Simulation:
                                      ("checkpoint_every", checkpoint_every),
                                      ("sample_every", sample_every)) if v is not None}
         if changes:
-            self._bind(self.config.replace(**changes))
+            self._bind(self.config.replace(**changes), self.state.radius, self.state.mass)
         cfg = self.config
         s = self.state
         t_end = cadence.on_cadence(cfg.orbits * units.T_ORBIT,
@@ -346,8 +370,11 @@ class Simulation:
     def _open_writer(self, output, force: bool) -> None:
         path = output if output is not None else default_output_path()
         with self.timers("io"):
+            s = self.state
+            particles = {"id": s.ids, "radius": s.radius, "mass": s.mass} if s.sized else None
             self.writer = RunWriter.create(path, self.config.to_dict(), force=force,
-                                           extra_attrs={"threads": numba.get_num_threads()})
+                                           extra_attrs={"threads": numba.get_num_threads()},
+                                           particles=particles)
         self._record_events(force_snapshot=True)
 
     def _record_events(self, force_snapshot: bool = False, final: bool = False) -> None:
@@ -401,6 +428,26 @@ def _warnings_shown_by(bar):
 
         warnings.showwarning = show
         yield
+
+
+def _radii(radius, n: int, config: RingConfig):
+    """Given radii as a contiguous float64 (n,) array in (0, r_p]; None when not given or when
+    every one is r_p (the equal-sphere path, bit for bit). ConfigError otherwise."""
+    if radius is None:
+        return None
+    r = np.array(radius, dtype=np.float64, order="C").reshape(-1)
+    if np.shape(radius) != (n,):
+        raise ConfigError(f"radius must be an ({n},) array, one per particle; got shape "
+                          f"{np.shape(radius)}.")
+    if not (np.isfinite(r).all() and (r > 0).all()):
+        raise ConfigError("radius must be finite and positive.")
+    if r.max() > config.r_p:
+        raise ConfigError(
+            f"The largest radius {r.max():.6g} r_h exceeds the config's r_p = {config.r_p:.6g} "
+            "(the largest radius, 1 / (2 rh_ratio), which sets the unit of mass); lower "
+            f"rh_ratio to {0.5 / r.max():.6g} or less."
+        )
+    return None if (r == config.r_p).all() else r
 
 
 def _particles(pos, vel):

@@ -3,6 +3,10 @@ the counters of the run loop. One object, written to and read from the run file'
 by ``to_checkpoint`` / ``from_checkpoint``: construction, checkpoint and resume all go through
 it, so a field is added in one place.
 
+``radius`` and ``mass`` are the particles' radii and masses (N,), Hill units, with a size
+distribution; None for the paper's equal spheres (radius RingConfig.r_p, mass units.MASS), which
+keeps their checkpoints and their kernels what they were.
+
 ``g`` and ``jg`` are what the integrator carries: Hermite the self-gravity and its jerk at the
 current state (from the predicted state, updated after collisions); SEI the last kick's
 gravity (for inspection) and zeros.
@@ -16,8 +20,10 @@ import numpy as np
 
 from .config import ConfigError
 
-# the checkpoint's arrays, each (N, 3) float64 but ``id`` (N,) int64
+# the checkpoint's arrays, each (N, 3) float64 but ``id`` (N,) int64; with sizes also
+# ``radius`` and ``mass``, (N,) float64
 _ARRAYS = ("pos", "vel", "g", "jg")
+_SIZED = ("radius", "mass")
 
 
 @dataclass
@@ -41,10 +47,17 @@ class State:
     rng_state: str | None = field(default=None)  # the initial conditions' generator (JSON)
     # the run's warnings so far (core/runaway.py's records: dicts with at least kind, t, message)
     warnings: list[dict] = field(default_factory=list)
+    radius: np.ndarray | None = None
+    mass: np.ndarray | None = None
 
     @property
     def n(self) -> int:
         return len(self.pos)
+
+    @property
+    def sized(self) -> bool:
+        """Whether the particles carry their own radii and masses."""
+        return self.radius is not None
 
     def to_checkpoint(self) -> dict:
         """Everything needed to continue bit for bit (the run file's /checkpoint group)."""
@@ -56,7 +69,8 @@ class State:
                 "overlap_since_sample": float(self.overlap_since_sample),
                 "eps_since_sample": float(self.eps_since_sample),
                 "last_dt": float(self.last_dt),
-                "rng_state": self.rng_state or "", "warnings": list(self.warnings)}
+                "rng_state": self.rng_state or "", "warnings": list(self.warnings),
+                **({"radius": self.radius, "mass": self.mass} if self.sized else {})}
 
     @classmethod
     def from_checkpoint(cls, ck: dict, source="the checkpoint") -> State:
@@ -99,7 +113,29 @@ class State:
             raise ConfigError(f"{source} holds an rng_state that is not a string; it cannot be "
                               "resumed.")
         return cls(**arrays, ids=ids.astype(np.int64, copy=False), **scalars,
-                   rng_state=rng_state, warnings=_warnings(ck, scalars["t"], source))
+                   rng_state=rng_state, warnings=_warnings(ck, scalars["t"], source),
+                   **_sizes(ck, n, source))
+
+
+def _sizes(ck: dict, n: int, source: str) -> dict:
+    """The checkpoint's radius and mass arrays, both or neither, (n,) finite and positive."""
+    present = [k for k in _SIZED if k in ck]
+    if not present:
+        return {}
+    if len(present) == 1:
+        raise ConfigError(f"{source} holds {present[0]} without "
+                          f"{'mass' if present[0] == 'radius' else 'radius'}; it cannot be "
+                          "resumed.")
+    try:
+        out = {k: np.ascontiguousarray(ck[k], dtype=np.float64) for k in _SIZED}
+    except (TypeError, ValueError):
+        raise ConfigError(f"{source} holds radii or masses that are not numbers; it cannot be "
+                          "resumed.") from None
+    for k, a in out.items():
+        if a.shape != (n,) or not (np.isfinite(a).all() and (a > 0).all()):
+            raise ConfigError(f"{source} holds a {k} array that is not ({n},) finite and "
+                              "positive; it cannot be resumed.")
+    return out
 
 
 def _warnings(ck: dict, t: float, source: str) -> list[dict]:

@@ -8,6 +8,8 @@ unless their name says otherwise, and work on scalars and numpy arrays alike.
 from __future__ import annotations
 
 import math
+import numbers
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,6 +22,11 @@ T_ORBIT = 2.0 * math.pi
 
 SATURN_MASS = 5.69e26  # kg, the value the paper assumes (Eq. 6)
 G_SI = 6.674e-11  # m^3 kg^-1 s^-2
+# Saturn's GM (JPL): known to 1e-8, where its mass inherits G's 2e-5; GM / G_SI = 5.683e26 kg,
+# 0.1% below the paper's SATURN_MASS, which stays the default planet.
+SATURN_GM = 3.7931187e16  # m^3 s^-2
+PLANETS = {"saturn": SATURN_GM}  # planets by name: GM in m^3 s^-2
+M_PER_CM = 0.01  # centimetres to metres, for laws published in cm/s (Bridges et al. 1984)
 
 
 def particle_radius(rh_ratio):
@@ -90,14 +97,41 @@ def rh_ratio_physical(a0, rho, planet_mass=SATURN_MASS):
     return 0.5 * a0 * np.cbrt(8.0 * np.pi * rho / (9.0 * planet_mass))
 
 
+# The fields of PhysicalScale.to_dict(); planet_mass may be left out (the default planet).
+_SCALE_KEYS = ("a0", "rho", "r_p", "planet_mass")
+
+
 @dataclass(frozen=True)
 class PhysicalScale:
-    """The SI values of the Hill units for one ring: a0 [m], rho [kg m^-3], r_p [m], M [kg]."""
+    """The SI values of the Hill units for one ring: orbital radius a0 [m], particle density
+    rho [kg m^-3], reference radius r_p [m] and planet mass M [kg].
+
+    r_p is the radius of the *largest* particles (sizes.py): r_h is their mutual Hill radius and
+    one of them has mass 3/2 in Hill units. The planet is kept as its mass, the paper's choice;
+    ``from_gm`` and ``from_omega`` take the better-known GM (and Omega) and divide by G_SI. The
+    constructor does not check its arguments (``from_dict`` does, for what comes from a file).
+    """
 
     a0: float
     rho: float
     r_p: float
     planet_mass: float = SATURN_MASS
+
+    @classmethod
+    def from_gm(cls, a0, rho, r_p, gm) -> PhysicalScale:
+        """The scale of a ring at a0 [m] around a planet of GM [m^3 s^-2]."""
+        return cls(a0=float(a0), rho=float(rho), r_p=float(r_p), planet_mass=float(gm) / G_SI)
+
+    @classmethod
+    def from_omega(cls, omega, rho, r_p, gm=G_SI * SATURN_MASS) -> PhysicalScale:
+        """The scale of a ring of orbital frequency omega [1/s] around a planet of GM
+        [m^3 s^-2] (the paper's Saturn by default): a0 = (GM / Omega^2)^(1/3)."""
+        return cls.from_gm(np.cbrt(gm / omega**2), rho, r_p, gm)
+
+    @property
+    def gm(self) -> float:
+        """The planet's G M in m^3 s^-2."""
+        return G_SI * self.planet_mass
 
     @property
     def r_h(self) -> float:
@@ -125,6 +159,16 @@ class PhysicalScale:
         return self.r_h * self.omega
 
     @property
+    def mass_unit(self) -> float:
+        """Mass unit r_h^3 Omega^2 / G in kg (a particle of radius r_p has 3/2 of it)."""
+        return self.r_h**3 * self.omega**2 / G_SI
+
+    @property
+    def surface_density_unit(self) -> float:
+        """Surface density unit (mass unit) / r_h^2 in kg m^-2."""
+        return self.mass_unit / self.r_h**2
+
+    @property
     def rh_ratio(self) -> float:
         """r_h / (2 r_p) (Eq. 6)."""
         return float(rh_ratio_physical(self.a0, self.rho, self.planet_mass))
@@ -140,3 +184,67 @@ class PhysicalScale:
     def velocity_ms(self, v):
         """Hill velocity to m/s."""
         return v * self.velocity_unit
+
+    def mass_kg(self, m):
+        """Hill mass to kg."""
+        return m * self.mass_unit
+
+    def surface_density_si(self, sigma):
+        """Hill surface density to kg m^-2."""
+        return sigma * self.surface_density_unit
+
+    def length_hill(self, x_m):
+        """Metres to Hill lengths."""
+        return x_m / self.r_h
+
+    def time_hill(self, t_s):
+        """Seconds to Hill times."""
+        return t_s / self.time_unit
+
+    def velocity_hill(self, v_ms):
+        """m/s to Hill velocities."""
+        return v_ms / self.velocity_unit
+
+    def mass_hill(self, m_kg):
+        """kg to Hill masses."""
+        return m_kg / self.mass_unit
+
+    def surface_density_hill(self, sigma_si):
+        """kg m^-2 to Hill surface densities."""
+        return sigma_si / self.surface_density_unit
+
+    def to_dict(self) -> dict:
+        """The four fields as JSON-able floats (the inverse of ``from_dict``)."""
+        return {key: float(getattr(self, key)) for key in _SCALE_KEYS}
+
+    @classmethod
+    def from_dict(cls, d) -> PhysicalScale:
+        """A scale from ``to_dict``'s mapping; ConfigError unless it holds a0, rho and r_p (and
+        optionally planet_mass) as positive finite numbers, and nothing else."""
+        from .config import ConfigError  # config imports this module
+
+        if not isinstance(d, Mapping):
+            raise ConfigError(f"scale must be a mapping of {', '.join(_SCALE_KEYS)}, got {d!r}.")
+        unknown = sorted(map(str, set(d) - set(_SCALE_KEYS)))
+        if unknown:
+            raise ConfigError(f"scale has unknown key(s) {', '.join(unknown)}; its keys are "
+                              f"{', '.join(_SCALE_KEYS)}.")
+        missing = [key for key in _SCALE_KEYS[:3] if key not in d]
+        if missing:
+            raise ConfigError(f"scale is missing {', '.join(missing)} (it has "
+                              f"{', '.join(map(str, d)) or 'no keys'}).")
+        values = {}
+        for key in _SCALE_KEYS:
+            if key not in d:
+                continue
+            value = d[key]
+            if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
+                raise ConfigError(f"scale.{key} must be a number, got {value!r}.")
+            try:
+                x = float(value)
+            except (OverflowError, ValueError, TypeError):  # an int beyond float64
+                x = math.inf
+            if not (math.isfinite(x) and x > 0):
+                raise ConfigError(f"scale.{key} must be a positive finite number, got {value!r}.")
+            values[key] = x
+        return cls(**values)

@@ -64,7 +64,7 @@ class AnalysisError(ValueError):
 # key, unit, meaning (the paper's name or equation): the order of the table and of the JSON
 QUANTITIES: tuple[tuple[str, str, str], ...] = (
     ("n", "", "number of particles"),
-    ("tau", "", "optical depth N pi r_p^2 / (Lx Ly) (Eq. 5)"),
+    ("tau", "", "optical depth sum pi r^2 / (Lx Ly) (Eq. 5: N pi r_p^2 / (Lx Ly))"),
     ("epsilon", "", "coefficient of restitution (Eq. 7)"),
     ("rh_ratio", "", "r_h / 2 r_p (Eq. 6)"),
     ("lx", "r_h", "radial box size Lx"),
@@ -76,10 +76,21 @@ QUANTITIES: tuple[tuple[str, str, str], ...] = (
     ("vx_rms_err", "r_h Omega", "statistical error of the mean (autocorrelation time)"),
     ("vy_rms", "r_h Omega", "<(vy + 1.5 x)^2>^1/2, time average after t_min"),
     ("vz_rms", "r_h Omega", "<vz^2>^1/2, time average after t_min"),
-    ("Q", "", "Toomre Q = Omega vx_rms / (3.36 G Sigma) (Eq. 1)"),
+    ("vx_rms_m", "r_h Omega", "mass-weighted (sum m vx^2 / sum m)^1/2, after t_min"),
+    ("vx_rms_m_err", "r_h Omega", "its statistical error (autocorrelation time)"),
+    ("vy_rms_m", "r_h Omega", "mass-weighted <(vy + 1.5 x)^2>^1/2, after t_min"),
+    ("vz_rms_m", "r_h Omega", "mass-weighted <vz^2>^1/2, after t_min"),
+    ("z_rms", "r_h", "scale height <z^2>^1/2 about the mid-plane (snapshots after t_min)"),
+    ("z_rms_m", "r_h", "mass-weighted scale height (sum m z^2 / sum m)^1/2"),
+    ("collision_frequency", "1/t_K", "impacts per particle per unit time, after t_min"),
+    ("collision_frequency_err", "1/t_K", "its statistical error (autocorrelation time)"),
+    ("sigma", "r_h Omega^2 / G", "surface density: the particles' mass over Lx Ly"),
+    ("r_min", "r_h", "smallest particle radius"),
+    ("r_max", "r_h", "largest particle radius (r_p; its pair defines r_h)"),
+    ("Q", "", "Toomre Q = Omega vx_rms_m / (3.36 G Sigma) (Eq. 1)"),
     ("lambda_cr", "r_h", "critical wavelength 4 pi^2 G Sigma / Omega^2 (Eq. 21)"),
-    ("lambda_un", "r_h", "most unstable wavelength 2 vx_rms^2 / (G Sigma) (Table 4)"),
-    ("v_es", "r_h Omega", "surface escape velocity sqrt(2 G m / r_p) (Sec. 3.1)"),
+    ("lambda_un", "r_h", "most unstable wavelength 2 vx_rms_m^2 / (G Sigma) (Table 4)"),
+    ("v_es", "r_h Omega", "surface escape velocity sqrt(2 G m / r_p) (Sec. 3.1; of r_max)"),
     ("spectrum_peak_period", "t_K", "period of the peak of vx_rms(t)'s spectrum (Fig. 6)"),
     ("spectrum_peak_err", "t_K", "half width at half maximum of that peak"),
     ("spectrum_significance", "", "strongest peak / fitted red-noise background (> 15: real)"),
@@ -105,6 +116,29 @@ QUANTITIES: tuple[tuple[str, str, str], ...] = (
 KEYS = tuple(q[0] for q in QUANTITIES)
 
 
+# Hill unit -> (SI unit, its size in SI from a units.PhysicalScale): ``in_si`` converts by it
+SI_UNITS = {
+    "r_h": ("m", lambda sc: sc.r_h),
+    "r_h Omega": ("mm/s", lambda sc: 1e3 * sc.velocity_unit),
+    "t_K": ("h", lambda sc: sc.orbit_s / 3600.0),
+    "1/t_K": ("1/h", lambda sc: 3600.0 / sc.orbit_s),
+    "r_h Omega^2 / G": ("kg/m^2", lambda sc: sc.surface_density_unit),
+}
+
+
+def in_si(summary: dict, scale: dict) -> tuple[dict, dict[str, str]]:
+    """A ``summarize`` dict in SI with the scale of the run (``RingConfig.scale``): its values
+    converted and the unit of each key (``SI_UNITS``; dimensionless keys unchanged)."""
+    sc = units.PhysicalScale.from_dict(scale)
+    out, unit_of = dict(summary), {}
+    for key, unit, _ in QUANTITIES:
+        si, size = SI_UNITS.get(unit, (unit, None))
+        unit_of[key] = si
+        if size is not None and out.get(key) is not None:
+            out[key] = _f(out[key] * size(sc))
+    return out, unit_of
+
+
 def _f(x) -> float | None:
     """A plain float, or None for None, NaN and infinities (JSON has none of them)."""
     if x is None:
@@ -117,9 +151,21 @@ def _orbits(t) -> float | None:
     return None if t is None else _f(t / T_ORBIT)
 
 
-def sigma_of(config: dict) -> float:
-    """Surface density n m / (lx ly) of the run's configuration."""
+def sigma_of(config: dict, particles: dict | None = None) -> float:
+    """Surface density of the run: the sum of its particles' masses over lx ly (``particles``:
+    ``Run.particles``, with a size distribution), or n m / (lx ly) for equal spheres."""
+    if particles is not None:
+        return float(np.sum(particles["mass"]) / (config["lx"] * config["ly"]))
     return float(units.surface_density(config["n"], config["lx"], config["ly"]))
+
+
+def radii_of(run: Run) -> tuple[float, float]:
+    """(r_min, r_max) of the run's particles, r_h (both r_p for equal spheres)."""
+    if run.particles is not None:
+        r = run.particles["radius"]
+        return float(r.min()), float(r.max())
+    r_p = float(units.particle_radius(run.config["rh_ratio"]))
+    return r_p, r_p
 
 
 def equilibrium_start(run: Run, t_min_orbits: float | None = None) -> float | None:
@@ -192,6 +238,10 @@ def snapshot_stats(snap: Snapshot, lx: float, ly: float, *, k: int = K_NEAREST) 
     u = peculiar(snap.pos, snap.vel)
     ellipse = analysis.velocity_ellipse(u[:, 0], u[:, 1])
     out["ellipse_angle"], out["ellipse_axis_ratio"] = ellipse.angle, ellipse.axis_ratio
+    z2 = snap.pos[:, 2] ** 2
+    out["z_rms"] = float(np.sqrt(np.mean(z2)))
+    out["z_rms_m"] = (out["z_rms"] if snap.mass is None
+                      else float(np.sqrt(snap.mass @ z2 / np.sum(snap.mass))))
     out["lambda_ob"], out["pitch"] = None, None
     if len(snap.pos) >= 2:
         r_edges, s_edges, corr = analysis.autocorrelation_map(snap.pos, lx, ly, snap.t)
@@ -269,10 +319,15 @@ def _parameters_block(run: Run, sigma: float) -> Block:
     """The run's configuration, its end, and the quantities that follow from the configuration
     alone (v_es, lambda_cr)."""
     cfg = run.config
-    return dict(n=int(cfg["n"]), tau=_f(cfg["tau"]), epsilon=_f(cfg["epsilon"]),
+    tau = cfg["tau"]
+    if run.particles is not None:  # the drawn radii's, not the distribution's expected value
+        tau = np.pi * np.sum(run.particles["radius"] ** 2) / (cfg["lx"] * cfg["ly"])
+    r_min, r_max = radii_of(run)
+    return dict(n=int(cfg["n"]), tau=_f(tau), epsilon=_f(cfg["epsilon"]),
                 rh_ratio=_f(cfg["rh_ratio"]), lx=float(cfg["lx"]), ly=float(cfg["ly"]),
                 t_end=_orbits(_run_end(run)), v_es=_f(units.escape_velocity(cfg["rh_ratio"])),
-                lambda_cr=_f(units.lambda_cr(sigma))), {}
+                lambda_cr=_f(units.lambda_cr(sigma)), sigma=_f(sigma), r_min=_f(r_min),
+                r_max=_f(r_max)), {}
 
 
 def _has_samples_after(run: Run, t_min: float | None) -> bool:
@@ -285,13 +340,40 @@ def _equilibrium_block(run: Run, t_min: float, sigma: float) -> Block:
     lambda_un of the mean vx_rms."""
     ts = run.timeseries
     eq = analysis.equilibrium(ts.t, ts.vx_rms, t_min)
-    values = dict(vx_rms=_f(eq.mean), vx_rms_fluct=_f(eq.fluct), vx_rms_err=_f(eq.err),
-                  Q=_f(units.toomre_q(eq.mean, sigma)),
-                  lambda_un=_f(units.lambda_un(eq.mean, sigma)))
-    for axis in ("vy_rms", "vz_rms"):
+    values = dict(vx_rms=_f(eq.mean), vx_rms_fluct=_f(eq.fluct), vx_rms_err=_f(eq.err))
+    for axis in ("vy_rms", "vz_rms", "vy_rms_m", "vz_rms_m"):
         if axis in ts:
             values[axis] = _f(analysis.equilibrium(ts.t, ts[axis], t_min).mean)
+    # the disk's stability weighs each particle by its mass; a file older than the
+    # mass-weighted columns holds equal spheres, whose two dispersions are one
+    eq_m = analysis.equilibrium(ts.t, ts.vx_rms_m, t_min) if "vx_rms_m" in ts else eq
+    values.update(vx_rms_m=_f(eq_m.mean), vx_rms_m_err=_f(eq_m.err),
+                  Q=_f(units.toomre_q(eq_m.mean, sigma)),
+                  lambda_un=_f(units.lambda_un(eq_m.mean, sigma)))
+    values.update(collision_frequency(run, t_min))
     return values, {}
+
+
+def collision_frequency(run: Run, t_min: float) -> dict:
+    """Impacts per particle per orbit after t_min, and its error: the mean over the sample
+    intervals of n_collisions / (n dt / t_K), its error from their autocorrelation time."""
+    ts = run.timeseries
+    sel = np.flatnonzero(ts.t >= t_min)
+    sel = sel[sel > 0]  # a row counts the impacts since the row before it
+    if len(sel) < 2:
+        return {}
+    dt = ts.t[sel] - ts.t[sel - 1]
+    ok = dt > 0
+    rate = ts.n_collisions[sel][ok] / (int(run.config["n"]) * dt[ok] / T_ORBIT)
+    tau_int = analysis.dispersion.autocorrelation_time(rate)
+    err = float(rate.std()) * math.sqrt(tau_int / len(rate))
+    return {"collision_frequency": _f(rate.mean()), "collision_frequency_err": _f(err)}
+
+
+def _height_block(stats: list[dict]) -> Block:
+    """The scale height, number- and mass-weighted, averaged over the snapshots."""
+    return {"z_rms": _mean(s["z_rms"] for s in stats),
+            "z_rms_m": _mean(s["z_rms_m"] for s in stats)}, {}
 
 
 def _spectrum_block(run: Run, t_min: float) -> Block:
@@ -410,7 +492,7 @@ def summarize(path, t_min_orbits: float | None = None, *, max_snapshots: int = M
     of vx_rms). ``progress(done, total)`` is called as the snapshots are analysed.
     """
     run = open_run(Path(path))
-    sigma = sigma_of(run.config)
+    sigma = sigma_of(run.config, run.particles)
     out: dict = dict.fromkeys(KEYS)
     out["notes"] = {}
     _merge(out, _parameters_block(run, sigma))
@@ -427,6 +509,7 @@ def summarize(path, t_min_orbits: float | None = None, *, max_snapshots: int = M
     _merge(out, _gaussianity_block(run.snapshot(-1)))
     stats, stride = _sampled_snapshot_stats(run, t_min, max_snapshots, progress)
     _merge(out, _dispersion_block(stats, sigma))
+    _merge(out, _height_block(stats))
     _merge(out, _wake_block(stats))
     out.update(n_snapshots_used=len(stats), snapshot_stride=stride)
     _merge(out, _ellipse_block(run, t_min, stats))

@@ -220,7 +220,7 @@ def time_tree_alone(n: int) -> dict:
     s/orbit is that of SEI's 1 / dt evaluations (gravity only: no drift, no collisions).
     Call after a smaller tree evaluation has compiled the kernels."""
     _, cfg = case_config(n, gravity="tree", integrator="sei")
-    pos, vel, _ = initial_conditions(cfg)
+    pos, vel, _, _ = initial_conditions(cfg)
     box = ShearingBox(cfg.lx, cfg.ly)  # no Simulation: its start-up evaluation would double it
     acc = np.zeros_like(pos)
     jerk = np.zeros_like(pos)
@@ -308,7 +308,7 @@ def scaling_table(ns, steps=None, warmup: int = WARMUP_STEPS, with_rebound: bool
         for n in ns:
             k = steps if steps is not None else FULL_STEPS.get(n, 3)
             label, cfg = case_config(n)
-            pos, vel, _ = initial_conditions(cfg)
+            pos, vel, _, _ = initial_conditions(cfg)
             direct = [c for c in combos if c[1].startswith("direct")]
             if n * (n - 1) > DIRECT_MAX_PAIRS and direct:
                 notes.append(f"N {n}: direct gravity skipped (one evaluation would take "

@@ -37,6 +37,9 @@ class Integrator:
         self.config = config
         self.gravity = gravity
         self.timers = timers
+        # the smallest distance at which two particles touch: 2 r_p, or twice the smallest
+        # radius with a size distribution (make_integrator sets it)
+        self.min_contact = 2.0 * config.r_p
 
     def prepare(self, state):
         """Whatever ``timestep`` and ``advance`` both need at this state (None: nothing)."""

@@ -19,7 +19,8 @@ Step size (Eq. 10 and two bounds, all named in RingConfig):
     h = min( alpha min_i |a_i|/|da_i/dt|,  dt_max,  eta_coll 2 r_p / (2 max_i |u_i|) )
 with a the full acceleration of Eq. (2) and u the peculiar velocity. The last bound keeps the
 approach of any pair in one step below eta_coll of a diameter (2 max |u| bounds every relative
-speed), hence overlaps shallow.
+speed), hence overlaps shallow; with a size distribution the diameter is that of the smallest
+particles, 2 r_min (``Integrator.min_contact``), the shortest contact distance of any pair.
 
 Collisions change velocities (and overlap removal positions) after the corrector, so the
 gravity and jerk computed at the predicted state are stale for the particles involved (the jerk
@@ -114,7 +115,7 @@ class Hermite(Integrator):
             u = peculiar(state.pos, state.vel)
             umax = float(np.sqrt(np.max(np.einsum("ij,ij->i", u, u))))
             if umax > 0.0:
-                h = min(h, cfg.eta_coll * 2.0 * cfg.r_p / (2.0 * umax))
+                h = min(h, cfg.eta_coll * self.min_contact / (2.0 * umax))
         return h
 
     def advance(self, state, h, prep):
