@@ -69,7 +69,10 @@ DT_SEI_K = 2000
 # and its gravity (a tree of opening angle sqrt(0.5), REBOUND's opening_angle2 = 0.5): how much
 # of a difference each makes
 VARIANTS = {"dt1000": dict(dt_sei=T_ORBIT / 1000),
+            "dt4000": dict(dt_sei=T_ORBIT / 4000),
             "tree": dict(gravity="tree", tree_theta=math.sqrt(0.5))}
+# and REBOUND at ringbox's step (t_K / 2000), its only change to problem.c
+REBOUND_VARIANTS = {"dt2000": 1.0 / DT_SEI_K}
 VARIANT_CASES = ("bridges",)
 QUANTITIES = ("vx_rms", "vy_rms", "vz_rms", "vx_rms_m", "vy_rms_m", "vz_rms_m", "z_rms",
               "z_rms_m", "collision_frequency")
@@ -113,14 +116,16 @@ def run_ringbox(case: str, seed: int, variant: str = "") -> Path:
     return path
 
 
-def run_rebound(case: str, seed: int) -> Path:
-    path = OUT / f"rebound_{case}_seed{seed}.json"
+def run_rebound(case: str, seed: int, variant: str = "") -> Path:
+    path = OUT / f"rebound_{case}{variant}_seed{seed}.json"
     if path.exists():
         return path
+    dt = ["--dt-orbits", repr(REBOUND_VARIANTS[variant])] if variant else []
     law = ["--law", "bridges"] if case == "bridges" else ["--law", "constant", "--epsilon",
                                                           str(CASES[case]["epsilon"])]
     subprocess.run([sys.executable, str(PEER), "--seed", str(seed), "--orbits", str(ORBITS),
-                    "--sample-every", str(SAMPLE_EVERY), *law, "--out", str(path)], check=True)
+                    "--sample-every", str(SAMPLE_EVERY), *law, *dt, "--out", str(path)],
+                   check=True)
     return path
 
 
@@ -213,14 +218,16 @@ def report() -> dict:
         if case in VARIANT_CASES:
             codes[1:1] = [(f"ringbox_{v}", ringbox_series, f"ringbox_{{c}}{v}_seed{{s}}.h5")
                           for v in VARIANTS]
+            codes += [(f"rebound_{v}", rebound_series, f"rebound_{{c}}{v}_seed{{s}}.json")
+                      for v in REBOUND_VARIANTS]
         for code, series_of, name in codes:
             paths = [OUT / name.format(c=case, s=s) for s in SEEDS]
-            done = [p for p in paths if p.exists() and (code == "rebound"
+            done = [p for p in paths if p.exists() and (code.startswith("rebound")
                                                         or p.with_suffix(".wall").exists())]
             if not done:
                 continue
             series = [series_of(p) for p in done]
-            walls = [float(p.with_suffix(".wall").read_text()) if code != "rebound"
+            walls = [float(p.with_suffix(".wall").read_text()) if code.startswith("ringbox")
                      else s["wall_s"] for p, s in zip(done, series, strict=True)]
             entry[code] = {"seeds": len(done), "n": [int(s["n"]) for s in series],
                            "tau": [round(s["tau"], 4) for s in series],
@@ -231,6 +238,34 @@ def report() -> dict:
     DOC.with_suffix(".json").write_text(json.dumps(result, indent=1) + "\n")
     DOC.with_suffix(".md").write_text(markdown(result))
     return result
+
+
+READING = """## Reading
+
+- **The in-plane dispersions agree** (number- and mass-weighted vx, vy), within 1.5 combined
+  seed errors in both cases, and so does the mass-weighted vx that sets Toomre's Q. Both codes
+  find the size distribution's signature: the small particles are hotter (mass-weighted vx about
+  0.8 of the number-weighted) and thicker (mass-weighted z_rms about 0.7 of the number-weighted).
+- **The vertical dispersion and the scale height do not agree at the codes' defaults**: ringbox's
+  are 3-7 % larger, 4-6.5 seed errors in the bridges case (2 in the constant case, with larger
+  seed spreads). The variants show where part of it comes from. Each code's answer depends on its
+  step, in opposite directions: ringbox at REBOUND's step (t_K / 1000) comes down to REBOUND's
+  numbers (vz and z_rms within 1-1.5 errors), REBOUND at ringbox's step (t_K / 2000) moves
+  further away, and ringbox at t_K / 4000 says which of its own values is converged. REBOUND's tree
+  gravity (opening angle sqrt(0.5)) in ringbox lowers vz and z_rms by about 2-3 %, towards
+  REBOUND's. What remains is not resolved here: REBOUND's bouncing spheres stay overlapped until
+  they part (no overlap removal, a minimum collision velocity) and its gravity is softened by
+  0.1 m; ringbox removes overlaps along the line of centres (the paper's Eqs. 8-9), which moves
+  particles vertically in a thin layer.
+- **Collision frequencies are not the same observable** in the two codes: REBOUND counts every
+  step on which an overlapping pair approaches, so a lasting contact counts again and again (its
+  count rises from 16 to 21 per particle per orbit when its step is halved), while ringbox's
+  overlap removal ends the contact at once (12.4, 13.5 at t_K / 1000, t_K / 2000); with eps = 0.5
+  the repeated contacts of REBOUND's overlapped pairs make its count 1.6 times ringbox's.
+- **Cost**: at the same step (t_K / 1000) ringbox (direct, exact gravity, one thread) took about
+  28 s for 10 orbits, REBOUND (tree gravity, one thread) 118-165 s on the same shared 2-core
+  machine (wall seconds under different loads: compare the medians only roughly).
+"""
 
 
 def markdown(result: dict) -> str:
@@ -246,7 +281,7 @@ def markdown(result: dict) -> str:
         if not {"ringbox", "rebound"} <= set(entry):
             lines += [f"## {case}", "", "(not run yet)", ""]
             continue
-        codes = [c for c in entry if c != "rebound"] + ["rebound"]
+        codes = list(entry)
         lines += [f"## {case}", ""]
         for c in codes:
             e = entry[c]
@@ -263,6 +298,7 @@ def markdown(result: dict) -> str:
             z = (a["mean"] - b["mean"]) / err if err > 0 else math.nan
             lines.append(f"| {k} | {' | '.join(cells)} | {z:+.1f} |")
         lines.append("")
+    lines.append(READING)
     return "\n".join(lines) + "\n"
 
 
@@ -279,10 +315,12 @@ def main(argv=None) -> None:
                     run_rebound(case, seed)
                 if args.code in ("ringbox", "both"):
                     run_ringbox(case, seed)
-        for case in VARIANT_CASES if args.code in ("ringbox", "both") else ():
-            for variant in VARIANTS:
-                for seed in SEEDS:
+        for case in VARIANT_CASES:
+            for seed in SEEDS:
+                for variant in VARIANTS if args.code in ("ringbox", "both") else ():
                     run_ringbox(case, seed, variant)
+                for variant in REBOUND_VARIANTS if args.code in ("rebound", "both") else ():
+                    run_rebound(case, seed, variant)
     print(markdown(report()))
 
 

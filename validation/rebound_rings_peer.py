@@ -223,8 +223,9 @@ def add_ring_particles(sim) -> float:
     return target
 
 
-def build(law: str, epsilon: float, seed: int):
-    """The simulation of problem.c with the chosen restitution law; (sim, restitution, setup)."""
+def build(law: str, epsilon: float, seed: int, dt_orbits: float = DT_ORBITS):
+    """The simulation of problem.c with the chosen restitution law (and SEI step, problem.c's
+    by default); (sim, restitution, setup)."""
     import rebound
 
     if law not in LAWS:
@@ -245,7 +246,7 @@ def build(law: str, epsilon: float, seed: int):
     sim.OMEGA = OMEGA
     sim.G = G_SI
     sim.softening = SOFTENING
-    sim.dt = DT_ORBITS * 2.0 * math.pi / OMEGA
+    sim.dt = dt_orbits * 2.0 * math.pi / OMEGA
     sim.root_size = ROOT_SIZE
     sim.N_root_x, sim.N_root_y, sim.N_root_z = N_ROOT
     sim.N_ghost_x, sim.N_ghost_y, sim.N_ghost_z = N_GHOST
@@ -261,7 +262,7 @@ def build(law: str, epsilon: float, seed: int):
     setup = {
         "source": "hannorein/rebound examples/shearing_sheet/problem.c (commit 6c44115f)",
         "units": UNITS, "rebound_version": rebound.__version__, "rebound_githash": githash,
-        "OMEGA": OMEGA, "G": G_SI, "softening": SOFTENING, "dt": sim.dt, "dt_orbits": DT_ORBITS,
+        "OMEGA": OMEGA, "G": G_SI, "softening": SOFTENING, "dt": sim.dt, "dt_orbits": dt_orbits,
         "T_orbit": T_ORBIT, "integrator": "sei", "boundary": "shear", "gravity": "tree",
         "opening_angle2": OPENING_ANGLE2, "collision": "tree", "collision_resolve": "hardsphere",
         "surface_density": SURFACE_DENSITY, "particle_density": PARTICLE_DENSITY,
@@ -299,19 +300,23 @@ def _moments(sim, n) -> dict:
     return out
 
 
-def _whole_steps(name: str, orbits: float) -> int:
-    steps = round(orbits / DT_ORBITS)
-    if steps < 1 or abs(steps * DT_ORBITS - orbits) > DT_MULTIPLE_TOL * max(orbits, DT_ORBITS):
-        raise ConfigError(f"{name} must be a positive whole number of {DT_ORBITS} orbit steps, "
+def _whole_steps(name: str, orbits: float, dt_orbits: float = DT_ORBITS) -> int:
+    steps = round(orbits / dt_orbits)
+    if steps < 1 or abs(steps * dt_orbits - orbits) > DT_MULTIPLE_TOL * max(orbits, dt_orbits):
+        raise ConfigError(f"{name} must be a positive whole number of {dt_orbits} orbit steps, "
                           f"not {orbits!r}.")
     return steps
 
 
-def run(law="bridges", epsilon=0.5, seed=1, orbits=20.0, sample_every=0.05) -> dict:
-    """Integrate problem.c's sheet for `orbits`, sampling every `sample_every` orbits."""
-    steps_total = _whole_steps("orbits", orbits)
-    per_sample = _whole_steps("sample_every", sample_every)
-    sim, cor, setup = build(law, epsilon, seed)
+def run(law="bridges", epsilon=0.5, seed=1, orbits=20.0, sample_every=0.05,
+        dt_orbits=DT_ORBITS) -> dict:
+    """Integrate problem.c's sheet for `orbits`, sampling every `sample_every` orbits (SEI step
+    ``dt_orbits``, problem.c's 1e-3 orbit by default)."""
+    if not (isinstance(dt_orbits, float | int) and 0 < dt_orbits <= 0.1):
+        raise ConfigError(f"dt_orbits must be in (0, 0.1], not {dt_orbits!r}.")
+    steps_total = _whole_steps("orbits", orbits, dt_orbits)
+    per_sample = _whole_steps("sample_every", sample_every, dt_orbits)
+    sim, cor, setup = build(law, epsilon, seed, dt_orbits)
     setup.update(orbits=orbits, sample_every=sample_every, steps_per_sample=per_sample)
     n = sim.N
     radius, mass = np.zeros(n), np.zeros(n)
@@ -359,9 +364,11 @@ def main(argv=None) -> dict:
     ap.add_argument("--sample-every", type=float, default=0.05, help="[orbits]")
     ap.add_argument("--law", choices=LAWS, default="bridges")
     ap.add_argument("--epsilon", type=float, default=0.5, help="for --law constant")
+    ap.add_argument("--dt-orbits", type=float, default=DT_ORBITS,
+                    help="SEI step [orbits] (problem.c's 1e-3)")
     ap.add_argument("--out", type=Path, help="JSON file (default: stdout)")
     args = ap.parse_args(argv)
-    out = run(args.law, args.epsilon, args.seed, args.orbits, args.sample_every)
+    out = run(args.law, args.epsilon, args.seed, args.orbits, args.sample_every, args.dt_orbits)
     text = json.dumps(out)
     if args.out is None:
         print(text)

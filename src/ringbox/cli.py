@@ -1,4 +1,5 @@
-"""The ``ringbox`` command (docs/design.md section 3): run, resume, analyze, plot, bench, reproduce.
+"""The ``ringbox`` command (docs/design.md section 3): run, resume, pack, analyze, plot, bench,
+reproduce.
 
 Every error a user can cause (a bad parameter, a missing or malformed file, an output that
 exists) ends the program with status 2 and one line on stderr, ``ringbox: error: ...``, before
@@ -576,6 +577,68 @@ def resume_cmd(run_file, orbits):
     _run_to_the_end(sim, path, orbits=target)
 
 
+@cli.command("pack")
+@click.argument("run_file", metavar="RUN.h5", type=click.Path(path_type=Path))
+@click.option("--output", "-o", type=click.Path(path_type=Path),
+              help="The carried file (default: RUN's place under runs/ mirrored under "
+                   "docs/carried/).")
+@click.option("--snapshots", default=None, metavar="K|all",
+              help="Snapshots kept: at most K evenly spaced over the run from --after to its "
+                   "end, and the last (8), or all.")
+@click.option("--after", type=float, metavar="ORBITS",
+              help="Start of the analysis (default: the MSER relaxation time of vx_rms).")
+@click.option("--float64", "float64", is_flag=True,
+              help="Keep the snapshots in float64 (default float32: |error| <= 2^-24 |x|).")
+@click.option("--force", is_flag=True, help="Overwrite an existing carried file.")
+def pack_cmd(run_file, output, snapshots, after, float64, force):
+    """Write a compact copy of RUN.h5 to commit and resume on another machine (docs/carry.md).
+
+    It is a run file: the config, the whole timeseries, the checkpoint (exact) and the
+    particles, with only the snapshots the analysis uses, compressed. On the new machine copy
+    it to runs/ and 'ringbox resume' the copy; 'ringbox reproduce' copies missing run files in
+    from docs/carried/ itself.
+    """
+    from .core import carry
+    from .core.config import ConfigError
+    from .core.runfile import RunFileWriteError
+
+    path = Path(run_file)
+    run = _open(path)  # one line for a missing, damaged or foreign file
+    if run.checkpoint is None:
+        raise RingboxError(f"'{path}' holds no checkpoint, so a carried copy could not be "
+                           "resumed; run it to its first checkpoint first.")
+    if after is not None and not (_is_number(after) and after >= 0):
+        raise RingboxError(f"--after must be a number of orbits >= 0, got {after!r}.")
+    count = carry.DEFAULT_SNAPSHOTS
+    if snapshots is not None:
+        text = snapshots.strip().lower()
+        if text != "all" and not (text.isdigit() and int(text) >= 1):
+            raise RingboxError(f"--snapshots takes a whole number >= 1 or 'all', got "
+                               f"{snapshots!r}.")
+        count = "all" if text == "all" else int(text)
+    out = output if output is not None else carry.carried_path(path)
+    if out is None:
+        raise RingboxError(f"'{path}' is not under {carry.RUNS_ROOT}/, so it has no carried "
+                           "place of its own; give --output.")
+    if output is None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        packed = carry.pack(path, out, snapshots=count, after_orbits=after,
+                            dtype="float64" if float64 else "float32", force=force)
+    except FileExistsError:
+        raise RingboxError(f"'{out}' exists; give --force to overwrite it, or another "
+                           "--output.") from None
+    except ConfigError as e:
+        raise RingboxError(str(e)) from None
+    except RunFileWriteError as e:  # a full disk: not a user error
+        reason = (e.strerror or "an I/O error").rstrip(".")
+        click.echo(f"ringbox: error: cannot write the carried file '{out}' ({reason}); the run "
+                   "file is untouched.", err=True)
+        sys.exit(STORAGE_EXIT_STATUS)
+    for line in carry.describe(packed):
+        click.echo(line)
+
+
 # --- analyze --------------------------------------------------------------------------------
 
 
@@ -961,6 +1024,14 @@ def reproduce_cmd(name, quick, scheduler, out, report_dir, workers, step_study, 
     out = Path(out) if out is not None else reproduce.default_out(exp)
     if out.exists() and not out.is_dir():
         raise RingboxError(f"--out '{out}' exists and is not a directory.")
+    try:
+        carried = reproduce.adopt_carried(exp, out)
+    except ConfigError as e:
+        raise RingboxError(str(e)) from None
+    except OSError as e:
+        raise RingboxError(f"Cannot copy in the carried run files: {e.strerror or e}.") from None
+    if carried:
+        click.echo(f"carried in from docs/carried/: {', '.join(carried)}", err=True)
     try:
         before = reproduce.check(exp, out)
     except ConfigError as e:

@@ -131,33 +131,33 @@ class _Unset:
 UNSET = _Unset()
 
 
-def _show(value) -> str:
+def shown(value) -> str:
     """repr(value), shortened when long (a 400-digit integer)."""
     text = repr(value)
     return text if len(text) <= 40 else f"{text[:12]}...{text[-6:]} ({len(text)} characters)"
 
 
-def _real(name, value):
+def real_number(name, value):
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ConfigError(f"{name} must be a number, got {_show(value)}.")
+        raise ConfigError(f"{name} must be a number, got {shown(value)}.")
     try:
         x = float(value)
     except (OverflowError, ValueError, TypeError):  # an int beyond float64, an odd Real
         x = math.inf
     if not math.isfinite(x):
-        raise ConfigError(f"{name} must be finite, got {_show(value)}.")
+        raise ConfigError(f"{name} must be finite, got {shown(value)}.")
     return x
 
 
 def _integer(name, value):
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ConfigError(f"{name} must be an integer, got {_show(value)}.")
+        raise ConfigError(f"{name} must be an integer, got {shown(value)}.")
     if isinstance(value, numbers.Integral):
         x = int(value)  # exact, however many digits: the bounds below are checked on it
     else:
-        f = _real(name, value)
+        f = real_number(name, value)
         if not f.is_integer():
-            raise ConfigError(f"{name} must be an integer, got {_show(value)}.")
+            raise ConfigError(f"{name} must be an integer, got {shown(value)}.")
         x = int(f)
     return x  # every integer key has an upper bound (_RULES, _UPPER)
 
@@ -179,11 +179,11 @@ def _choice(choices):
 
 # name: (type check, bound as text, bound) for every input but the (n, tau, lx, ly) set's Nones.
 _RULES = {
-    "tau": (_real, "> 0", lambda x: x > 0),
-    "epsilon": (_real, "in [0, 1]", lambda x: 0 <= x <= 1),
-    "rh_ratio": (_real, "> 0", lambda x: x > 0),
-    "lx": (_real, "> 0", lambda x: x > 0),
-    "ly": (_real, "> 0", lambda x: x > 0),
+    "tau": (real_number, "> 0", lambda x: x > 0),
+    "epsilon": (real_number, "in [0, 1]", lambda x: 0 <= x <= 1),
+    "rh_ratio": (real_number, "> 0", lambda x: x > 0),
+    "lx": (real_number, "> 0", lambda x: x > 0),
+    "ly": (real_number, "> 0", lambda x: x > 0),
     "n": (_integer, "> 0", lambda x: x > 0),
     "seed": (_integer, ">= 0", lambda x: x >= 0),
     "gravity": (_choice(GRAVITY_CHOICES), None, None),
@@ -191,36 +191,36 @@ _RULES = {
     "integrator": (_choice(INTEGRATOR_CHOICES), None, None),
     "gravity_precision": (_choice(GRAVITY_PRECISION_CHOICES), None, None),
     "restitution": (_choice(RESTITUTION_CHOICES), None, None),
-    "restitution_vc": (_real, ">= 0 (r_h Omega; 0: not given)", lambda x: x >= 0),
+    "restitution_vc": (real_number, ">= 0 (r_h Omega; 0: not given)", lambda x: x >= 0),
     # (0, 1]: the rebound speed never falls as the impact speed grows (collision_laws.py)
-    "restitution_exponent": (_real, f"in ({EXPONENT_RANGE[0]:g}, {EXPONENT_RANGE[1]:g}]",
+    "restitution_exponent": (real_number, f"in ({EXPONENT_RANGE[0]:g}, {EXPONENT_RANGE[1]:g}]",
                              lambda x: EXPONENT_RANGE[0] < x <= EXPONENT_RANGE[1]),
-    "restitution_floor": (_real, "in [0, 1]", lambda x: 0 <= x <= 1),
+    "restitution_floor": (real_number, "in [0, 1]", lambda x: 0 <= x <= 1),
     "size_distribution": (_choice(SIZE_CHOICES), None, None),
-    "size_ratio": (_real, f"in [1, {MAX_SIZE_RATIO:g}] (r_max / r_min)",
+    "size_ratio": (real_number, f"in [1, {MAX_SIZE_RATIO:g}] (r_max / r_min)",
                    lambda x: 1 <= x <= MAX_SIZE_RATIO),
-    "size_index": (_real, f"in [{SIZE_INDEX_RANGE[0]:g}, {SIZE_INDEX_RANGE[1]:g}]",
+    "size_index": (real_number, f"in [{SIZE_INDEX_RANGE[0]:g}, {SIZE_INDEX_RANGE[1]:g}]",
                    lambda x: SIZE_INDEX_RANGE[0] <= x <= SIZE_INDEX_RANGE[1]),
     # below MIN_ALPHA and MIN_ETA_COLL a step is too short to end a run; above 1 it outruns
     # the time scale it is meant to resolve (docs/validation/input_bounds.md)
-    "alpha": (_real, f"in [{MIN_ALPHA:g}, 1]", lambda x: MIN_ALPHA <= x <= 1),
-    "dt_max": (_real, "in (0, pi) (half an orbit)", lambda x: 0 < x < math.pi),
-    "dt_sei": (_real, "in (0, pi) (half an orbit)", lambda x: 0 < x < math.pi),
-    "eta_coll": (_real, f"in [{MIN_ETA_COLL:g}, 1)", lambda x: MIN_ETA_COLL <= x < 1),
+    "alpha": (real_number, f"in [{MIN_ALPHA:g}, 1]", lambda x: MIN_ALPHA <= x <= 1),
+    "dt_max": (real_number, "in (0, pi) (half an orbit)", lambda x: 0 < x < math.pi),
+    "dt_sei": (real_number, "in (0, pi) (half an orbit)", lambda x: 0 < x < math.pi),
+    "eta_coll": (real_number, f"in [{MIN_ETA_COLL:g}, 1)", lambda x: MIN_ETA_COLL <= x < 1),
     # more sweeps than MAX_COLLISION_SWEEPS only repeat passes (and 2**63 wraps the kernel's
     # int64 loop count to nothing)
     "collision_sweeps": (_integer, f"in [1, {MAX_COLLISION_SWEEPS}]",
                          lambda x: 1 <= x <= MAX_COLLISION_SWEEPS),
     # above 1 a node could be taken whole by a particle inside it (kernels/tree.py)
-    "tree_theta": (_real, "in [0, 1]", lambda x: 0 <= x <= 1),
-    "slab_thickness": (_real, "> 2 (particle radii)", lambda x: x > 2),
-    "max_filling": (_real, "in (0, 0.5)", lambda x: 0 < x < 0.5),
-    "v_init": (_real, f"in [0, {MAX_V_INIT:g}]", lambda x: 0 <= x <= MAX_V_INIT),
-    "q_init_min": (_real, f"in [0, {MAX_Q_INIT:g}]", lambda x: 0 <= x <= MAX_Q_INIT),
-    "orbits": (_real, "> 0", lambda x: x > 0),
-    "sample_every": (_real, "> 0", lambda x: x > 0),
-    "snapshot_every": (_real, "> 0", lambda x: x > 0),
-    "checkpoint_every": (_real, "> 0", lambda x: x > 0),
+    "tree_theta": (real_number, "in [0, 1]", lambda x: 0 <= x <= 1),
+    "slab_thickness": (real_number, "> 2 (particle radii)", lambda x: x > 2),
+    "max_filling": (real_number, "in (0, 0.5)", lambda x: 0 < x < 0.5),
+    "v_init": (real_number, f"in [0, {MAX_V_INIT:g}]", lambda x: 0 <= x <= MAX_V_INIT),
+    "q_init_min": (real_number, f"in [0, {MAX_Q_INIT:g}]", lambda x: 0 <= x <= MAX_Q_INIT),
+    "orbits": (real_number, "> 0", lambda x: x > 0),
+    "sample_every": (real_number, "> 0", lambda x: x > 0),
+    "snapshot_every": (real_number, "> 0", lambda x: x > 0),
+    "checkpoint_every": (real_number, "> 0", lambda x: x > 0),
 }
 _CADENCES = ("sample_every", "snapshot_every", "checkpoint_every")
 # name: (bound as text, bound): the upper bounds, checked after _RULES' (whose words they keep)
@@ -238,7 +238,7 @@ def _check(name, value):
     x = convert(name, value)
     for text, ok in (lower, _UPPER.get(name, (None, None))):
         if ok is not None and not ok(x):
-            raise ConfigError(f"{name} must be {text}, got {_show(value)}.")
+            raise ConfigError(f"{name} must be {text}, got {shown(value)}.")
     return x
 
 
@@ -385,14 +385,14 @@ class RingConfig:
 
     def _check_derived(self) -> None:
         """Every derived quantity finite and in range (none overflowed or underflowed)."""
-        given = (f"n = {_show(self.n)}, tau = {self.tau:.6g}, lx = {self.lx:.6g}, ly = "
+        given = (f"n = {shown(self.n)}, tau = {self.tau:.6g}, lx = {self.lx:.6g}, ly = "
                  f"{self.ly:.6g}, rh_ratio = {self.rh_ratio:.6g}")
         for name in ("tau", "lx", "ly"):
             if not _positive_finite(getattr(self, name)):
                 raise ConfigError(f"The derived {name} of {given} is not a positive finite "
                                   "number; give values nearer each other's scale.")
         if not 1 <= self.n <= MAX_N:
-            raise ConfigError(f"{given} makes n = {_show(self.n)} particles, outside [1, 2**53].")
+            raise ConfigError(f"{given} makes n = {shown(self.n)} particles, outside [1, 2**53].")
         for name, value in (("the box area lx ly", _or_inf(lambda: self.area)),
                             ("the surface density", _or_inf(lambda: self.sigma)),
                             ("the initial filling factor", _or_inf(lambda: self.filling_factor))):
@@ -433,7 +433,7 @@ class RingConfig:
         try:
             return self._derive(given, nones)
         except (OverflowError, ZeroDivisionError):  # float64 cannot hold a derived value
-            text = ", ".join(f"{k} = {_show(v)}" for k, v in given.items())
+            text = ", ".join(f"{k} = {shown(v)}" for k, v in given.items())
             raise ConfigError(
                 f"The quantities derived from {text or 'the defaults'} and rh_ratio = "
                 f"{self.rh_ratio:.6g} overflow float64; give values nearer each other's scale."
@@ -543,7 +543,7 @@ class RingConfig:
     def from_dict(cls, d: dict) -> RingConfig:
         """Inverse of ``to_dict``; also accepts a dict of inputs only (no ``derived`` key)."""
         if not isinstance(d, Mapping):
-            raise ConfigError(f"A config must be a mapping of keys to values, got {_show(d)}.")
+            raise ConfigError(f"A config must be a mapping of keys to values, got {shown(d)}.")
         _reject_unknown(d, [f.name for f in fields(cls)])
         d = dict(d)
         derived = d.pop("derived", "")
@@ -565,7 +565,7 @@ class RingConfig:
     def from_toml(cls, source: str | os.PathLike) -> RingConfig:
         """Read TOML text, or a file when given a path (a str without '=' or a newline)."""
         if not isinstance(source, str | os.PathLike):
-            raise ConfigError(f"from_toml takes TOML text or a path, got {_show(source)}.")
+            raise ConfigError(f"from_toml takes TOML text or a path, got {shown(source)}.")
         is_path = isinstance(source, os.PathLike) or (
             source.strip() and "=" not in source and "\n" not in source
         )

@@ -15,15 +15,12 @@ names the key(s) and value(s) of the first problem.
 from __future__ import annotations
 
 import math
-import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
 
-import numpy as np
-
 from . import units
 from .collision_laws import BRIDGES_VC_CM_S, COLLISION_LAWS, EXPONENT_RANGE
-from .config import ConfigError
+from .config import ConfigError, real_number, shown
 from .sizes import (
     DEFAULT_SIZE_INDEX,
     MAX_SIZE_RATIO,
@@ -61,12 +58,6 @@ _LAW_KEYS = {"constant": ("epsilon", "floor"), "bridges": ("v_c", "floor"),
              "power": ("v_c", "exponent", "floor")}
 
 
-def _show(value) -> str:
-    """repr(value), shortened when long (a 400-digit integer)."""
-    text = repr(value)
-    return text if len(text) <= 40 else f"{text[:12]}...{text[-6:]} ({len(text)} characters)"
-
-
 def _given(key, value) -> str:
     """``key = value unit`` for a message."""
     unit = _UNITS.get(key, "")
@@ -75,18 +66,8 @@ def _given(key, value) -> str:
 
 def _number(key, value) -> float | None:
     """value as a float (None stays None); ConfigError for a bool, a non-number or a non-finite
-    number."""
-    if value is None:
-        return None
-    if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
-        raise ConfigError(f"{key} must be a number, got {_show(value)}.")
-    try:
-        x = float(value)
-    except (OverflowError, ValueError, TypeError):  # an int beyond float64
-        x = math.inf
-    if not math.isfinite(x):
-        raise ConfigError(f"{key} must be finite, got {_show(value)}.")
-    return x
+    number (config.real_number's rule)."""
+    return None if value is None else real_number(key, value)
 
 
 def _one_of(ring, keys, what, required=True) -> str | None:
@@ -94,9 +75,9 @@ def _one_of(ring, keys, what, required=True) -> str | None:
     required)."""
     given = [k for k in keys if getattr(ring, k) is not None]
     if len(given) > 1:
-        shown = " and ".join(f"{k} = {_show(getattr(ring, k))}" for k in given)
+        listed = " and ".join(f"{k} = {shown(getattr(ring, k))}" for k in given)
         both = "both" if len(given) == 2 else "all"
-        raise ConfigError(f"{shown} are {both} given for the {what}; give only one of "
+        raise ConfigError(f"{listed} are {both} given for the {what}; give only one of "
                           f"{', '.join(keys)}.")
     if not given and required:
         raise ConfigError(f"The {what} is missing: give one of {', '.join(keys)}.")
@@ -155,11 +136,11 @@ class PhysicalRing:
         if self.planet is not None:
             if not isinstance(self.planet, str) or self.planet.lower() not in units.PLANETS:
                 raise ConfigError(f"planet must be one of {', '.join(units.PLANETS)}, got "
-                                  f"{_show(self.planet)}.")
+                                  f"{shown(self.planet)}.")
             object.__setattr__(self, "planet", self.planet.lower())
         if not isinstance(self.restitution, str) or self.restitution not in COLLISION_LAWS:
             raise ConfigError(f"restitution must be one of {', '.join(COLLISION_LAWS)}, got "
-                              f"{_show(self.restitution)}.")
+                              f"{shown(self.restitution)}.")
 
     def _check_bounds(self) -> None:
         for key in _POSITIVE:
@@ -184,15 +165,15 @@ class PhysicalRing:
         if self.radius is not None:
             others = [k for k in (*pair, "size_index") if getattr(self, k) is not None]
             if others:
-                shown = ", ".join(_given(k, getattr(self, k)) for k in others)
+                listed = ", ".join(_given(k, getattr(self, k)) for k in others)
                 verb = "contradicts" if len(others) == 1 else "contradict"
                 raise ConfigError(f"radius = {self.radius:.6g} m gives equal sizes, which "
-                                  f"{shown} {verb}; give radius alone, or r_min and r_max (with "
+                                  f"{listed} {verb}; give radius alone, or r_min and r_max (with "
                                   "size_index) instead.")
             return
         if len(pair) < 2:
-            shown = f" ({_given(pair[0], getattr(self, pair[0]))} alone)" if pair else ""
-            raise ConfigError(f"The particle sizes are missing{shown}: give radius (equal "
+            alone = f" ({_given(pair[0], getattr(self, pair[0]))} alone)" if pair else ""
+            raise ConfigError(f"The particle sizes are missing{alone}: give radius (equal "
                               "sizes) or both r_min and r_max (a power law).")
         if self.r_min > self.r_max:
             raise ConfigError(f"r_min = {self.r_min:.6g} m is larger than r_max = "
@@ -214,8 +195,8 @@ class PhysicalRing:
         unread = [k for k in ("epsilon", "v_c", "exponent")
                   if getattr(self, k) is not None and k not in reads]
         if unread:
-            shown = ", ".join(_given(k, getattr(self, k)) for k in unread)
-            raise ConfigError(f"restitution = {self.restitution!r} does not read {shown}; it "
+            listed = ", ".join(_given(k, getattr(self, k)) for k in unread)
+            raise ConfigError(f"restitution = {self.restitution!r} does not read {listed}; it "
                               f"reads {', '.join(reads)}.")
 
     # --- the ring in SI --------------------------------------------------------------------
@@ -225,7 +206,7 @@ class PhysicalRing:
         """A ring from a [physical] table: the fields' names as keys, values in SI."""
         if not isinstance(d, Mapping):
             raise ConfigError(f"The [physical] table must be a mapping of keys to values, got "
-                              f"{_show(d)}.")
+                              f"{shown(d)}.")
         known = [f.name for f in fields(cls)]
         unknown = sorted(map(str, set(d) - set(known)))
         if unknown:

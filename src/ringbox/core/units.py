@@ -8,7 +8,6 @@ unless their name says otherwise, and work on scalars and numpy arrays alike.
 from __future__ import annotations
 
 import math
-import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -221,7 +220,7 @@ class PhysicalScale:
     def from_dict(cls, d) -> PhysicalScale:
         """A scale from ``to_dict``'s mapping; ConfigError unless it holds a0, rho and r_p (and
         optionally planet_mass) as positive finite numbers, and nothing else."""
-        from .config import ConfigError  # config imports this module
+        from .config import ConfigError, real_number  # config imports this module
 
         if not isinstance(d, Mapping):
             raise ConfigError(f"scale must be a mapping of {', '.join(_SCALE_KEYS)}, got {d!r}.")
@@ -237,14 +236,9 @@ class PhysicalScale:
         for key in _SCALE_KEYS:
             if key not in d:
                 continue
-            value = d[key]
-            if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
-                raise ConfigError(f"scale.{key} must be a number, got {value!r}.")
-            try:
-                x = float(value)
-            except (OverflowError, ValueError, TypeError):  # an int beyond float64
-                x = math.inf
-            if not (math.isfinite(x) and x > 0):
-                raise ConfigError(f"scale.{key} must be a positive finite number, got {value!r}.")
+            x = real_number(f"scale.{key}", d[key])
+            if not x > 0:
+                raise ConfigError(f"scale.{key} must be a positive finite number, got "
+                                  f"{d[key]!r}.")
             values[key] = x
         return cls(**values)

@@ -18,7 +18,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 from ..core import units
-from ..core.config import MAX_N, ConfigError, RingConfig, _integer, _show
+from ..core.config import MAX_N, ConfigError, RingConfig, _integer, shown
 from .reference import paper_values, table
 
 # --quick: every run this many orbits (tables 3 and 4: QUICK_ORBITS_LARGE) with its particle
@@ -383,7 +383,7 @@ def fig4(*, n: int = FIG4_N) -> Experiment:
     n = _integer("--n", n)
     if not FIG4_MIN_N <= n <= MAX_N:
         raise ConfigError(f"--n must be a number of particles in [{FIG4_MIN_N}, 2**53], got "
-                          f"{_show(n)}.")
+                          f"{shown(n)}.")
     t3 = {int(r["N"]): r for r in table("table3_vs_N")}[5054]  # 85 x 85, the same tau 1.2 run
     t4 = {r["tau"]: r for r in table("table4_wavelengths")}[0.3]  # the same tau 0.3 run
     refs = {

@@ -66,6 +66,15 @@ def tasks(exp: Experiment, out: Path) -> list[Task]:
     return [Task(r.name, Path(out) / f"{r.name}.h5", r.inputs) for r in exp.runs]
 
 
+def adopt_carried(exp: Experiment, out: Path) -> list[str]:
+    """Copy in, from the repository's docs/carried/ (core/carry.py), the run files of ``exp``
+    missing from ``out`` (a new machine); returns their names. An existing file is never
+    replaced."""
+    from ..core import carry
+
+    return [t.name for t in tasks(exp, out) if carry.adopt(t.path) == "copied"]
+
+
 def compare(value, value_err, paper, paper_err) -> tuple[float | None, bool | None]:
     """(ratio value / paper, within the combined uncertainty), None where undefined."""
     if value is None or paper is None:
