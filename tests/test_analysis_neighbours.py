@@ -104,7 +104,8 @@ def test_random_velocities_split_as_eq13_predicts():
     pos = ring(3000, lx, ly, rng, face_fraction=0.1)
     s = np.array([2.0, 1.0, 0.5])
     u = s * rng.normal(size=pos.shape)
-    d = bulk_local_dispersions(pos, full_velocity(pos, u), lx, ly, t, k)
+    # i left out of its own mean (include_self=False); the other reading: tests/test_eq12.py
+    d = bulk_local_dispersions(pos, full_velocity(pos, u), lx, ly, t, k, include_self=False)
     for axis, sa in zip("xyz", s, strict=True):
         assert d[f"v{axis}_rms"] == pytest.approx(sa, rel=0.05)
         assert d[f"v{axis}_bulk_rms"] == pytest.approx(sa / np.sqrt(k), rel=0.1)

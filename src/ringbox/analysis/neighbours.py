@@ -7,6 +7,15 @@ oscillates; the local part is similar with and without wakes (Fig. 11). Velociti
 ones, (vx, vy + 1.5 x, vz): the shear is taken out before averaging, so a neighbour's place in
 the shear flow does not count as bulk motion.
 
+Whose mean is the bulk velocity (``include_self``): Eq. 12 reads v_b,i = (1/10) sum over "the
+10 nearest particles around particle i". Counting i itself among them (i and its 9 nearest
+others, the default) makes, for uncorrelated velocities of dispersion s, the bulk dispersion
+s / sqrt(k) and the local one s sqrt(1 - 1/k), uncorrelated, so Eq. 13 closes; leaving i out (its
+k nearest others) gives s sqrt(1 + 1/k) for the local one, above the total. Table 4's tau 0.3
+row, the one whose state ringbox reproduces (vx_rms 1.71 against 1.72), favours counting i:
+local 1.43 against the paper's 1.42, against 1.59 with i left out (docs/validation/eq12.md,
+which also gives the rows that do not decide it).
+
 Neighbours are found in the shearing box, by the nearest-image rule of docs/design.md: a particle
 near a radial face sees the particles near the other face through the image at -+lx, shifted in
 y by +-offset (``ShearingBox.offset``); such an image has the same peculiar velocity as its
@@ -33,22 +42,36 @@ from ..core.box import ShearingBox
 from ..core.box import peculiar as _peculiar
 
 K_NEAREST = 10  # the paper's choice (Sec. 3.2)
+# Eq. 12's "10 nearest particles around particle i" count i itself (i and its k - 1 nearest
+# others): the reading Table 4's tau 0.3 local dispersion supports, docs/validation/eq12.md.
+INCLUDE_SELF = True
 
 
 def nearest_neighbours(pos, lx: float, ly: float, t: float, k: int = K_NEAREST, *,
-                       planar: bool = False):
+                       planar: bool = False, include_self: bool = False):
     """The k nearest other particles of every particle in the shearing box at time t.
 
     ``pos`` is (N, 3) (or (N, 2)) in the box [-lx/2, lx/2) x [-ly/2, ly/2); distances are 3-D
     (z open) unless ``planar`` (x-y only). Returns ``(dist, idx)``, both (N, k), sorted by
     distance; ``idx`` are indices of the original particles (an image found across the radial
-    face is reported as its original), the particle itself is never included.
+    face is reported as its original). The particle itself is not included, unless
+    ``include_self``: then the k nearest particles counting itself, itself first (distance 0)
+    and its k - 1 nearest others after (1 <= k <= N).
     """
     pos = np.asarray(pos, dtype=float)
     if pos.ndim != 2 or pos.shape[1] not in (2, 3):
         raise ValueError("pos must be an (N, 2) or (N, 3) array")
     n = len(pos)
     k = int(k)
+    if include_self:
+        if not 1 <= k <= n:
+            raise ValueError(f"need 1 <= k <= N counting the particle itself, got k = {k} "
+                             f"with N = {n}")
+        me = np.arange(n)[:, None]
+        if k == 1:
+            return np.zeros((n, 1)), me
+        dist, idx = nearest_neighbours(pos, lx, ly, t, k - 1, planar=planar)
+        return np.hstack([np.zeros((n, 1)), dist]), np.hstack([me, idx])
     if not 1 <= k < n:
         raise ValueError(f"need 1 <= k < N, got k = {k} with N = {n}")
     dims = 2 if planar else pos.shape[1]
@@ -96,9 +119,12 @@ def nearest_neighbours(pos, lx: float, ly: float, t: float, k: int = K_NEAREST, 
 
 
 def bulk_velocity(pos, vel, lx: float, ly: float, t: float, k: int = K_NEAREST, *,
-                  peculiar: bool = False, planar: bool = False) -> np.ndarray:
-    """Bulk velocity v_b,i of Eq. 12: the mean peculiar velocity of particle i's k nearest
-    neighbours (itself not counted) in the shearing box at time t.
+                  peculiar: bool = False, planar: bool = False,
+                  include_self: bool = INCLUDE_SELF) -> np.ndarray:
+    """Bulk velocity v_b,i of Eq. 12: the mean peculiar velocity of the k nearest particles
+    around particle i in the shearing box at time t, i itself counted among them (i and its
+    k - 1 nearest others) when ``include_self`` (the default, ``INCLUDE_SELF``), else its k
+    nearest others.
 
     ``vel`` holds full rotating-frame velocities (as run files store them) unless
     ``peculiar=True``; the result is a peculiar velocity, (N, 3) like ``vel``. Neighbours are
@@ -107,30 +133,36 @@ def bulk_velocity(pos, vel, lx: float, ly: float, t: float, k: int = K_NEAREST, 
     pos = np.asarray(pos, dtype=float)
     vel = np.asarray(vel, dtype=float)
     u = vel if peculiar else _peculiar(pos, vel)
-    _, idx = nearest_neighbours(pos, lx, ly, t, k, planar=planar)
+    _, idx = nearest_neighbours(pos, lx, ly, t, k, planar=planar, include_self=include_self)
     return u[idx].mean(axis=1)
 
 
 def local_velocity(pos, vel, lx: float, ly: float, t: float, k: int = K_NEAREST, *,
-                   peculiar: bool = False, planar: bool = False) -> np.ndarray:
-    """Local random velocity v_l,i = v_i - v_b,i of Eq. 12 (peculiar v_i), (N, 3)."""
+                   peculiar: bool = False, planar: bool = False,
+                   include_self: bool = INCLUDE_SELF) -> np.ndarray:
+    """Local random velocity v_l,i = v_i - v_b,i of Eq. 12 (peculiar v_i), (N, 3);
+    ``include_self`` as in ``bulk_velocity``."""
     vel = np.asarray(vel, dtype=float)
     u = vel if peculiar else _peculiar(np.asarray(pos, dtype=float), vel)
-    return u - bulk_velocity(pos, u, lx, ly, t, k, peculiar=True, planar=planar)
+    return u - bulk_velocity(pos, u, lx, ly, t, k, peculiar=True, planar=planar,
+                             include_self=include_self)
 
 
 def bulk_local_dispersions(pos, vel, lx: float, ly: float, t: float, k: int = K_NEAREST, *,
-                           peculiar: bool = False, planar: bool = False) -> dict[str, float]:
+                           peculiar: bool = False, planar: bool = False,
+                           include_self: bool = INCLUDE_SELF) -> dict[str, float]:
     """Rms (about zero) of the peculiar, bulk and local velocity components (Eq. 13, Fig. 11).
 
     Returns ``{"vx_rms", "vy_rms", "vz_rms", "vx_bulk_rms", ..., "vx_local_rms", ...}``; the
     first three are <v_alpha^2>^(1/2) as in the timeseries, and Eq. 13 says vx_rms^2 ~
     vx_bulk_rms^2 + vx_local_rms^2 (exactly so only when bulk and local parts are uncorrelated).
+    ``include_self`` as in ``bulk_velocity``.
     """
     pos = np.asarray(pos, dtype=float)
     vel = np.asarray(vel, dtype=float)
     u = vel if peculiar else _peculiar(pos, vel)
-    bulk = bulk_velocity(pos, u, lx, ly, t, k, peculiar=True, planar=planar)
+    bulk = bulk_velocity(pos, u, lx, ly, t, k, peculiar=True, planar=planar,
+                         include_self=include_self)
     local = u - bulk
     out = {}
     for name, v in (("", u), ("_bulk", bulk), ("_local", local)):

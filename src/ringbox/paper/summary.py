@@ -16,7 +16,8 @@ the data and averages):
 - Spectrum (Fig. 6): ``analysis.peak_period`` of vx_rms(t) after t_min, in its default band.
 - Gaussianity (Figs. 8c, 9): ``analysis.ks_gaussian`` of the peculiar vx of the last snapshot.
 - Bulk and local dispersions (Eq. 12, Fig. 11, Table 4) and the wakes (Figs. 13, 14, Table 4):
-  per snapshot after t_min, ``analysis.bulk_local_dispersions`` (k = 10 nearest neighbours)
+  per snapshot after t_min, ``analysis.bulk_local_dispersions`` (the 10 nearest particles,
+  i among them: Eq. 12's reading, docs/validation/eq12.md)
   and ``analysis.wake_wavelength`` of ``analysis.autocorrelation_map`` (about one bin per r_h),
   averaged over those snapshots; more than ``MAX_SNAPSHOTS`` of them are thinned by an integer
   stride (``snapshot_stride``).
@@ -49,7 +50,7 @@ T_ORBIT = units.T_ORBIT
 #: validation/wake_contrast.py: 3% of the snapshots of Fig. 4's non-structured tau 0.3 run,
 #: 90-100% of Table 1's tau 0.3 and 0.4 runs).
 MIN_WAKE_PERSISTENCE = 0.5
-K_NEAREST = 10  # the paper's neighbours (Sec. 3.2), the particle itself not counted
+K_NEAREST = analysis.neighbours.K_NEAREST  # the paper's 10 (Sec. 3.2), i counted (INCLUDE_SELF)
 MAX_SNAPSHOTS = 40  # snapshot-based means use at most this many snapshots (an even stride)
 MAX_ELLIPSE_SNAPSHOTS = 400  # the ellipse's revolution uses at most the last this many
 ELLIPSE_SAMPLES_PER_PERIOD = 8  # snapshots per orbit (and per revolution) the ellipse needs
