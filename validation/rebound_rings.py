@@ -242,29 +242,34 @@ def report() -> dict:
 
 READING = """## Reading
 
-- **The in-plane dispersions agree** (number- and mass-weighted vx, vy), within 1.5 combined
-  seed errors in both cases, and so does the mass-weighted vx that sets Toomre's Q. Both codes
-  find the size distribution's signature: the small particles are hotter (mass-weighted vx about
-  0.8 of the number-weighted) and thicker (mass-weighted z_rms about 0.7 of the number-weighted).
-- **The vertical dispersion and the scale height do not agree at the codes' defaults**: ringbox's
-  are 3-7 % larger, 4-6.5 seed errors in the bridges case (2 in the constant case, with larger
-  seed spreads). The variants show where part of it comes from. Each code's answer depends on its
-  step, in opposite directions: ringbox at REBOUND's step (t_K / 1000) comes down to REBOUND's
-  numbers (vz and z_rms within 1-1.5 errors), REBOUND at ringbox's step (t_K / 2000) moves
-  further away, and ringbox at t_K / 4000 says which of its own values is converged. REBOUND's tree
-  gravity (opening angle sqrt(0.5)) in ringbox lowers vz and z_rms by about 2-3 %, towards
-  REBOUND's. What remains is not resolved here: REBOUND's bouncing spheres stay overlapped until
-  they part (no overlap removal, a minimum collision velocity) and its gravity is softened by
-  0.1 m; ringbox removes overlaps along the line of centres (the paper's Eqs. 8-9), which moves
-  particles vertically in a thin layer.
+The errors are the spread of 3 seeds over sqrt(3): with 2 degrees of freedom each is itself
+uncertain by about half, so differences of 2-3 such errors are not significant on their own.
+
+- **The in-plane dispersions agree** (number- and mass-weighted vx, vy) within 1.5 combined
+  seed errors in both cases, at every ringbox step and with either gravity, and so does the
+  mass-weighted vx that sets Toomre's Q. Both codes find the size distribution's signature: the
+  small particles are hotter (mass-weighted vx about 0.8 of the number-weighted) and spread
+  thicker (mass-weighted z_rms about 0.7 of the number-weighted).
+- **ringbox's step**: t_K / 1000, 2000 and 4000 give vx_rms 1.71, 1.81, 1.72 and z_rms 5.90, 6.13,
+  5.97 m (bridges): no trend with the step beyond the seeds' scatter, so the default t_K / 2000
+  result is the high one of three equivalent answers. REBOUND's two steps agree with each other
+  too (its collision count aside).
+- **The vertical dispersion and the scale height disagree by a few per cent**: ringbox's vz_rms
+  is 1-4 % and its z_rms 3-7 % above REBOUND's, at every ringbox step, with REBOUND's tree
+  gravity (opening angle sqrt(0.5)) too, in both cases (bridges z_rms +1 to +6.5 errors over the
+  four ringbox variants, constant
+  +2). The remaining differences of method are not isolated here: REBOUND's bouncing spheres stay
+  overlapped until they part (no overlap removal) with a minimum collision velocity, and its
+  gravity is softened by 0.1 m; ringbox removes each overlap along the line of centres (the
+  paper's Eqs. 8-9), which moves particles in z in a layer a few particles thick.
 - **Collision frequencies are not the same observable** in the two codes: REBOUND counts every
-  step on which an overlapping pair approaches, so a lasting contact counts again and again (its
-  count rises from 16 to 21 per particle per orbit when its step is halved), while ringbox's
-  overlap removal ends the contact at once (12.4, 13.5 at t_K / 1000, t_K / 2000); with eps = 0.5
-  the repeated contacts of REBOUND's overlapped pairs make its count 1.6 times ringbox's.
-- **Cost**: at the same step (t_K / 1000) ringbox (direct, exact gravity, one thread) took about
-  28 s for 10 orbits, REBOUND (tree gravity, one thread) 118-165 s on the same shared 2-core
-  machine (wall seconds under different loads: compare the medians only roughly).
+  step on which an overlapping pair approaches, so a lasting contact counts again and again (16
+  per particle per orbit at its step, 18 at half of it), while ringbox's overlap removal ends the
+  contact at once (12.4-13.5 at its three steps); with eps = 0.5 REBOUND's overlapped pairs make
+  its count 1.6 times ringbox's.
+- **Cost**: at the same step (t_K / 1000) ringbox (direct, exact gravity, one thread) took
+  27-29 s for 10 orbits and REBOUND (tree gravity, one thread) 118-165 s on the same shared
+  2-core machine (wall seconds under different loads: a rough ratio, 4-6x).
 """
 
 
@@ -288,15 +293,19 @@ def markdown(result: dict) -> str:
             lines.append(f"- {c}: {e['seeds']} seeds, N {e['n']}, tau {e['tau']}, wall "
                          f"{e['wall_s']} s")
         head = " | ".join(codes)
-        lines += ["", f"| quantity | {head} | ringbox - REBOUND, in errors |",
+        ours = [c for c in codes if c.startswith("ringbox")]
+        lines += ["", f"| quantity | {head} | ({' ; '.join(ours)}) - rebound, in errors |",
                   "|---" * (len(codes) + 2) + "|"]
         for k in QUANTITIES:
             cells = [f"{entry[c][k]['mean']:.4g} +- {entry[c][k]['seed_err']:.2g} "
                      f"[{entry[c][k]['acf_err']:.2g}]" for c in codes]
-            a, b = entry["ringbox"][k], entry["rebound"][k]
-            err = math.hypot(a["seed_err"], b["seed_err"])
-            z = (a["mean"] - b["mean"]) / err if err > 0 else math.nan
-            lines.append(f"| {k} | {' | '.join(cells)} | {z:+.1f} |")
+            b = entry["rebound"][k]
+            zs = []
+            for c in ours:
+                a = entry[c][k]
+                err = math.hypot(a["seed_err"], b["seed_err"])
+                zs.append(f"{(a['mean'] - b['mean']) / err:+.1f}" if err > 0 else "nan")
+            lines.append(f"| {k} | {' | '.join(cells)} | {' ; '.join(zs)} |")
         lines.append("")
     lines.append(READING)
     return "\n".join(lines) + "\n"
