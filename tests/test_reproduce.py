@@ -469,3 +469,36 @@ def test_tasks_go_out_costliest_first_one_per_free_thread(monkeypatch):
     assert S._wait(Client(), queue, submit, results, 0, False) == {}
     assert order == ["long", "big", "mid", "small"]  # 2e5, 1.6e5, 4e4, 1e4
     assert peak[0] == 1 and set(results) == {t.name for t in tasks}
+
+
+def test_table3_runs_at_tau_1_2_exactly_for_30_orbits_averaged_after_5():
+    exp = E.get("table3")
+    for r in exp.runs:
+        cfg = r.config
+        assert cfg.tau == pytest.approx(1.2, rel=1e-12) and cfg.orbits == 30.0
+        if r.params["lx"] == r.params["ly"]:
+            assert cfg.lx == cfg.ly
+        else:
+            assert cfg.ly == r.params["ly"] and abs(cfg.lx / r.params["lx"] - 1) < 0.03
+    assert exp.t_min_orbits is None and exp.t_min_floor_orbits == 5.0
+
+
+def test_the_averages_start_no_earlier_than_the_floor():
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from ringbox.core.units import T_ORBIT
+    from ringbox.paper.summary import equilibrium_start
+
+    t = np.linspace(0, 10 * T_ORBIT, 626)
+    vx = 2.0 + 0.01 * np.sin(40 * t)  # stationary from the start: MSER truncates early
+    run = SimpleNamespace(timeseries=SimpleNamespace(t=t, vx_rms=vx, n_rows=len(t)),
+                          snapshot_times=np.array([]), n_snapshots=0)
+    early = equilibrium_start(run)
+    assert early < 1.0 * T_ORBIT
+    assert equilibrium_start(run, floor_orbits=5.0) == pytest.approx(5.0 * T_ORBIT)
+    # a run shorter than the floor is averaged from its relaxation, not from after its end
+    assert equilibrium_start(run, floor_orbits=12.0) == early
+    # a fixed start wins over both
+    assert equilibrium_start(run, 2.0, floor_orbits=5.0) == pytest.approx(2.0 * T_ORBIT)

@@ -96,6 +96,9 @@ class Experiment:
     quantities: tuple[str, ...]  # summary keys compared with the paper
     x: str  # the parameter the rows vary (axis of the comparison figures)
     t_min_orbits: float | None = None  # start of the averages; None: MSER relaxation time
+    # with t_min_orbits None: the averages never start before this (the structured runs'
+    # settling time), however early MSER finds the relaxation
+    t_min_floor_orbits: float | None = None
     quick: bool = False
     checks: Callable[[Experiment, dict], list[Check]] | None = None
     notes: tuple[str, ...] = ()
@@ -126,8 +129,9 @@ def _quick(inputs: dict, orbits: float, area: float) -> dict:
 def _quickened(exp: Experiment, orbits: float, area: float, scaled: str = "") -> Experiment:
     runs = tuple(replace(r, inputs=_quick(r.inputs, orbits, area)) for r in exp.runs)
     t_min = None if exp.t_min_orbits is None else min(exp.t_min_orbits, orbits / 2)
+    floor = None if exp.t_min_floor_orbits is None else min(exp.t_min_floor_orbits, orbits / 2)
     scaled = scaled or f"N x {area:g} (box sides x {math.sqrt(area):.3g}, tau kept)"
-    return replace(exp, runs=runs, quick=True, t_min_orbits=t_min,
+    return replace(exp, runs=runs, quick=True, t_min_orbits=t_min, t_min_floor_orbits=floor,
                    notes=(f"QUICK: every run {orbits:g} orbit{'s' * (orbits != 1)} with "
                           f"{scaled}; the numbers test "
                           "the machinery and the report, not the paper.",) + exp.notes)
@@ -279,20 +283,27 @@ def _table2_checks(exp: Experiment, summaries: dict) -> list[Check]:
 # --- Table 3: vx_rms against N (box size) at tau 1.2 -------------------------------------------
 
 STRUCTURED = dict(epsilon=0.4, rh_ratio=0.675, seed=1)
-TABLE3_ORBITS = 10.0  # the paper's Fig. 4 length of the structured case (its N-runs' are not given)
+# Table 3's runs: tau 1.2 exactly (the paper's sides are rounded: tau 1.176-1.206 with them), the
+# azimuthal side the paper's and the radial one derived (square boxes stay square); as long as
+# the paper shows its N 5052 run (30 t_K, Figs. 8d, e), averaged from the MSER relaxation time
+# but never before 5 t_K, after which the paper says the mean settles (Sec. 3.1).
+TABLE3_TAU = 1.2
+TABLE3_ORBITS = 30.0
+STRUCTURED_SETTLING_ORBITS = 5.0
 
 
 def table3() -> Experiment:
     runs = []
     for row in table("table3_vs_N"):
         n = int(row["N"])
-        inputs = dict(STRUCTURED, n=n, lx=float(row["Lx"]), ly=float(row["Ly"]),
-                      orbits=TABLE3_ORBITS, snapshot_every=1.0, checkpoint_every=0.25)
+        side = {} if row["Lx"] == row["Ly"] else {"ly": float(row["Ly"])}
+        inputs = dict(STRUCTURED, n=n, tau=TABLE3_TAU, **side, orbits=TABLE3_ORBITS,
+                      snapshot_every=1.0, checkpoint_every=0.25)
         runs.append(RunSpec(f"n{n}", inputs, {"n": n, "lx": row["Lx"], "ly": row["Ly"]},
                             {"vx_rms": _ref(row, "vx_rms", "vx_err", "Table 3")}))
     exp = Experiment("table3", "Table 3: vx_rms against N (tau 1.2, epsilon 0.4, r_h/2r_p "
-                     "0.675)", tuple(runs), ("vx_rms",), "n", t_min_orbits=3.0,
-                     checks=_table3_checks)
+                     "0.675)", tuple(runs), ("vx_rms",), "n",
+                     t_min_floor_orbits=STRUCTURED_SETTLING_ORBITS, checks=_table3_checks)
     return replace(exp, notes=_cost_notes(exp))
 
 

@@ -125,7 +125,8 @@ def measure(exp: Experiment, out: Path, names=None) -> dict:
     from .summary import summarize
 
     names = [r.name for r in exp.runs] if names is None else names
-    return {r.name: summarize(Path(out) / f"{r.name}.h5", exp.t_min_orbits)
+    return {r.name: summarize(Path(out) / f"{r.name}.h5", exp.t_min_orbits,
+                              t_min_floor_orbits=exp.t_min_floor_orbits)
             if r.name in names else {} for r in exp.runs}
 
 

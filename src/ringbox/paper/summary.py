@@ -169,9 +169,12 @@ def radii_of(run: Run) -> tuple[float, float]:
     return r_p, r_p
 
 
-def equilibrium_start(run: Run, t_min_orbits: float | None = None) -> float | None:
+def equilibrium_start(run: Run, t_min_orbits: float | None = None,
+                      floor_orbits: float | None = None) -> float | None:
     """Start of the equilibrium average in 1/Omega: t_min_orbits, or the relaxation time of
-    vx_rms (``analysis.relaxation_time``); None when the run has no timeseries."""
+    vx_rms (``analysis.relaxation_time``) but not before ``floor_orbits`` (unless the floor is
+    after the last sample: a run too short for it is averaged from its relaxation); None when
+    the run has no timeseries."""
     ts = run.timeseries
     t_last = max(float(ts.t[-1]) if ts.n_rows else -math.inf,
                  float(run.snapshot_times[-1]) if run.n_snapshots else -math.inf)
@@ -185,7 +188,10 @@ def equilibrium_start(run: Run, t_min_orbits: float | None = None) -> float | No
         return t_min
     if ts.n_rows == 0:
         return None
-    return float(analysis.relaxation_time(ts.t, ts.vx_rms))
+    t_min = float(analysis.relaxation_time(ts.t, ts.vx_rms))
+    if floor_orbits is not None and floor_orbits * T_ORBIT < float(ts.t[-1]):
+        t_min = max(t_min, floor_orbits * T_ORBIT)
+    return t_min
 
 
 def snapshots_after(run: Run, t_min: float | None,
@@ -484,20 +490,22 @@ def _no_ellipse_period(run: Run, t_min: float | None, ellipse_idx, times) -> str
             f"{np.diff(times).max() / T_ORBIT:.3g} t_K apart")
 
 
-def summarize(path, t_min_orbits: float | None = None, *, max_snapshots: int = MAX_SNAPSHOTS,
+def summarize(path, t_min_orbits: float | None = None, *,
+              t_min_floor_orbits: float | None = None, max_snapshots: int = MAX_SNAPSHOTS,
               progress: Progress | None = None) -> dict:
     """Summary of the run file at ``path`` in the paper's quantities (see ``QUANTITIES`` for the
     keys, units and meanings, and the module docstring for how each is measured).
 
     ``t_min_orbits`` fixes the start of the equilibrium averages (default: the relaxation time
-    of vx_rms). ``progress(done, total)`` is called as the snapshots are analysed.
+    of vx_rms, not before ``t_min_floor_orbits`` when given). ``progress(done, total)`` is
+    called as the snapshots are analysed.
     """
     run = open_run(Path(path))
     sigma = sigma_of(run.config, run.particles)
     out: dict = dict.fromkeys(KEYS)
     out["notes"] = {}
     _merge(out, _parameters_block(run, sigma))
-    t_min = equilibrium_start(run, t_min_orbits)
+    t_min = equilibrium_start(run, t_min_orbits, t_min_floor_orbits)
     out["t_min"] = _orbits(t_min)
     if _has_samples_after(run, t_min):
         _merge(out, _equilibrium_block(run, t_min, sigma))
