@@ -178,3 +178,15 @@ def test_help():
     result = invoke("analyze", "--help")
     assert result.exit_code == 0 and "--json" in result.output and "--t-min" in result.output
     assert "analyze" in invoke("--help").output
+
+
+def test_the_error_of_the_mean_of_snapshot_series_counts_correlated_ones_as_fewer():
+    from ringbox.paper.summary import error_of_mean
+
+    rng = np.random.default_rng(3)
+    white = rng.normal(0.0, 1.0, 400)
+    assert error_of_mean(white) == pytest.approx(white.std() / 20.0, rel=0.25)
+    # each value repeated 4 times: the same information, so about the same error
+    repeated = np.repeat(white[:100], 4)
+    assert error_of_mean(repeated) == pytest.approx(white[:100].std() / 10.0, rel=0.35)
+    assert error_of_mean([1.0]) is None

@@ -37,8 +37,9 @@ PNG = b"\x89PNG\r\n\x1a\n"
 PAPER_VX = Reference(1.0, 0.1)  # a made-up reference: these tests check the plumbing
 # r_p = 0.61 r_h; 200 particles in a 30 x 30 box (tau 0.26): about 2.5 s per orbit on one core
 TINY = dict(n=200, lx=30.0, ly=30.0, orbits=0.3, snapshot_every=0.1, checkpoint_every=0.02)
-RESULT_KEYS = {"experiment", "quantity", "params", "paper", "paper_err", "salo", "value",
-               "value_err", "ratio", "within", "quick"}
+RESULT_KEYS = {"experiment", "quantity", "params", "paper", "paper_err", "paper_err_mean",
+               "salo", "value", "value_err", "value_err_mean", "ratio", "within",
+               "within_fluct", "quick"}
 
 
 def tiny(orbits: float) -> Experiment:
@@ -126,8 +127,14 @@ def test_reproduce_through_a_scheduler_makes_both_runs_and_the_report(cluster, t
         s = summarize(tmp_path / f"{row['run']}.h5")
         assert row["value"] == s["vx_rms"] and row["value_err"] == s["vx_rms_fluct"]
         assert row["ratio"] == pytest.approx(row["value"] / PAPER_VX.value)
-        bound = math.hypot(PAPER_VX.err, row["value_err"])
+        assert row["value_err_mean"] == s["vx_rms_err"]
+        # the paper's error of the mean, assumed: its fluctuation x ringbox's err / fluct
+        assert row["paper_err_mean"] == pytest.approx(
+            PAPER_VX.err * s["vx_rms_err"] / s["vx_rms_fluct"])
+        bound = 2.0 * math.hypot(row["paper_err_mean"], row["value_err_mean"])
         assert row["within"] == (abs(row["value"] - PAPER_VX.value) <= bound)
+        fluct = math.hypot(PAPER_VX.err, row["value_err"])
+        assert row["within_fluct"] == (abs(row["value"] - PAPER_VX.value) <= fluct)
         assert row["quick"] is False and row["salo"] is None
     report = (tmp_path / "report.md").read_text()
     assert "| a | k 0 | vx_rms |" in report and "| b | k 1 | vx_rms |" in report
@@ -296,6 +303,16 @@ def test_quick_keeps_every_row_with_fewer_orbits_and_particles(name):
 
 
 # --- comparison and checks ----------------------------------------------------------------------
+
+
+def test_within_judges_the_means_at_two_combined_errors():
+    # errors of the means 0.03 and 0.04: combined 0.05, two of them 0.1
+    assert R.compare(3.0, 0.03, 2.91, 0.04, R.WITHIN_SIGMAS)[1] is True  # 0.09 <= 0.1
+    assert R.compare(3.0, 0.03, 2.89, 0.04, R.WITHIN_SIGMAS)[1] is False  # 0.11 > 0.1
+    # the paper's error of the mean, assumed from ringbox's ratio for the same quantity
+    assert R.paper_error_of_mean(0.4, 0.3, 0.03) == pytest.approx(0.04)
+    assert R.paper_error_of_mean(None, 0.3, 0.03) is None
+    assert R.paper_error_of_mean(0.4, None, 0.03) is None
 
 
 def test_compare_is_the_combined_uncertainty_rule():

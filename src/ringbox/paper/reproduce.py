@@ -9,9 +9,14 @@ run's full summary) and the figures: ``<quantity>.png`` (ringbox against the pap
 with error bars) and ``timeseries.png`` (vx_rms(t) of every run).
 
 ``value_err`` is the fluctuation (standard deviation) of the series after the averaging start,
-as the paper's error bars are; ``within`` is |value - paper| <= sqrt(paper_err^2 +
-value_err^2), a missing error counting as 0 (the paper gives none for some values), and None
-when either value is missing.
+as the paper's error bars are. ``within`` judges the two *means*: |value - paper| <=
+WITHIN_SIGMAS sqrt(value_err_mean^2 + paper_err_mean^2), with ``value_err_mean`` ringbox's error
+of the mean (from the autocorrelation time: of the timeseries, or of the snapshot series) and
+``paper_err_mean`` the paper's, which the paper does not give: it is assumed to be the paper's
+fluctuation times ringbox's ratio of error of the mean to fluctuation for the same quantity (the
+same length and sampling of run), and 0 where the paper gives no error; None when either value
+is missing. ``within_fluct`` keeps the older rule on the fluctuations, |value - paper| <=
+sqrt(paper_err^2 + value_err^2), for comparison.
 """
 
 from __future__ import annotations
@@ -38,12 +43,29 @@ FLUCT = {
     "lambda_un_local": lambda s: _scaled(s, "lambda_un_local", "local_vx_rms",
                                          "local_vx_rms_fluct"),
 }
+# summary key of each compared quantity's error of the mean (or a function of the summary);
+# the spectral peak's error is its half width (the resolution of the period), not a spread
+ERR_MEAN = {
+    "vx_rms": lambda s: s.get("vx_rms_err"),
+    "local_vx_rms": lambda s: s.get("local_vx_rms_err"),
+    "spectrum_peak_period": lambda s: s.get("spectrum_peak_err"),
+    "lambda_ob": lambda s: s.get("lambda_ob_err"),
+    "lambda_un": lambda s: _scaled(s, "lambda_un", "vx_rms", "vx_rms_err"),
+    "lambda_un_local": lambda s: _scaled(s, "lambda_un_local", "local_vx_rms",
+                                         "local_vx_rms_err"),
+}
+# two combined errors of the means: a real agreement fails 1 time in 20
+WITHIN_SIGMAS = 2.0
 # --no-run measures a partial run only from this fraction of its end on: a shorter series is
 # mostly relaxation (Table 1's MSER starts reach 17 of 40 orbits) and would mislead the checks
 PARTIAL_MIN_FRACTION = 0.5
 TITLE_WIDTH = 80  # characters per line of a figure's title
 UNITS = {"vx_rms": "r_h Omega", "local_vx_rms": "r_h Omega", "spectrum_peak_period": "t_K",
          "lambda_ob": "r_h", "lambda_un": "r_h", "lambda_un_local": "r_h"}
+
+
+def _bracket(err) -> str:
+    return "" if err is None else f" [{err:.2g}]"
 
 
 def _scaled(s, key, v, dv):
@@ -75,13 +97,25 @@ def adopt_carried(exp: Experiment, out: Path) -> list[str]:
     return [t.name for t in tasks(exp, out) if carry.adopt(t.path) == "copied"]
 
 
-def compare(value, value_err, paper, paper_err) -> tuple[float | None, bool | None]:
-    """(ratio value / paper, within the combined uncertainty), None where undefined."""
+def compare(value, value_err, paper, paper_err,
+            sigmas: float = 1.0) -> tuple[float | None, bool | None]:
+    """(ratio value / paper, |value - paper| <= sigmas x the combined error), None where
+    undefined; a missing error counts as 0."""
     if value is None or paper is None:
         return None, None
     ratio = value / paper if paper else None
-    bound = math.hypot(paper_err or 0.0, value_err or 0.0)
+    bound = sigmas * math.hypot(paper_err or 0.0, value_err or 0.0)
     return ratio, abs(value - paper) <= bound
+
+
+def paper_error_of_mean(paper_err, value_err, value_err_mean) -> float | None:
+    """The paper's error of the mean, assumed: its fluctuation times ringbox's ratio of error of
+    the mean to fluctuation (see the module docstring); None without a paper error."""
+    if paper_err is None:
+        return None
+    if not value_err or value_err_mean is None:
+        return None
+    return paper_err * value_err_mean / value_err
 
 
 def results(exp: Experiment, summaries: dict) -> list[dict]:
@@ -93,15 +127,21 @@ def results(exp: Experiment, summaries: dict) -> list[dict]:
             ref = r.paper.get(q)
             value = s.get(q)
             value_err = FLUCT[q](s) if q in FLUCT else None
+            value_err_mean = ERR_MEAN[q](s) if q in ERR_MEAN else None
             paper = ref.value if ref else None
             paper_err = ref.err if ref else None
-            ratio, within = compare(value, value_err, paper, paper_err)
+            paper_err_mean = paper_error_of_mean(paper_err, value_err, value_err_mean)
+            ratio, within = compare(value, value_err_mean, paper, paper_err_mean,
+                                    WITHIN_SIGMAS)
+            _, within_fluct = compare(value, value_err, paper, paper_err)
             rows.append({"experiment": exp.name, "run": r.name, "quantity": q,
                          "params": r.params, "paper": paper, "paper_err": paper_err,
+                         "paper_err_mean": paper_err_mean,
                          "salo": ref.salo if ref else None,
                          "salo_err": ref.salo_err if ref else None,
                          "source": ref.source if ref else None, "value": value,
-                         "value_err": value_err, "ratio": ratio, "within": within,
+                         "value_err": value_err, "value_err_mean": value_err_mean,
+                         "ratio": ratio, "within": within, "within_fluct": within_fluct,
                          "quick": exp.quick})
     return rows
 
@@ -249,28 +289,35 @@ def _markdown(exp, out, where, summaries, rows, checks: list[Check], figures, st
               f"{datetime.date.today().isoformat()}. Paper: {PAPER}; Salo (1995) as the paper "
               "quotes it. Values are time averages after the start given per run; the ± "
               "is the fluctuation (standard deviation) of the series, as the paper's error "
-              "bars; `within` is |ringbox - paper| <= sqrt(paper_err² + ringbox_err²) (a "
-              "missing error counts as 0).", "",
+              "bars; [err] is the error of the mean (ringbox's from the autocorrelation time; "
+              "the paper's, which it does not give, assumed to be its fluctuation times "
+              "ringbox's ratio of error of the mean to fluctuation). `within` judges the means: "
+              f"|ringbox - paper| <= {WITHIN_SIGMAS:g} sqrt(err_ringbox² + err_paper²) (a "
+              "missing error counts as 0); `fluct` is the older rule on the fluctuations, "
+              "|ringbox - paper| <= sqrt(paper_err² + ringbox_err²).", "",
               "## Comparison with the paper", "",
-              "| run | params | quantity | paper | (from) | Salo (1995) | ringbox | ratio | "
-              "within |", "|---|---|---|---|---|---|---|---|---|"]
+              "| run | params | quantity | paper [err] | (from) | Salo (1995) | ringbox [err] | "
+              "ratio | within | fluct |", "|---|---|---|---|---|---|---|---|---|---|"]
     for row in rows:
         lines.append(f"| {row['run']} | {_params(row['params'])} | {row['quantity']} | "
-                     f"{_pm(row['paper'], row['paper_err'])} | {row['source'] or ''} | "
-                     f"{_pm(row['salo'], row['salo_err'])} | "
-                     f"{_pm(row['value'], row['value_err'])} | {_fmt(row['ratio'], 3)} | "
-                     f"{_fmt(row['within'])} |")
+                     f"{_pm(row['paper'], row['paper_err'])}{_bracket(row['paper_err_mean'])} "
+                     f"| {row['source'] or ''} | {_pm(row['salo'], row['salo_err'])} | "
+                     f"{_pm(row['value'], row['value_err'])}{_bracket(row['value_err_mean'])} "
+                     f"| {_fmt(row['ratio'], 3)} | {_fmt(row['within'])} | "
+                     f"{_fmt(row['within_fluct'])} |")
     compared = [r for r in rows if r["within"] is not None]
     off = [r for r in compared if not r["within"]]
-    lines += ["", f"{len(compared) - len(off)} of {len(compared)} compared values lie within "
-              "the combined uncertainty."]
+    lines += ["", f"{len(compared) - len(off)} of {len(compared)} compared means lie within "
+              f"{WITHIN_SIGMAS:g} combined errors of the means."]
     if off:
-        lines += ["", "**Rows that disagree** (outside the combined uncertainty):", ""]
+        lines += ["", "**Rows that disagree** (outside the combined errors of the means):", ""]
         for r in off:
-            bound = math.hypot(r["paper_err"] or 0.0, r["value_err"] or 0.0)
+            bound = WITHIN_SIGMAS * math.hypot(r["paper_err_mean"] or 0.0,
+                                               r["value_err_mean"] or 0.0)
             lines.append(f"- {r['run']} {r['quantity']}: ringbox {_fmt(r['value'])}, paper "
                          f"{_fmt(r['paper'])}, difference {r['value'] - r['paper']:+.3g} against "
-                         f"a combined uncertainty of {bound:.3g} (ratio {r['ratio']:.3f}).")
+                         f"{WITHIN_SIGMAS:g} combined errors of the means, {bound:.3g} "
+                         f"(ratio {r['ratio']:.3f}).")
     if checks:
         lines += ["", "## The paper's statements, computed", "",
                   "| statement | holds | from |", "|---|---|---|"]

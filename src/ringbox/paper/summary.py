@@ -102,9 +102,11 @@ QUANTITIES: tuple[tuple[str, str, str], ...] = (
     ("bulk_vx_rms", "r_h Omega", "bulk vx dispersion, 10 nearest neighbours (Eq. 12, Fig. 11)"),
     ("local_vx_rms", "r_h Omega", "local (random) vx dispersion <v_l,x^2>^1/2 (Table 4)"),
     ("local_vx_rms_fluct", "r_h Omega", "its standard deviation over the snapshots"),
+    ("local_vx_rms_err", "r_h Omega", "its error of the mean over the snapshots (autocorrelation)"),
     ("Q_local", "", "Toomre Q of the local dispersion (Sec. 3.4)"),
     ("lambda_un_local", "r_h", "2 <v_l,x^2> / (G Sigma) (Table 4)"),
     ("lambda_ob", "r_h", "radial wake spacing from the autocorrelation (Fig. 14, Table 4)"),
+    ("lambda_ob_err", "r_h", "its error of the mean over the wake snapshots (autocorrelation)"),
     ("pitch_angle_deg", "deg", "angle of the wakes from the azimuthal direction (Fig. 13)"),
     ("n_wake_snapshots", "", "snapshots in which a wake crest was found"),
     ("ellipse_period", "t_K", "revolution period of the (vx, vy + 1.5 x) ellipse (Fig. 8b)"),
@@ -298,6 +300,17 @@ def ellipse_period(times, angles) -> float | None:
     return float(period)
 
 
+def error_of_mean(values) -> float | None:
+    """The error of the mean of a series of snapshot values: std sqrt(tau_int / n), tau_int the
+    integrated autocorrelation time of the series in samples (so correlated snapshots count as
+    fewer); None for fewer than two values."""
+    x = np.asarray(values, dtype=float)
+    if len(x) < 2:
+        return None
+    tau = analysis.dispersion.autocorrelation_time(x)
+    return float(x.std() * math.sqrt(tau / len(x)))
+
+
 def _mean(values) -> float | None:
     values = [v for v in values if v is not None]
     return float(np.mean(values)) if values else None
@@ -438,6 +451,7 @@ def _dispersion_block(stats: list[dict], sigma: float) -> Block:
                                         "the box (too few particles)"}
     v_l = float(np.mean(local))
     values.update(local_vx_rms=v_l, local_vx_rms_fluct=_f(np.std(local)),
+                  local_vx_rms_err=_f(error_of_mean(local)),
                   Q_local=_f(units.toomre_q(v_l, sigma)),
                   lambda_un_local=_f(units.lambda_un(v_l, sigma)))
     return values, {}
@@ -450,6 +464,8 @@ def _wake_block(stats: list[dict]) -> Block:
     values = {"n_wake_snapshots": n_wake}
     if stats and n_wake >= MIN_WAKE_PERSISTENCE * len(stats):
         values["lambda_ob"] = _mean(s["lambda_ob"] for s in stats)
+        values["lambda_ob_err"] = _f(error_of_mean([s["lambda_ob"] for s in stats
+                                                    if s["lambda_ob"] is not None]))
         values["pitch_angle_deg"] = _mean(s["pitch"] for s in stats)
         return values, {}
     if n_wake:
