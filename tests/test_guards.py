@@ -230,9 +230,10 @@ def test_carried_gravity_after_collisions_is_fresh(path, n_random, n_pairs):
 # --- 4. bulk velocity of Eq. (12) ---------------------------------------------------------------
 
 
-def brute_bulk(pos, vel, lx, ly, t, k):
+def brute_bulk(pos, vel, lx, ly, t, k, include_self=False):
     """Mean peculiar velocity of the k nearest others, by explicit images: j at radial offset
-    m lx (m = -1, 0, 1) is at (x_j + m lx, y_j - m offset), y periodic; itself excluded."""
+    m lx (m = -1, 0, 1) is at (x_j + m lx, y_j - m offset), y periodic; itself excluded, or,
+    with include_self, itself and its k - 1 nearest others (Eq. 12's reading)."""
     offset = ShearingBox(lx, ly).offset(t)
     d2 = np.full((len(pos), len(pos)), np.inf)
     for m in (-1, 0, 1):
@@ -241,7 +242,7 @@ def brute_bulk(pos, vel, lx, ly, t, k):
         d[..., 1] -= m * offset
         d[..., 1] -= ly * np.round(d[..., 1] / ly)
         d2 = np.minimum(d2, np.sum(d * d, axis=-1))
-    np.fill_diagonal(d2, np.inf)
+    np.fill_diagonal(d2, -1.0 if include_self else np.inf)
     idx = np.argsort(d2, axis=1, kind="stable")[:, :k]
     u = np.array(vel, dtype=float)
     u[:, 1] += SHEAR * pos[:, 0]
@@ -262,8 +263,9 @@ def neighbour_state(n, lx, ly, seed):
 @pytest.mark.parametrize("t, seed", [(3.7, 41), (11.15, 42)])
 def test_bulk_velocity_is_mean_of_ten_nearest(t, seed):
     """bulk_velocity (default k) equals, to 1e-12, the mean peculiar velocity of the 10
-    brute-force nearest others in the shearing box, at a time with a nonzero shear offset;
-    K_NEAREST is 10 and so is bulk_velocity's default k.
+    brute-force nearest particles in the shearing box, i among them (Eq. 12's reading, the
+    default), or of the 10 nearest others (include_self=False), at a time with a nonzero shear
+    offset; K_NEAREST is 10 and so is bulk_velocity's default k.
 
     Measured: equal bit for bit. Caught: the mean over 9 of the 10
     (``u[idx[:, :-1]].mean(axis=1)``: differences 0.34, 0.35); ``K_NEAREST = 9`` (the constant
@@ -276,6 +278,8 @@ def test_bulk_velocity_is_mean_of_ten_nearest(t, seed):
     expected, idx = brute_bulk(pos, vel, lx, ly, t, 10)
     _, found = nearest_neighbours(pos, lx, ly, t, 10)
     assert np.array_equal(np.sort(found, axis=1), np.sort(idx, axis=1))
-    got = bulk_velocity(pos, vel, lx, ly, t)
+    got = bulk_velocity(pos, vel, lx, ly, t, include_self=False)
     assert got.shape == pos.shape
     assert np.max(np.abs(got - expected)) < 1e-12
+    with_self, _ = brute_bulk(pos, vel, lx, ly, t, 10, include_self=True)
+    assert np.max(np.abs(bulk_velocity(pos, vel, lx, ly, t) - with_self)) < 1e-12
