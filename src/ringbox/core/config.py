@@ -188,6 +188,7 @@ _RULES = {
     "seed": (_integer, ">= 0", lambda x: x >= 0),
     "gravity": (_choice(GRAVITY_CHOICES), None, None),
     "collisions": (_boolean, None, None),
+    "collision_backtrack": (_boolean, None, None),
     "integrator": (_choice(INTEGRATOR_CHOICES), None, None),
     "gravity_precision": (_choice(GRAVITY_PRECISION_CHOICES), None, None),
     "restitution": (_choice(RESTITUTION_CHOICES), None, None),
@@ -295,6 +296,9 @@ class RingConfig:
     dt_sei: float = DEFAULT_DT_SEI  # the fixed step of integrator="sei", 1/Omega
     eta_coll: float = DEFAULT_ETA_COLL  # largest approach per step, as a fraction of 2 r_p
     collision_sweeps: int = DEFAULT_COLLISION_SWEEPS
+    # resolve each impact at its contact time within the step, not by Eqs. 8-9's overlap
+    # removal at its end (kernels/collisions.py: _bounce_at_contact); off: the paper's method
+    collision_backtrack: bool = False
     tree_theta: float = DEFAULT_TREE_THETA  # opening angle of gravity="tree" (0: exact)
     gravity_precision: str = DEFAULT_GRAVITY_PRECISION  # float32: direct + sei only
     restitution: str = DEFAULT_RESTITUTION  # the collision law (collision_laws.py): epsilon

@@ -177,7 +177,7 @@ class Simulation:
         t1 = s.t + h
         x1, v1, g1, jg1 = self.integrator.advance(s, h, prep)
         n_coll, overlap, changed, old_pos, old_vel, eps = self._boundaries_and_collisions(
-            x1, v1, t1)
+            x1, v1, t1, h)
         g1, jg1 = self.integrator.after_collisions(x1, v1, t1, g1, jg1, changed, old_pos,
                                                    old_vel)
         return n_coll, overlap, eps, (x1, v1, g1, jg1, t1)
@@ -188,8 +188,9 @@ class Simulation:
         s.n_steps += 1
         s.last_dt = h
 
-    def _boundaries_and_collisions(self, x1, v1, t1):
-        """Wrap the stepped state at t1, then resolve collisions in place; returns
+    def _boundaries_and_collisions(self, x1, v1, t1, h=0.0):
+        """Wrap the stepped state at t1, then resolve collisions in place (those that touched
+        within the step h at their contact time, with collision_backtrack); returns
         resolve_collisions' (n, overlap, changed, old_pos, old_vel) and the sum of the
         epsilons it applied."""
         cfg = self.config
@@ -198,15 +199,17 @@ class Simulation:
         if not cfg.collisions:
             return 0, 0.0, _NONE_CHANGED, None, None, 0.0
         eps_sum = np.zeros(1)  # the kernel's sum of the epsilons it applied
+        backtrack = float(h) if cfg.collision_backtrack else 0.0
         s = self.state
         with self.timers("collisions"):
             if s.sized:
                 out = resolve_collisions_sized(x1, v1, *self.box.kernel_args(t1), s.radius,
                                                s.mass, self._law_args, cfg.collision_sweeps,
-                                               eps_sum)
+                                               eps_sum, backtrack)
             else:
                 out = resolve_collisions(x1, v1, *self.box.kernel_args(t1), 2.0 * cfg.r_p,
-                                         self._law_args, cfg.collision_sweeps, eps_sum)
+                                         self._law_args, cfg.collision_sweeps, eps_sum,
+                                         backtrack)
         if len(out[2]):
             with self.timers("boundaries"):
                 self.box.wrap(x1, v1, t1)  # overlap removal can push a particle across a face

@@ -263,11 +263,58 @@ def _bounce(pos, vel, i, j, nx, ny, nz, vn, epsilon, overlap, share_i, share_j):
 
 
 @nb.njit(inline="always")
-def _resolve(pos, vel, lx, ly, offset, pairs, dist, size, mass, law, sweeps):
+def _contact_time(dx, dy, dz, dvx, dvy, dvz, touch):
+    """How long ago a pair at separation (dx, dy, dz) < touch, approaching at (dvx, dvy, dvz),
+    touched, its relative motion taken as straight: the root tau >= 0 of
+    |r - v tau| = touch, (b + sqrt(b^2 - a c)) / a with a = v.v, b = r.v < 0, c = r.r - touch^2."""
+    a = dvx * dvx + dvy * dvy + dvz * dvz
+    b = dx * dvx + dy * dvy + dz * dvz
+    c = dx * dx + dy * dy + dz * dz - touch * touch
+    return (b + math.sqrt(b * b - a * c)) / a
+
+
+@nb.njit(inline="always")
+def _bounce_at_contact(pos, vel, i, j, dx, dy, dz, dvx, dvy, dvz, tau, touch, epsilon_law,
+                       share_i, share_j):
+    """Resolve a pair at the moment it touched, tau ago: the normal and the normal speed are
+    those at contact, the impulse Eq. 7's, and each particle then moves on for tau with its new
+    velocity (its position changes by its velocity change times tau), so the pair ends as far
+    apart as a bounce at contact takes it, its centre of mass where it was. Returns epsilon."""
+    cx = dx - dvx * tau
+    cy = dy - dvy * tau
+    cz = dz - dvz * tau
+    nx = cx / touch
+    ny = cy / touch
+    nz = cz / touch
+    vn = dvx * nx + dvy * ny + dvz * nz
+    epsilon = coefficient(epsilon_law, vn)
+    dvi = share_i * (1.0 + epsilon) * vn
+    dvj = share_j * (1.0 + epsilon) * vn
+    vel[i, 0] += dvi * nx
+    vel[i, 1] += dvi * ny
+    vel[i, 2] += dvi * nz
+    vel[j, 0] -= dvj * nx
+    vel[j, 1] -= dvj * ny
+    vel[j, 2] -= dvj * nz
+    pos[i, 0] += dvi * nx * tau
+    pos[i, 1] += dvi * ny * tau
+    pos[i, 2] += dvi * nz * tau
+    pos[j, 0] -= dvj * nx * tau
+    pos[j, 1] -= dvj * ny * tau
+    pos[j, 2] -= dvj * nz * tau
+    return epsilon
+
+
+@nb.njit(inline="always")
+def _resolve(pos, vel, lx, ly, offset, pairs, dist, size, mass, law, sweeps, backtrack):
     """Resolve the pairs found, in order: (n_collisions, max_overlap, the sum of the epsilons
-    applied, changed, old_pos, old_vel) (the entry points' docstrings)."""
+    applied, changed, old_pos, old_vel) (the entry points' docstrings). ``backtrack`` > 0 (the
+    step just taken) resolves a pair that touched within it at its contact time
+    (``_bounce_at_contact``), and max_overlap is then the deepest overlap the resolution leaves:
+    of the pairs that recede, and of those already overlapping a step ago, which Eqs. 8-9 part;
+    0 keeps Eqs. 8-9 for every pair and max_overlap the deepest found."""
     n = pos.shape[0]
-    max_overlap = _max_overlap(pairs, dist, size)
+    max_overlap = _max_overlap(pairs, dist, size) if backtrack == 0.0 else 0.0
     slot = np.full(n, -1, dtype=np.int64)
     changed = np.empty(2 * pairs.shape[0], dtype=np.int64)
     old_pos = np.empty((2 * pairs.shape[0], 3))
@@ -275,7 +322,7 @@ def _resolve(pos, vel, lx, ly, offset, pairs, dist, size, mass, law, sweeps):
     n_changed = 0
     n_coll = 0
     eps_total = 0.0
-    for _sweep in range(sweeps):
+    for sweep in range(sweeps):
         for p in range(pairs.shape[0]):
             i = pairs[p, 0]
             j = pairs[p, 1]
@@ -294,11 +341,21 @@ def _resolve(pos, vel, lx, ly, offset, pairs, dist, size, mass, law, sweeps):
             nz = dz / r
             vn = dvx * nx + dvy * ny + dvz * nz
             if vn >= 0.0:
+                if backtrack > 0.0 and sweep == 0:
+                    max_overlap = max(max_overlap, 1.0 - r / touch)
                 continue
             n_changed = _remember(i, pos, vel, slot, changed, old_pos, old_vel, n_changed)
             n_changed = _remember(j, pos, vel, slot, changed, old_pos, old_vel, n_changed)
-            epsilon = coefficient(law, vn)
             share_i, share_j = shares(mass, i, j)
+            if backtrack > 0.0:
+                tau = _contact_time(dx, dy, dz, dvx, dvy, dvz, touch)
+                if tau <= backtrack:
+                    eps_total += _bounce_at_contact(pos, vel, i, j, dx, dy, dz, dvx, dvy, dvz,
+                                                    tau, touch, law, share_i, share_j)
+                    n_coll += 1
+                    continue
+                max_overlap = max(max_overlap, 1.0 - r / touch)  # overlapping a step ago
+            epsilon = coefficient(law, vn)
             _bounce(pos, vel, i, j, nx, ny, nz, vn, epsilon, touch - r, share_i, share_j)
             eps_total += epsilon
             n_coll += 1
@@ -307,7 +364,8 @@ def _resolve(pos, vel, lx, ly, offset, pairs, dist, size, mass, law, sweeps):
 
 
 @nb.njit(cache=True)
-def resolve_collisions(pos, vel, lx, ly, offset, diameter, law, sweeps, eps_sum=None):
+def resolve_collisions(pos, vel, lx, ly, offset, diameter, law, sweeps, eps_sum=None,
+                       backtrack=0.0):
     """Detect and resolve collisions of equal spheres in place; ``law`` is a restitution law
     packed for the kernel (``collision_laws.RestitutionLaw.kernel_args``).
 
@@ -315,11 +373,13 @@ def resolve_collisions(pos, vel, lx, ly, offset, diameter, law, sweeps, eps_sum=
     found, approaching or not, before any correction), changed (indices of the particles whose
     state changed, in order of first change), old_pos, old_vel (their states before)).
     ``eps_sum``, a float64 array of one element if given, receives the sum of the epsilons
-    applied (their mean is that over n_collisions).
+    applied (their mean is that over n_collisions). ``backtrack`` > 0, the step just taken,
+    resolves each pair that touched within it at its contact time instead of by Eqs. 8-9
+    (``_resolve``; max_overlap is then the deepest the resolution leaves).
     """
     pairs, dist = find_pairs(pos, lx, ly, offset, diameter)
     n_coll, max_overlap, eps_total, changed, old_pos, old_vel = _resolve(
-        pos, vel, lx, ly, offset, pairs, dist, diameter, None, law, sweeps)
+        pos, vel, lx, ly, offset, pairs, dist, diameter, None, law, sweeps, backtrack)
     if eps_sum is not None:
         eps_sum[0] = eps_total
     return n_coll, max_overlap, changed, old_pos, old_vel
@@ -327,7 +387,7 @@ def resolve_collisions(pos, vel, lx, ly, offset, diameter, law, sweeps, eps_sum=
 
 @nb.njit(cache=True)
 def resolve_collisions_sized(pos, vel, lx, ly, offset, radius, mass, law, sweeps,
-                             eps_sum=None):
+                             eps_sum=None, backtrack=0.0):
     """``resolve_collisions`` for spheres of radii ``radius`` (N,) and masses ``mass`` (N,): a
     pair touches at radius[i] + radius[j], the impulse and the overlap are shared by the
     partners' mass fractions, and max_overlap is a fraction of each pair's radius[i] +
@@ -337,7 +397,7 @@ def resolve_collisions_sized(pos, vel, lx, ly, offset, radius, mass, law, sweeps
         raise ValueError("mass must have one entry per particle")
     pairs, dist = find_pairs_sized(pos, lx, ly, offset, radius)
     n_coll, max_overlap, eps_total, changed, old_pos, old_vel = _resolve(
-        pos, vel, lx, ly, offset, pairs, dist, radius, mass, law, sweeps)
+        pos, vel, lx, ly, offset, pairs, dist, radius, mass, law, sweeps, backtrack)
     if eps_sum is not None:
         eps_sum[0] = eps_total
     return n_coll, max_overlap, changed, old_pos, old_vel
