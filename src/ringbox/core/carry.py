@@ -44,7 +44,7 @@ import numpy as np
 from . import durable, units
 from .config import ConfigError
 from .filelock import drop_lock, take_lock
-from .runfile import _FILE_SPACE, RunFileWriteError, check_output, open_run
+from .runfile import _FILE_SPACE, RunFileWriteError, check_output, open_run, write_image
 
 # Snapshots kept by default: the first cadence times after the relaxation, evenly spaced over
 # the run to its end, at most this many (plus the last). At N 42780 a float32 snapshot packs
@@ -224,13 +224,7 @@ def pack(run_path, out_path, *, snapshots=DEFAULT_SNAPSHOTS, after_orbits: float
                 max_error = _copy(src, dst, kept, dtype, record)
                 parts = _stored_bytes(dst)
                 rows = max((ds.shape[0] for ds in dst["timeseries"].values()), default=0)
-        tmp = out_path.with_name(out_path.name + ".tmp")
-        try:
-            durable.write_new(tmp, image.getbuffer())
-            durable.publish(tmp, out_path)
-        except OSError as e:
-            durable.remove(tmp)
-            raise RunFileWriteError(out_path, e) from e
+        write_image(out_path, image)
     finally:
         if fresh:
             drop_lock(out_path, lock)

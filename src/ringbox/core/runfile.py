@@ -251,13 +251,7 @@ class RunWriter:
                     f.create_group(name, track_order=True)
                 if particles is not None:
                     _write_particles(f.create_group("particles"), particles)
-            tmp = _tmp_path(path)
-            try:
-                durable.write_new(tmp, image.getbuffer())
-                durable.publish(tmp, path)
-            except OSError as e:
-                durable.remove(tmp)
-                raise RunFileWriteError(path, e) from e
+            write_image(path, image)
         except BaseException:
             if fresh:
                 drop_lock(path, lock)
@@ -494,6 +488,19 @@ def _write_particles(g: h5py.Group, particles: dict) -> None:
     for name, (dtype, unit) in _PARTICLE_FIELDS.items():
         g.create_dataset(name, data=np.asarray(particles[name], dtype=dtype))
         g[name].attrs["units"] = unit
+
+
+def write_image(path: Path, image: io.BytesIO) -> None:
+    """Write a whole HDF5 file built in memory to ``path``: plain writes to ``PATH.tmp``
+    (HDF5 never meets a full disk), fsynced and renamed over ``path``; RunFileWriteError (the
+    tmp removed) when that fails. The caller holds the writer lock."""
+    tmp = _tmp_path(path)
+    try:
+        durable.write_new(tmp, image.getbuffer())
+        durable.publish(tmp, path)
+    except OSError as e:
+        durable.remove(tmp)
+        raise RunFileWriteError(path, e) from e
 
 
 def _check_checkpoint(checkpoint: dict) -> None:

@@ -288,20 +288,10 @@ def _bounce_at_contact(pos, vel, i, j, dx, dy, dz, dvx, dvy, dvz, tau, touch, ep
     nz = cz / touch
     vn = dvx * nx + dvy * ny + dvz * nz
     epsilon = coefficient(epsilon_law, vn)
-    dvi = share_i * (1.0 + epsilon) * vn
-    dvj = share_j * (1.0 + epsilon) * vn
-    vel[i, 0] += dvi * nx
-    vel[i, 1] += dvi * ny
-    vel[i, 2] += dvi * nz
-    vel[j, 0] -= dvj * nx
-    vel[j, 1] -= dvj * ny
-    vel[j, 2] -= dvj * nz
-    pos[i, 0] += dvi * nx * tau
-    pos[i, 1] += dvi * ny * tau
-    pos[i, 2] += dvi * nz * tau
-    pos[j, 0] -= dvj * nx * tau
-    pos[j, 1] -= dvj * ny * tau
-    pos[j, 2] -= dvj * nz * tau
+    # Eq. 7's impulse, and as "overlap" the separation it has opened since contact (negative:
+    # the pair is moved apart by its velocity change times tau, each by its share)
+    _bounce(pos, vel, i, j, nx, ny, nz, vn, epsilon, -(1.0 + epsilon) * vn * tau, share_i,
+            share_j)
     return epsilon
 
 
