@@ -202,9 +202,10 @@ def test_a_short_run_records_the_mean_epsilon_of_its_impacts(law, tmp_path, monk
     kernel = simulation_module.resolve_collisions
     steps = []  # per step: the reference's epsilons
 
-    def checked(pos, vel, lx, ly, offset, diameter, law_args, sweeps, eps_sum):
+    def checked(pos, vel, lx, ly, offset, diameter, law_args, sweeps, eps_sum, backtrack):
+        assert backtrack == 0.0  # Eqs. 8-9, as the reference does
         ref_pos, ref_vel, eps_list = reference_resolve(pos, vel, lx, ly, offset, diameter, eps_of)
-        out = kernel(pos, vel, lx, ly, offset, diameter, law_args, sweeps, eps_sum)
+        out = kernel(pos, vel, lx, ly, offset, diameter, law_args, sweeps, eps_sum, backtrack)
         assert out[0] == len(eps_list)
         np.testing.assert_allclose(vel, ref_vel, rtol=0, atol=1e-12)
         np.testing.assert_allclose(pos, ref_pos, rtol=0, atol=1e-12)
