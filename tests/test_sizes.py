@@ -224,6 +224,9 @@ def test_given_radii():
             Simulation(cfg, pos=pos, vel=vel, radius=bad)
     with pytest.raises(ConfigError, match="given particles"):
         Simulation(cfg, radius=r)
+    # a config that draws radii, given particles without theirs: refused, not run as equal
+    with pytest.raises(ConfigError, match="give the particles' radii"):
+        Simulation(RingConfig(**SIZED), pos=pos, vel=vel)
 
 
 def test_cli_sizes_and_their_errors(tmp_path):

@@ -83,6 +83,11 @@ class Simulation:
                 pos, vel = _particles(pos, vel)
                 if config.n != len(pos):
                     config = config.replace(n=len(pos))
+                if radius is None and not config.sizes.uniform:
+                    raise ConfigError(
+                        f"size_distribution = {config.size_distribution!r} draws radii only with "
+                        "the initial conditions; give the particles' radii (radius=) with pos "
+                        "and vel, or a config of equal sizes.")
                 radius = _radii(radius, len(pos), config)
                 check_memory(config)  # the cell grids and the step's arrays are still to come
             else:
