@@ -89,6 +89,20 @@ def test_run_analyze_and_plot_in_si(tmp_path):
                                   str(png)])
         assert res.exit_code == 0, res.output
         assert png.stat().st_size > 1000
+    res = runner.invoke(cli, ["plot", str(out), "--kind", "all", "--units", "si"])
+    assert res.exit_code == 0, res.output
+    # the kinds drawn in Hill units get SI axes beside theirs, at the scale's factors
+    from ringbox import plots
+
+    fig = plots.FIGURES["velocity"](run, units="si")
+    hill = fig.axes[0]
+    secondary = hill.child_axes
+    assert len(secondary) == 2  # vx below, vy + 1.5 x on the right
+    sec = next(a for a in secondary if "mm" in a.get_xlabel())
+    fig.draw_without_rendering()  # a secondary axis takes its limits when drawn
+    lo, hi = hill.get_xlim()
+    assert sec.get_xlim() == pytest.approx((lo * sc.velocity_unit * 1e3,
+                                            hi * sc.velocity_unit * 1e3))
 
 
 def test_si_needs_a_ring_given_in_si(tmp_path):

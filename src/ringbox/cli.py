@@ -848,8 +848,9 @@ spectrum, say) is skipped with a note on stderr.
               help="File to write (one kind only; default RUN-<kind>.png, RUN-movie.gif).")
 @click.option("--units", "unit_system", type=click.Choice(UNIT_SYSTEMS), default="hill",
               show_default=True,
-              help="si: the snapshot in metres, the timeseries in mm/s, for a ring given in SI "
-                   "(the other kinds stay in Hill units).")
+              help="si, for a ring given in SI: the snapshot in metres, the timeseries in mm/s, "
+                   "every other figure with SI axes (m, mm/s, hours) beside its Hill-unit ones "
+                   "(the movie stays in Hill units).")
 def plot_cmd(run_file, kind, index, ids, t_min, with_movie, output, unit_system):
     if output is not None and kind == "all":
         raise RingboxError("--output names one file; give one --kind, not all.")

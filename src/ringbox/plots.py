@@ -932,13 +932,44 @@ def write_movie(run: Run, path, *, max_frames: int = MAX_MOVIE_FRAMES) -> Path:
                       title=f"tau = {cfg['tau']:.3g}")
 
 
+SI_AXIS_OFFSET = -0.22  # axes fractions below the Hill x axis: its tick labels and label fit
+# an axis label's Hill unit -> (its SI unit, TeX, and its size in SI from a PhysicalScale);
+# r_h Omega before r_h, which it contains
+_SI_AXES = ((r"[r_h\Omega]", r"[\mathrm{mm\,s^{-1}}]", lambda sc: 1e3 * sc.velocity_unit),
+            (r"[r_h]", r"[\mathrm{m}]", lambda sc: sc.r_h),
+            (r"[T_K]", r"[\mathrm{h}]", lambda sc: sc.orbit_s / 3600.0))
+
+
+def with_si_axes(fig: Figure, scale) -> Figure:
+    """Give every axis of ``fig`` labelled in a Hill unit (r_h, r_h Omega, T_K) a secondary
+    axis in SI (m, mm/s, hours: x below the Hill one, y on the right), for a run whose ring was
+    given in SI (``scale``: its units.PhysicalScale); returns fig."""
+    for ax in fig.axes:
+        for which, label in (("x", ax.get_xlabel()), ("y", ax.get_ylabel())):
+            for hill, si, size in _SI_AXES:
+                if hill in label:
+                    f = size(scale)
+                    funcs = (lambda v, f=f: v * f, lambda v, f=f: v / f)
+                    if which == "x":  # below the Hill axis: the title keeps the top
+                        sec = ax.secondary_xaxis(SI_AXIS_OFFSET, functions=funcs)
+                        sec.set_xlabel(label.replace(hill, si))
+                    else:
+                        sec = ax.secondary_yaxis("right", functions=funcs)
+                        sec.set_ylabel(label.replace(hill, si))
+                    break
+    return fig
+
+
 def _kind(figure: Callable[..., Figure], *options: str) -> Callable[..., Figure]:
     """``figure`` as an entry of FIGURES, called as (run, *, index, ids, t_min) and passing on
     the options that ``figure`` takes."""
     def entry(run: Run, *, index: int = -1, ids=None, t_min: float | None = None,
               units: str = "hill") -> Figure:
         given = {"index": index, "ids": ids, "t_min": t_min, "units": units}
-        return figure(run, **{name: given[name] for name in options})
+        fig = figure(run, **{name: given[name] for name in options})
+        if units == "si" and "units" not in options:  # drawn in Hill units: SI beside them
+            with_si_axes(fig, _scale(run))
+        return fig
 
     entry.__name__, entry.__doc__ = figure.__name__, figure.__doc__
     return entry
