@@ -245,14 +245,9 @@ def test_config_inputs_keys_and_scale():
 
 
 def test_ring_config_takes_the_inputs():
-    """Once RingConfig has the size and scale keys (the lead's part of issue 12)."""
-    from dataclasses import fields
-
+    """RingConfig takes the ring's Hill-unit inputs, its size keys and its scale."""
     from ringbox.core.config import RingConfig
 
-    names = {f.name for f in fields(RingConfig)}
-    if not {"size_distribution", "size_ratio", "size_index", "scale"} <= names:
-        pytest.skip("RingConfig does not have the size and scale keys yet")
     ring = PhysicalRing(planet="saturn", tau=0.5, lx=100.0, restitution="bridges", **A_RING)
     cfg = RingConfig(**ring.config_inputs())
     assert cfg.tau == pytest.approx(0.5, rel=0.01)

@@ -933,22 +933,24 @@ def write_movie(run: Run, path, *, max_frames: int = MAX_MOVIE_FRAMES) -> Path:
 
 
 SI_AXIS_OFFSET = -0.22  # axes fractions below the Hill x axis: its tick labels and label fit
-# an axis label's Hill unit -> (its SI unit, TeX, and its size in SI from a PhysicalScale);
-# r_h Omega before r_h, which it contains
-_SI_AXES = ((r"[r_h\Omega]", r"[\mathrm{mm\,s^{-1}}]", lambda sc: 1e3 * sc.velocity_unit),
-            (r"[r_h]", r"[\mathrm{m}]", lambda sc: sc.r_h),
-            (r"[T_K]", r"[\mathrm{h}]", lambda sc: sc.orbit_s / 3600.0))
+# an axis label's Hill unit -> (its SI unit in TeX, the unit's name in summary.SI_UNITS, which
+# holds the conversions); r_h Omega before r_h, which it contains
+_SI_AXES = ((r"[r_h\Omega]", r"[\mathrm{mm\,s^{-1}}]", "r_h Omega"),
+            (r"[r_h]", r"[\mathrm{m}]", "r_h"),
+            (r"[T_K]", r"[\mathrm{h}]", "t_K"))
 
 
 def with_si_axes(fig: Figure, scale) -> Figure:
     """Give every axis of ``fig`` labelled in a Hill unit (r_h, r_h Omega, T_K) a secondary
     axis in SI (m, mm/s, hours: x below the Hill one, y on the right), for a run whose ring was
     given in SI (``scale``: its units.PhysicalScale); returns fig."""
+    from .paper.summary import SI_UNITS
+
     for ax in fig.axes:
         for which, label in (("x", ax.get_xlabel()), ("y", ax.get_ylabel())):
-            for hill, si, size in _SI_AXES:
+            for hill, si, unit in _SI_AXES:
                 if hill in label:
-                    f = size(scale)
+                    f = SI_UNITS[unit][1](scale)
                     funcs = (lambda v, f=f: v * f, lambda v, f=f: v / f)
                     if which == "x":  # below the Hill axis: the title keeps the top
                         sec = ax.secondary_xaxis(SI_AXIS_OFFSET, functions=funcs)
