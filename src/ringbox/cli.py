@@ -1,5 +1,5 @@
-"""The ``ringbox`` command (docs/design.md section 3): run, resume, pack, analyze, plot, bench,
-reproduce.
+"""The ``ringbox`` command (docs/design.md section 3): run, resume, pack, analyze, observe, plot,
+bench, reproduce.
 
 Every error a user can cause (a bad parameter, a missing or malformed file, an output that
 exists) ends the program with status 2 and one line on stderr, ``ringbox: error: ...``, before
@@ -881,6 +881,243 @@ def plot_cmd(run_file, kind, index, ids, t_min, with_movie, output, unit_system)
             click.echo(f"ringbox: note: skipped the {k} figure: {e}.", err=True)
             continue
         click.echo(f"picture: {written}")
+
+
+# --- observe --------------------------------------------------------------------------------
+
+# The defaults of paper/observe.py and analysis/occultation.py, repeated for --help, which must
+# not import them (numba and scipy); tests/test_observe_cli.py checks that they agree.
+OBSERVE_DEFAULT_ELEVATIONS = "3.45, 10, 20, 30, 45, 60, 90"
+OBSERVE_DEFAULT_RAYS = 200_000
+OBSERVE_MAX_SNAPSHOTS = 8
+
+OBSERVE_HELP = f"""Look at a run's snapshots as Cassini's occultations look at the ring.
+
+For each snapshot after t_min (at most --snapshots of them, evenly strided) rays are cast
+through the shearing box along every direction of a fan: elevations B above the ring plane
+(--elevation; default {OBSERVE_DEFAULT_ELEVATIONS} degrees) and azimuths phi
+around the circle (--azimuth-step), phi measured in the ring plane from the radial
+direction (+x, outward) toward the orbital motion (+y). The line rising toward phi + 180 is the
+mirror image in the mid-plane of the one rising toward phi, so a ring symmetric about its
+mid-plane has period 180 in the mean: both halves are observed and averaged. The transmission
+T, averaged over the snapshots, gives the observed normal optical depth tau_obs = -sin B ln T
+(Colwell et al. 2006; Hedman et al. 2007).
+
+\b
+The table: per elevation below 90 degrees, tau_obs of the most and the
+least transparent azimuth (tau_min, tau_max; "opaque" when no ray gets
+through there), of the mean T (tau_mean), the asymmetry amplitude
+(tau_max - tau_min) / (tau_max + tau_min), phi_min, the azimuth of
+the least tau_obs, and the significance of the m = 2 term of T(phi)
+over its noise (about 3 or less without oriented structure). Then
+the dynamical optical depth N pi r^2 / (Lx Ly),
+the face-on tau_normal = -ln T(B = 90), the wakes' pitch angle (from
+the autocorrelation, as analyze finds it) and phi_wake = 90 + pitch
+(trailing wakes), the gaps and wakes of a face-on map of local optical
+depth, and the opaque-wake model fitted to the whole fan (gap fraction
+G, H / lambda, tau_gap, phi_wake). Errors (+-) are errors of the mean
+over the snapshots; with one snapshot, the rays' sampling error.
+
+--plot FIG.png writes two figures: FIG.png, tau_obs(phi) of each
+elevation as a polar plot with the wake axes marked, and beside it
+FIG_profile.png, a radial occultation scan of the last snapshot at
+B = 30, phi = 0 (across trailing wakes) in 1 r_h bins, the face-on scan
+overlaid. Any format matplotlib writes will do (FIG.pdf and
+FIG_profile.pdf); existing files are replaced, as with ringbox plot.
+
+Angles are in degrees, lengths in r_h, times in orbits.
+"""
+
+
+def _pm(value, err, fmt: str = ".4g") -> str:
+    """value +- err as text ('—' for no value; the error left out when there is none)."""
+    if value is None:
+        return "—"
+    text = f"{value:{fmt}}"
+    return text if err is None else f"{text} ± {err:.2g}"
+
+
+def _observation_rows(d: dict) -> list[tuple[str, str, str, str]]:
+    """(quantity, value, unit, meaning) of the lines below the table of elevations."""
+    pitch = d.get("pitch_angle_deg")
+    model = d.get("wake_model") or {}
+    pixel = d.get("pixel")
+    where = f"{pixel:.3g} r_h pixels" if pixel is not None else "pixels"
+    return [
+        ("tau_dynamic", _pm(d.get("tau_dynamic"), None), "", "N pi r^2 / (Lx Ly)"),
+        ("tau_normal", _pm(d.get("tau_normal"), d.get("tau_normal_err")), "",
+         "face-on -ln T (B = 90)"),
+        ("pitch_angle", _pm(pitch, d.get("pitch_angle_err"), ".3g"), "deg",
+         "wakes' pitch from the azimuthal direction (autocorrelation, as analyze)"),
+        ("phi_wake_from_pitch", _pm(d.get("phi_wake_from_pitch"),
+                                    d.get("phi_wake_from_pitch_err"),
+                                    ".3g"), "deg", "90 + pitch: the trailing wakes' axis"),
+        ("map_tau_gap", _pm(d.get("map_tau_gap"), d.get("map_tau_gap_err")), "",
+         f"gaps of the face-on map ({where}, Otsu's split): -ln <T>"),
+        ("map_tau_wake", _pm(d.get("map_tau_wake"), d.get("map_tau_wake_err")), "",
+         "wakes of the face-on map: -ln <T> ('—': opaque)"),
+        ("map_gap_fraction", _pm(d.get("map_gap_fraction"), d.get("map_gap_fraction_err"),
+                                 ".3g"), "", "the gaps' share of the map's area"),
+        ("model_gap_fraction", _pm(model.get("gap_fraction"), model.get("gap_fraction_err"),
+                                   ".3g"), "", "opaque-wake model fit: gap fraction G"),
+        ("model_h_over_lambda", _pm(model.get("h_over_lambda"),
+                                    model.get("h_over_lambda_err"), ".3g"), "",
+         "wake height over spacing H / lambda"),
+        ("model_tau_gap", _pm(model.get("tau_gap"), model.get("tau_gap_err"), ".3g"), "",
+         "optical depth of the gaps tau_G"),
+        ("model_phi_wake", _pm(model.get("phi_wake"), model.get("phi_wake_err"), ".3g"), "deg",
+         "the model's wake axis phi_W"),
+        ("model_rms_residual", _pm(model.get("rms_residual"), None, ".3g"), "",
+         "rms of T - the model's T over the fan"),
+    ]
+
+
+def _print_observation(path: Path, d: dict) -> None:
+    """The table of ``ringbox observe``: one row per elevation below 90 degrees, then the
+    face-on, pitch, map and model lines; rendered as _print_table renders analyze's."""
+    import io
+
+    from rich.console import Console
+    from rich.markup import escape
+    from rich.table import Table
+
+    tty = sys.stdout.isatty()
+    console = Console(file=io.StringIO(), width=shutil.get_terminal_size((120, 24)).columns
+                      if tty else 120, highlight=False, force_terminal=tty,
+                      color_system="auto" if tty else None)
+    times = d.get("snapshot_times") or []
+    span = f"{times[0]:.4g}" + (f" to {times[-1]:.4g}" if len(times) > 1 else "")
+    title = (f"ringbox observe {escape(str(path))}: {len(times)} "
+             f"snapshot{'s' * (len(times) != 1)}, t = {span} orbits, "
+             f"{d['n_rays']:,} rays per direction, {len(d['azimuths'])} azimuths")
+    table = Table(title=title, title_justify="left", show_edge=False, pad_edge=False)
+    for name, justify in (("B [deg]", "right"), ("tau_min", "right"), ("tau_max", "right"),
+                          ("tau_mean", "right"), ("amplitude", "right"),
+                          ("phi_min [deg]", "right"), ("m2 signif.", "right")):
+        table.add_column(escape(name), justify=justify, no_wrap=True)
+    notes = []
+    for row in d["asymmetry"]:
+        b = row["elevation"]
+        if b >= 90.0:
+            continue
+        if "note" in row:
+            table.add_row(f"{b:g}", "opaque", "opaque", "opaque", "—", "—", "—")
+            notes.append(f"B = {b:g}: {row['note']}")
+            continue
+        tau_max = ("opaque" if row.get("tau_max") is None
+                   else _pm(row["tau_max"], row.get("tau_max_err")))
+        table.add_row(f"{b:g}", _pm(row.get("tau_min"), row.get("tau_min_err")), tau_max,
+                      _pm(row.get("tau_mean"), row.get("tau_mean_err")),
+                      _pm(row.get("amplitude"), row.get("amplitude_err"), ".3g"),
+                      _pm(row.get("phi_min"), row.get("phi_min_err"), ".3g"),
+                      _pm(row.get("m2_significance"), None, ".3g"))
+    console.print(table)
+    for note in notes:
+        console.print(f"{note}.", soft_wrap=True)
+    console.print()
+    lines = Table(show_edge=False, pad_edge=False)
+    lines.add_column("quantity", no_wrap=True)
+    lines.add_column("value", justify="right", no_wrap=True)
+    lines.add_column("unit", no_wrap=True)
+    lines.add_column("meaning")
+    for k, row in enumerate(_observation_rows(d)):
+        if k in (2, 4, 7):  # pitch, map, model
+            lines.add_section()
+        lines.add_row(*row)
+    console.print(lines)
+    if d.get("wake_model") is None:
+        console.print("model_*: the fit needs at least 3 elevations and 3 azimuths.",
+                      soft_wrap=True)
+    text = console.file.getvalue()
+    click.echo("\n".join(line.rstrip() for line in text.splitlines()))
+
+
+def _profile_path(path: Path) -> Path:
+    """Where ``observe --plot FIG.png`` writes the profile figure: FIG_profile.png."""
+    return path.with_name(f"{path.stem}_profile{path.suffix}")
+
+
+@cli.command("observe", help=OBSERVE_HELP)
+@click.argument("run_file", metavar="RUN.h5", type=click.Path(path_type=Path))
+@click.option("--elevation", "elevations", type=float, multiple=True, metavar="B",
+              help="An elevation of the fan [deg], in (0, 90]; repeat it for several "
+                   f"(default {OBSERVE_DEFAULT_ELEVATIONS}).")
+@click.option("--azimuth-step", "azimuth_step", type=float, default=10.0, show_default=True,
+              metavar="DEG", help="Azimuths 0, DEG, 2 DEG, ... < 360 [deg]; DEG must divide "
+                                  "180 into at least 3 steps.")
+@click.option("--rays", "n_rays", type=int, metavar="N",
+              help=f"Rays per direction (default {OBSERVE_DEFAULT_RAYS:,}: T's sampling error "
+                   "about 0.001).")
+@click.option("--t-min", "t_min", type=float,
+              help="Observe the snapshots from this time on [orbits] (default: the relaxation "
+                   "time of vx_rms, by MSER, as analyze; all snapshots without a timeseries).")
+@click.option("--snapshots", "max_snapshots", type=int, metavar="K",
+              help=f"At most K snapshots after t_min, evenly strided (default "
+                   f"{OBSERVE_MAX_SNAPSHOTS}).")
+@click.option("--json", "as_json", is_flag=True,
+              help="Print one JSON object (and nothing else) instead of the table.")
+@click.option("--plot", "plot_path", type=click.Path(dir_okay=False, path_type=Path),
+              metavar="FIG.png",
+              help="Also write the polar figure here and the profile figure beside it, "
+                   "FIG_profile.png.")
+def observe_cmd(run_file, elevations, azimuth_step, n_rays, t_min, max_snapshots, as_json,
+                plot_path):
+    import json
+
+    for b in elevations:
+        if not (0.0 < b <= 90.0):
+            raise RingboxError(f"--elevation must be in (0, 90] degrees, got {b:g}.")
+    steps = 180.0 / azimuth_step if math.isfinite(azimuth_step) and azimuth_step > 0 else 0.0
+    if not (steps >= 3 - 1e-9 and abs(steps - round(steps)) < 1e-9 * steps):
+        raise RingboxError(f"--azimuth-step must divide 180 degrees into at least 3 equal steps "
+                           f"(60, 45, 30, 20, 10, 5, ...), got {azimuth_step:g}.")
+    if n_rays is not None and n_rays < 1:
+        raise RingboxError(f"--rays must be at least 1, got {n_rays}.")
+    if max_snapshots is not None and max_snapshots < 1:
+        raise RingboxError(f"--snapshots must be at least 1, got {max_snapshots}.")
+    if plot_path is not None:  # before any work: the format, then a real attempt at each
+        _check_figure_output(plot_path, "--plot file")
+        _check_figure_output(_profile_path(plot_path), "profile figure")
+    path = Path(run_file)
+    run = _open(path)
+    if run.n_snapshots == 0:
+        raise RingboxError(f"'{path}' has no snapshots to observe.")
+    from .core.config import ConfigError
+    from .paper import observe
+    from .paper.summary import AnalysisError
+
+    options = {"azimuths": [k * azimuth_step for k in range(2 * round(steps))]}
+    if elevations:
+        options["elevations"] = list(elevations)
+    if n_rays is not None:
+        options["n_rays"] = n_rays
+    if max_snapshots is not None:
+        options["max_snapshots"] = max_snapshots
+    show = sys.stderr.isatty()
+
+    def progress(done, total):
+        if show:
+            click.echo(f"\robserving snapshot {done}/{total}", err=True, nl=done == total)
+
+    try:
+        d = observe.observe_run(path, t_min_orbits=t_min, progress=progress, **options)
+    except (AnalysisError, ConfigError) as e:  # ConfigError: runfile.RunFileError, damage
+        raise RingboxError(str(e).rstrip(".") + ".") from None
+    except (OSError, KeyError) as e:
+        raise RingboxError(f"Cannot observe '{path}' ({e}).") from None
+    if as_json:
+        click.echo(json.dumps(d, allow_nan=False))
+    else:
+        _print_observation(path, d)
+    if plot_path is not None:
+        try:
+            written = [plots.save(plots.figure_observation(run, d), plot_path),
+                       plots.save(plots.figure_occultation_profile(run), _profile_path(plot_path))]
+        except plots.CannotPlot as e:
+            raise RingboxError(f"No occultation profile of '{path}': {e}.") from None
+        for p in written:
+            click.echo(f"picture: {p}", err=as_json)
+
 
 
 # --- bench ----------------------------------------------------------------------------------

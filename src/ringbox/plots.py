@@ -594,6 +594,144 @@ def draw_correlation(r_edges, s_edges, corr, *, lambda_ob=None, pitch=None, t=No
     return fig
 
 
+# --- synthetic occultations (``ringbox observe``; analysis/occultation.py) --------------------
+# phi is measured from the radial direction (+x) toward the orbital motion (+y); phi + 180 sees
+# the ring mirrored in its mid-plane (the same in the mean). The polar figure draws 0-360
+# degrees, 0 to the right and +y up, as the face-on snapshot is drawn.
+
+
+def _tau_clipped(tau, r_max):
+    """tau_obs as floats, each non-finite value (T = 0: opaque; None) set to ``r_max``, and the
+    mask of those."""
+    tau = np.array([np.nan if v is None else v for v in np.ravel(tau)], dtype=float)
+    opaque = ~np.isfinite(tau)
+    return np.where(opaque, r_max, tau), opaque
+
+
+def draw_asymmetry(azimuths, tau_obs, elevations, *, tau_err=None, phi_wake=None,
+                   phi_model=None, title=None) -> Figure:
+    """The observed normal optical depth tau_obs(phi) of each elevation B < 90 degrees as a
+    polar plot over 0-360 degrees: the azimuthal asymmetry of Colwell et al. (2006).
+
+    ``azimuths`` in degrees, covering [0, 360), or [0, 180): then each curve is drawn again at
+    phi + 180, which sees the mirrored ring (the same in the mean). ``tau_obs`` has shape
+    (len(elevations), len(azimuths)), ``tau_err`` the same (a band of +-1 error); a non-finite
+    or None tau_obs (no ray through, T = 0) is drawn at the rim with a cross. ``phi_wake``
+    (degrees) is the wakes' axis from their pitch angle, 90 + pitch, drawn as a radial line
+    (and + 180); ``phi_model`` the axis of the opaque-wake model's fit, dashed. The face-on
+    row (B = 90) is left out: its tau_obs does not depend on phi.
+    """
+    phi = np.asarray(azimuths, dtype=float) % 360.0
+    order = np.argsort(phi)
+    phi = phi[order]
+    rows = [(float(b), np.asarray(row, dtype=object)[order],
+             None if tau_err is None else np.asarray(err, dtype=object)[order])
+            for b, row, err in zip(elevations, tau_obs,
+                                   tau_err if tau_err is not None else [None] * len(elevations),
+                                   strict=True) if float(b) < 90.0]
+    finite = [float(v) + (float(e) if e is not None and np.isfinite(float(e)) else 0.0)
+              for _, row, err in rows
+              for v, e in zip(row, err if err is not None else [None] * len(row), strict=True)
+              if v is not None and np.isfinite(float(v))]
+    r_max = 1.1 * max(finite) if finite and max(finite) > 0 else 1.0
+    copies = 2 if phi.max(initial=0.0) < 180.0 else 1
+
+    def around(a):  # the curve closed at 360, the half drawn twice where only half was given
+        return np.concatenate([a] * copies + [a[:1]])
+
+    theta = np.radians(np.concatenate([phi + 180.0 * c for c in range(copies)]
+                                      + [phi[:1] + 360.0]))
+
+    fig = _new_figure(figsize=(7.6, 5.6), layout="constrained")
+    ax = fig.add_subplot(projection="polar")
+    ax.set_theta_zero_location("E")
+    ax.set_theta_direction(1)
+    opaque_labelled = False
+    for k, (b, row, err) in enumerate(rows):
+        color = f"C{k % 10}"
+        tau, opaque = _tau_clipped(row, r_max)
+        ring = around(tau)
+        ax.plot(theta, ring, color=color, lw=1.4, ls=_LINE_STYLES[k % 4],
+                label=f"B = {b:g}°")
+        if err is not None:
+            e = np.array([np.nan if v is None else v for v in err], dtype=float)
+            e = np.where(np.isfinite(e) & ~opaque, e, 0.0)
+            e = around(e)
+            ax.fill_between(theta, np.clip(ring - e, 0.0, r_max), np.clip(ring + e, 0.0, r_max),
+                            color=color, alpha=0.2, lw=0)
+        if opaque.any():
+            hit = around(opaque)
+            ax.plot(theta[hit], ring[hit], "x", color=color, ms=6,
+                    label=None if opaque_labelled else "opaque (T = 0), at the rim")
+            opaque_labelled = True
+    for angle, style, label in ((phi_wake, "-", "wake axis (pitch)"),
+                                (phi_model, "--", "wake axis (model fit)")):
+        if angle is None or not np.isfinite(angle):
+            continue
+        a = math.radians(angle % 180.0)
+        ax.plot([a, a, np.nan, a + math.pi, a + math.pi], [0.0, r_max, np.nan, 0.0, r_max],
+                color="k", ls=style, lw=1.0, label=f"{label}, {angle % 180.0:.0f}°")
+    ax.set_ylim(0.0, r_max)
+    ax.set_thetagrids(range(0, 360, 30))
+    ax.set_rlabel_position(100.0)
+    ax.set_xlabel(r"$\phi$ [deg] from radial ($+x$) toward the orbital motion ($+y$); "
+                  r"radius $\tau_{obs} = -\sin B\,\ln T$", fontsize="small")
+    fig.legend(frameon=False, fontsize="small", loc="outside right upper")
+    heading = r"observed optical depth $\tau_{obs}(\phi)$"
+    ax.set_title(heading if title is None else f"{title}\n{heading}", fontsize="medium")
+    return fig
+
+
+def draw_occultation_profile(x, T, elevation, azimuth, *, T_err=None, T_face=None,
+                             title=None) -> Figure:
+    """A radial scan across the box as an occultation records it: the transmission T in bins
+    centred at ``x`` (r_h) above, and below the optical depth an observer infers from it,
+    tau_obs = -sin B ln T (B = ``elevation``, phi = ``azimuth``, degrees), with T's sampling
+    error ``T_err`` as a band. ``T_face``, the face-on (B = 90) scan on the same bins, is
+    overlaid in grey. A bin no ray gets through (T = 0, tau infinite) is marked at the top of
+    the lower panel.
+    """
+    x = np.asarray(x, dtype=float)
+    T = np.asarray(T, dtype=float)
+    fig = _new_figure(figsize=(6.4, 5.0), layout="constrained")
+    ax_t, ax_tau = fig.subplots(2, 1, sharex=True)
+    view = f"B = {elevation:g}°, φ = {azimuth:g}°"
+    ax_t.step(x, T, where="mid", color=_PARTICLE_COLOR, lw=1.2, label=view)
+    if T_err is not None:
+        e = np.asarray(T_err, dtype=float)
+        ax_t.fill_between(x, np.clip(T - e, 0, 1), np.clip(T + e, 0, 1), step="mid",
+                          color=_PARTICLE_COLOR, alpha=0.2, lw=0)
+    curves = [(T, elevation, dict(color=_PARTICLE_COLOR, lw=1.2), view)]
+    if T_face is not None:
+        T_face = np.asarray(T_face, dtype=float)
+        ax_t.step(x, T_face, where="mid", color="0.55", lw=1.0, ls="--",
+                  label="face-on, B = 90°")
+        curves.append((T_face, 90.0, dict(color="0.55", lw=1.0, ls="--"), "face-on, B = 90°"))
+    taus = [(-math.sin(math.radians(b)) * np.log(np.where(c > 0, c, np.nan)), style, label)
+            for c, b, style, label in curves]
+    finite = np.concatenate([t[np.isfinite(t)] for t, _, _ in taus])
+    top = 1.1 * float(finite.max()) if finite.size and finite.max() > 0 else 1.0
+    for (tau, style, label), (c, _, _, _) in zip(taus, curves, strict=True):
+        ax_tau.step(x, tau, where="mid", label=label, **style)
+        if np.any(c <= 0):
+            ax_tau.plot(x[c <= 0], np.full(int(np.sum(c <= 0)), top), "v",
+                        color=style["color"], ms=4, label=f"opaque (T = 0), {label}")
+    ax_t.set(ylabel="transmission $T$", ylim=(0, 1.02))
+    ax_tau.set(ylabel=r"$\tau_{obs} = -\sin B\,\ln T$", ylim=(0, 1.05 * top),
+               xlabel=r"radial position $x\ [r_h]$", xlim=(x.min(initial=0.0) - 0.5 * _step(x),
+                                                           x.max(initial=0.0) + 0.5 * _step(x)))
+    ax_t.legend(frameon=False, fontsize="small", loc="upper right")
+    ax_tau.legend(frameon=False, fontsize="x-small", loc="upper left", ncols=2)
+    heading = f"occultation profile, {view}"
+    ax_t.set_title(heading if title is None else f"{title}\n{heading}", fontsize="medium")
+    _ticks_in((ax_t, ax_tau))
+    return fig
+
+
+def _step(x) -> float:
+    return float(x[1] - x[0]) if len(x) > 1 else 1.0
+
+
 def plot_movie(frames, lx, ly, r_p, path, *, fps: float = 5.0, title=None) -> Path:
     """Face-on views of the ring over time as an animated GIF (PillowWriter) or, for a path
     ending in .mp4, a video (needs ffmpeg). ``frames`` is an iterable of ``(t, pos)``."""
@@ -975,6 +1113,55 @@ def figure_correlation(run: Run, index: int = -1) -> Figure:
     lam, pitch = analysis.wake_wavelength(r_edges, s_edges, corr)
     return draw_correlation(r_edges, s_edges, corr, lambda_ob=lam, pitch=pitch, t=snap.t,
                             title=run_title(run))
+
+
+def figure_observation(run: Run, obs: dict) -> Figure:
+    """The polar figure of ``ringbox observe``: tau_obs(phi) of each elevation below 90
+    degrees from ``obs`` (``paper.observe.observe_run``'s dict for this run), the wakes' axis
+    from the pitch angle and the wake model's fit marked."""
+    fan = obs["fan"]
+    model = obs.get("wake_model") or {}
+    times = obs.get("snapshot_times") or []
+    when = f"{obs['n_rays']:,} rays per direction"
+    if times:
+        span = f"{times[0]:.3g}" + (f"-{times[-1]:.3g}" if len(times) > 1 else "")
+        when = f"{len(times)} snapshot{'s' * (len(times) != 1)} (t = {span} orbits), {when}"
+    return draw_asymmetry(obs["azimuths"], fan["tau_obs"], obs["elevations"],
+                          tau_err=fan.get("tau_obs_err"), phi_wake=obs.get("phi_wake_from_pitch"),
+                          phi_model=model.get("phi_wake"), title=f"{run_title(run)}\n{when}")
+
+
+#: The default geometry of ``figure_occultation_profile``: the radial line of sight, across
+#: trailing wakes, at B = 30 degrees (a UVIS elevation, Colwell et al. 2006: lower ones leave
+#: most 1 r_h bins of a tau 1.2 ring opaque across the wakes), in bins of 1 r_h.
+PROFILE_ELEVATION = 30.0
+PROFILE_AZIMUTH = 0.0
+PROFILE_RESOLUTION = 1.0
+
+
+def figure_occultation_profile(run: Run, *, index: int = -1,
+                               elevation: float = PROFILE_ELEVATION,
+                               azimuth: float = PROFILE_AZIMUTH,
+                               resolution: float = PROFILE_RESOLUTION) -> Figure:
+    """A radial occultation scan (analysis/occultation.py ``occultation_profile``) of snapshot
+    ``index`` at elevation B and azimuth phi (degrees) in bins of ``resolution`` (r_h), with
+    the face-on scan on the same bins; ValueError for a B outside (0, 90] or a resolution that
+    is not positive."""
+    from .analysis import occultation as oc
+    from .core.box import ShearingBox
+    from .paper.observe import snapshot_radius
+
+    snap = _finite_snapshot(run, _snapshot_index(run, index))
+    cfg = run.config
+    box = ShearingBox(float(cfg["lx"]), float(cfg["ly"]))
+    radius = snapshot_radius(run, snap)
+    x, T, T_err = oc.occultation_profile(snap.pos, radius, box, snap.t, elevation, azimuth,
+                                         resolution=resolution)
+    _, T_face, _ = oc.occultation_profile(snap.pos, radius, box, snap.t, 90.0, 0.0,
+                                          resolution=resolution)
+    return draw_occultation_profile(
+        x, T, elevation, azimuth, T_err=T_err, T_face=T_face,
+        title=f"{run_title(run)}\n{_orbits_label(snap.t)}, bins of {resolution:g} r_h")
 
 
 def write_movie(run: Run, path, *, max_frames: int = MAX_MOVIE_FRAMES) -> Path:

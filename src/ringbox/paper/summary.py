@@ -21,6 +21,9 @@ the data and averages):
   and ``analysis.wake_wavelength`` of ``analysis.autocorrelation_map`` (about one bin per r_h),
   averaged over those snapshots; more than ``MAX_SNAPSHOTS`` of them are thinned by an integer
   stride (``snapshot_stride``).
+- Synthetic occultation (``paper.observe``, fewer rays and snapshots than ``ringbox
+  observe``): the face-on optical depth, the asymmetry of tau_obs(phi) at B = 10 degrees and
+  the gaps of a face-on map, over at most ``MAX_OCCULTATION_SNAPSHOTS`` snapshots after t_min.
 - Revolution of the velocity ellipse (Fig. 8b): ``analysis.velocity_ellipse`` of every
   snapshot after t_min (the last ``MAX_ELLIPSE_SNAPSHOTS``, consecutive, never thinned) and
   ``analysis.ellipse_revolution_period`` of its angles, when the snapshots are at most
@@ -52,6 +55,10 @@ T_ORBIT = units.T_ORBIT
 MIN_WAKE_PERSISTENCE = 0.5
 K_NEAREST = analysis.neighbours.K_NEAREST  # the paper's 10 (Sec. 3.2), i counted (INCLUDE_SELF)
 MAX_SNAPSHOTS = 40  # snapshot-based means use at most this many snapshots (an even stride)
+MAX_OCCULTATION_SNAPSHOTS = 4  # the synthetic occultation's numbers use at most this many
+OCCULTATION_ELEVATION = 10.0  # degrees: within Cassini UVIS's stellar occultations (Colwell 2006)
+OCCULTATION_AZIMUTHS = tuple(float(a) for a in range(0, 360, 15))
+OCCULTATION_RAYS = 100_000
 MAX_ELLIPSE_SNAPSHOTS = 400  # the ellipse's revolution uses at most the last this many
 ELLIPSE_SAMPLES_PER_PERIOD = 8  # snapshots per orbit (and per revolution) the ellipse needs
 
@@ -124,6 +131,17 @@ QUANTITIES: tuple[tuple[str, str, str], ...] = (
     ("lambda_ob_err", "r_h", "its error of the mean over the wake snapshots (autocorrelation)"),
     ("pitch_angle_deg", "deg", "angle of the wakes from the azimuthal direction (Fig. 13)"),
     ("n_wake_snapshots", "", "snapshots in which a wake crest was found"),
+    ("tau_obs_face", "", "optical depth seen face-on, -ln T of rays through the snapshots "
+     "(ringbox observe)"),
+    ("tau_obs_face_err", "", "its error of the mean over the snapshots"),
+    ("occultation_phi_min", "deg", "azimuth of least tau_obs at B = 10 deg, from the radial "
+     "direction (trailing wakes: 90 + pitch)"),
+    ("occultation_phi_min_err", "deg", "its error of the mean over the snapshots"),
+    ("occultation_amplitude", "", "(max - min) / (max + min) of tau_obs over the azimuth at "
+     "B = 10 deg"),
+    ("occultation_amplitude_err", "", "its error of the mean over the snapshots"),
+    ("tau_gap", "", "face-on optical depth of the gaps between wakes (Otsu split of a map)"),
+    ("gap_fraction", "", "share of the area in those gaps"),
     ("ellipse_period", "t_K", "revolution period of the (vx, vy + 1.5 x) ellipse (Fig. 8b)"),
     ("ellipse_sense", "", "its sense of revolution (the paper's bar: clockwise)"),
     ("ellipse_axis_ratio", "", "mean major / minor axis of that ellipse (free epicycles: 2)"),
@@ -534,6 +552,27 @@ def _wake_block(stats: list[dict]) -> Block:
     return values, {"lambda_ob": why}
 
 
+def _occultation_block(run: Run, t_min: float | None) -> Block:
+    """A few numbers of the synthetic occultation (``paper.observe.observe_run``)."""
+    from .observe import observe_run
+
+    obs = observe_run(run.path, elevations=(OCCULTATION_ELEVATION,),
+                      azimuths=OCCULTATION_AZIMUTHS, n_rays=OCCULTATION_RAYS,
+                      t_min_orbits=None if t_min is None else t_min / T_ORBIT,
+                      max_snapshots=MAX_OCCULTATION_SNAPSHOTS, wake_pitch=False)
+    asym = obs["asymmetry"][0]
+    values = {"tau_obs_face": obs["tau_normal"], "tau_obs_face_err": obs["tau_normal_err"],
+              "occultation_phi_min": asym.get("phi_min"),
+              "occultation_phi_min_err": asym.get("phi_min_err"),
+              "occultation_amplitude": asym.get("amplitude"),
+              "occultation_amplitude_err": asym.get("amplitude_err"),
+              "tau_gap": obs["map_tau_gap"], "gap_fraction": obs["map_gap_fraction"]}
+    notes = {}
+    if "note" in asym:
+        notes["occultation_phi_min"] = asym["note"]
+    return values, notes
+
+
 def _ellipse_block(run: Run, t_min: float | None, stats: list[dict]) -> Block:
     """The velocity ellipse (Fig. 8b): its mean axis ratio over ``stats``, and the period and
     sense of its revolution over the consecutive snapshots of ``ellipse_indices``."""
@@ -593,6 +632,7 @@ def summarize(path, t_min_orbits: float | None = None, *,
     _merge(out, _dispersion_block(stats, sigma))
     _merge(out, _height_block(stats))
     _merge(out, _wake_block(stats))
+    _merge(out, _occultation_block(run, t_min))
     out.update(n_snapshots_used=len(stats), snapshot_stride=stride)
     _merge(out, _ellipse_block(run, t_min, stats))
     return out
