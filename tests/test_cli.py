@@ -109,7 +109,7 @@ def test_no_arguments_is_the_default_run():
     assert _run_inputs(None, {}) == DEFAULT_RUN
     cfg = RingConfig(**DEFAULT_RUN)  # Daisaka & Ida (1999) Table 3, first row
     assert (cfg.n, cfg.lx, cfg.ly, cfg.epsilon, cfg.rh_ratio) == (2460, 60, 60, 0.4, 0.675)
-    assert cfg.tau == pytest.approx(1.2, abs=0.03) and cfg.orbits == 10
+    assert cfg.tau == pytest.approx(1.2, abs=0.03) and cfg.orbits == DEFAULT_RUN["orbits"]
     # flags that are not physics keep the default run; physics flags or a file replace it
     assert _run_inputs(None, {"orbits": 2.0, "seed": 3}) == {**DEFAULT_RUN, "orbits": 2.0,
                                                             "seed": 3}

@@ -39,7 +39,8 @@ METHODS = [("hermite", "direct", "float64"), ("hermite", "tree", "float64"),
 CASES = {f"{i}-{g}{'32' if p == 'float32' else ''}-{'coll' if c else 'nocoll'}":
          dict(SMALL, integrator=i, gravity=g, gravity_precision=p, collisions=c)
          for i, g, p in METHODS for c in (True, False)}
-# the CLI's default run (DEFAULT_RUN in cli.py), its first 0.2 orbit
+# the ring of the CLI's default run (DEFAULT_RUN in cli.py: Table 3's first row) with the paper's
+# method (Hermite, float64 direct), its first 0.2 orbit
 CASES["default-run-0.2"] = dict(n=2460, lx=60.0, ly=60.0, epsilon=0.4, rh_ratio=0.675)
 ORBITS = {"default-run-0.2": 0.2}
 # the timeseries columns when the hashes were recorded: the digest covers these, bit for bit,

@@ -70,10 +70,11 @@ def test_run_analyze_and_plot_in_si(tmp_path):
     assert "in SI: r_h = " in res.output
     run = open_run(out)
     sc = PhysicalScale.from_dict(run.config["scale"])
-    hill = json.loads(runner.invoke(cli, ["analyze", str(out), "--json"]).output)
+    # stdout alone: a short run's warning goes to stderr beside the JSON
+    hill = json.loads(runner.invoke(cli, ["analyze", str(out), "--json"]).stdout)
     res = runner.invoke(cli, ["analyze", str(out), "--json", "--units", "si"])
     assert res.exit_code == 0, res.output
-    si = json.loads(res.output)
+    si = json.loads(res.stdout)
     assert si["units"]["vx_rms"] == "mm/s" and si["units"]["lx"] == "m"
     assert si["lx"] == pytest.approx(80.0)
     assert si["vx_rms"] == pytest.approx(hill["vx_rms"] * sc.r_h * sc.omega * 1e3)

@@ -66,8 +66,10 @@ def test_round_trip_is_bit_exact(tmp_path):
 def test_create_refuses_existing_file_unless_forced(tmp_path):
     path = tmp_path / "run.h5"
     RunWriter.create(path, CONFIG)
-    with pytest.raises(FileExistsError, match="--force") as err:
+    # in Python the way out is force=True, not the CLI's --force (issue 16)
+    with pytest.raises(FileExistsError, match="force=True") as err:
         RunWriter.create(path, {"other": 1})
+    assert "--force" not in str(err.value)
     assert str(path) in str(err.value)
     assert open_run(path).config == CONFIG
     RunWriter.create(path, {"other": 1}, force=True)

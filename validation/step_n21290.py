@@ -4,12 +4,15 @@
 
 The state is the carried N 21290, tau 1.2 run's checkpoint at 30 orbits (t_K/2000, tree;
 docs/validation/table3_n21290_30orbits.md). Each step K continues it in
-runs/issue13/step_dt{K}.h5 (resumed if it exists) to 30 + ORBITS orbits (default 15); pack it
-with ``ringbox pack`` to carry it. About 2.6 minutes an orbit at K = 1000 on 2 cores.
+runs/issue13/step_dt{K}.h5 (resumed if it exists, or from its carried pack
+docs/carried/issue13/step_dt{K}.h5 copied there on a new machine) to 30 + ORBITS orbits
+(default 15); pack it with ``ringbox pack`` to carry it. About 2.6 minutes an orbit at K = 1000
+on 2 cores.
 """
 
 from __future__ import annotations
 
+import shutil
 import sys
 from pathlib import Path
 
@@ -27,6 +30,9 @@ def main() -> None:
     orbits = float(sys.argv[2]) if len(sys.argv) > 2 else 15.0
     out = ROOT / "runs" / "issue13" / f"step_dt{k}.h5"
     out.parent.mkdir(parents=True, exist_ok=True)
+    carried = RELAXED.parent / out.name
+    if not out.exists() and carried.exists():
+        shutil.copyfile(carried, out)
     if out.exists():
         sim = Simulation.resume(out)
     else:

@@ -1,5 +1,5 @@
 """The ``ringbox`` command (docs/design.md section 3): run, resume, pack, analyze, observe, plot,
-bench, reproduce.
+bench, reproduce, sweep.
 
 Every error a user can cause (a bad parameter, a missing or malformed file, an output that
 exists) ends the program with status 2 and one line on stderr, ``ringbox: error: ...``, before
@@ -48,9 +48,20 @@ except ImportError:  # Python 3.10
     import tomli as tomllib
 
 # The run of ``ringbox run`` with no arguments: Daisaka & Ida (1999), Table 3, first row
-# (tau ~ 1.2, epsilon = 0.4, r_h / 2 r_p = 0.675, a 60 x 60 r_h box): wakes within a few orbits.
+# (tau ~ 1.2, epsilon = 0.4, r_h / 2 r_p = 0.675, a 60 x 60 r_h box), whose wakes form within
+# the first orbit, by the fastest validated method: SEI at its default step (t_K / 1000) with
+# float32 direct gravity (docs/validation/accuracy.md, this row over 4 seeds: float32 - float64
+# +0.05 +- 0.31 in vx_rms, SEI and Hermite alike). 4 orbits take 14 s warm, 36 s with numba's
+# first compilation, on the 2-core development machine beside one busy process; snapshots
+# 1/8 orbit apart give analyze its ellipse and plot its tracks. The paper's Hermite is one
+# flag away (--integrator hermite).
 DEFAULT_RUN = {"n": 2460, "lx": 60.0, "ly": 60.0, "epsilon": 0.4, "rh_ratio": 0.675,
-               "orbits": 10.0}
+               "integrator": "sei", "gravity": "direct", "gravity_precision": "float32",
+               "orbits": 4.0, "snapshot_every": 0.125}
+# float32 pair arithmetic exists only for SEI with direct gravity: a --integrator or --gravity
+# that leaves that pair drops the default run's float32 (--integrator hermite: the paper's
+# method, float64) unless --gravity-precision is given too.
+FLOAT32_METHOD = {"integrator": "sei", "gravity": "direct"}
 # Giving any of these (or a config file) replaces DEFAULT_RUN by RingConfig's own defaults.
 # analyze and plot report in Hill units, or in SI for a ring given in SI (its config's scale)
 UNIT_SYSTEMS = ("hill", "si")
@@ -114,12 +125,24 @@ class _Group(click.Group):
 def cli():
     """ringbox: a local shearing-box N-body simulator of dense planetary rings.
 
-    Times you type are in orbits; run files are HDF5 (see the README for their layout).
+    Times you type are in orbits; run files are HDF5 (their layout: docs/guide/run-file.md).
     """
+
+
+# numba's OpenMP threads busy-wait between parallel loops by default. Where another process
+# holds a core, a spinning thread takes the time of the thread it waits for: on the 2-core
+# development machine beside one busy process the default run took 143 s, against 14 s with
+# the waiting threads asleep (at a load of 8-9: 211 s against 35 s), the same run bit for bit.
+# The user's own setting wins.
+OMP_WAIT_POLICY = "PASSIVE"
 
 
 def main(argv=None):
     """Entry point of the ``ringbox`` script and of ``python -m ringbox``."""
+    import os
+
+    # before any command starts the OpenMP runtime, which reads it once
+    os.environ.setdefault("OMP_WAIT_POLICY", OMP_WAIT_POLICY)
     cli.main(args=argv, prog_name="ringbox")
 
 
@@ -165,16 +188,21 @@ def _uses_default_run(config_file: Path | None, flags: dict) -> bool:
 
 
 def _run_inputs(config_file: Path | None, flags: dict) -> dict:
-    """RingConfig inputs: DEFAULT_RUN or nothing, then the TOML's keys, then the flags given;
-    --physical KEY=VALUE entries go over the TOML's [physical] table (expanded to Hill units
-    by config.expand_physical, which run_cmd calls)."""
+    """RingConfig inputs: DEFAULT_RUN or nothing, then the TOML's keys, then the flags given
+    (a method flag that leaves SEI with direct gravity drops DEFAULT_RUN's float32:
+    FLOAT32_METHOD); --physical KEY=VALUE entries go over the TOML's [physical] table
+    (expanded to Hill units by config.expand_physical, which run_cmd calls)."""
     physical = _physical_flags(flags.pop("physical", None) or ())
     flags["physical"] = physical or None
     given = {k: v for k, v in flags.items() if v is not None and k != "physical"}
-    inputs = dict(DEFAULT_RUN) if _uses_default_run(config_file, flags) else {}
+    default = _uses_default_run(config_file, flags)
+    inputs = dict(DEFAULT_RUN) if default else {}
     if config_file is not None:
         inputs.update(_read_toml(config_file))
     inputs.update(given)
+    if (default and "gravity_precision" not in given
+            and any(inputs[k] != v for k, v in FLOAT32_METHOD.items())):
+        del inputs["gravity_precision"]
     if physical:
         table = inputs.get("physical", {})
         if not isinstance(table, dict):
@@ -396,8 +424,9 @@ def _run_to_the_end(sim, path: Path, **run_args) -> None:
     wall0 = time.perf_counter()
     try:
         sim.run(progress=True, **run_args)
-    except FileExistsError as e:
-        raise RingboxError(f"{e}.") from None
+    except FileExistsError:  # made since the check: the CLI's words, not the API's force=True
+        raise RingboxError(f"'{path}' exists; give --force to overwrite it, or another "
+                           "--output.") from None
     except ConfigError as e:  # runfile.RunFileBusy: a writer that started since the check
         raise RingboxError(str(e)) from None
     except RunFileWriteError as e:
@@ -420,14 +449,17 @@ collisions, integrator, orbits, sample_every, snapshot_every, checkpoint_every a
 numerical parameters); flags override its keys. Of n, tau, lx and ly give at most three: the
 rest is derived (tau = n pi r_p^2 / (lx ly)).
 
-\b
-With no config file and none of --tau, --n, --lx, --ly, --epsilon,
---rh-ratio, this is the DEFAULT run, the first row of Daisaka & Ida
-(1999) Table 3: n = {_D['n']}, lx = ly = {_D['lx']:g} r_h, epsilon = {_D['epsilon']},
-rh_ratio = {_D['rh_ratio']} (tau ~ 1.2), {_D['orbits']:g} orbits: it shows wakes.
-As soon as a config file or one of those physics flags is given,
-whatever is not given takes RingConfig's defaults instead (tau = 0.4,
-epsilon = 0.5, rh_ratio = 0.82, a 68.3 x 68.3 r_h box, 10 orbits).
+With no config file and no physics flag (--tau, --n, --lx, --ly, --epsilon, --rh-ratio,
+--size-*, --physical) this is the DEFAULT run, the first row of Daisaka & Ida (1999) Table 3:
+n = {_D['n']}, lx = ly = {_D['lx']:g} r_h, epsilon = {_D['epsilon']}, rh_ratio = {_D['rh_ratio']}
+(tau ~ 1.2), {_D['orbits']:g} orbits, a snapshot every {_D['snapshot_every']:g} orbit, by the
+fastest validated method ({_D['integrator']}, {_D['gravity']} gravity in
+{_D['gravity_precision']}): it shows wakes in under a minute. Any other flag keeps the
+default run and changes only its own part: --orbits, --seed, and the method flags
+(--integrator hermite: the paper's method, direct gravity in float64; --gravity tree: sei
+with the tree, in float64). As soon as a config file or a physics flag is given, whatever is
+not given takes RingConfig's defaults instead (tau = 0.4, epsilon = 0.5, rh_ratio = 0.82, a
+68.3 x 68.3 r_h box, 10 orbits, integrator hermite, direct gravity in float64).
 
 Without --output the file is ringbox-YYYYmmdd-HHMMSS.h5 in the current directory; the picture
 is the same name with .png. Times are in orbits.
@@ -447,7 +479,8 @@ is the same name with .png. Times are in orbits.
 @click.option("--seed", type=int, help="Seed of the initial conditions.")
 @click.option("--gravity", type=click.Choice(GRAVITY_CHOICES), help="Self-gravity solver.")
 @click.option("--collisions/--no-collisions", default=None, help="Inelastic collisions (on).")
-@click.option("--integrator", type=click.Choice(INTEGRATOR_CHOICES), help="Integrator.")
+@click.option("--integrator", type=click.Choice(INTEGRATOR_CHOICES),
+              help="Integrator (the default run's: sei; RingConfig's: hermite, the paper's).")
 @click.option("--restitution", type=click.Choice(RESTITUTION_CHOICES),
               help="Collision law (constant: epsilon at every impact speed; bridges, power: "
                    "falling with the impact speed, min(1, (v_n / v_c)^-exponent)).")
@@ -470,7 +503,7 @@ is the same name with .png. Times are in orbits.
               help="A ring in SI, one key of the [physical] table each (repeat it): planet, "
                    "a [m], density [kg/m^3], radius or r_min, r_max [m], size_index, tau or "
                    "sigma [kg/m^2], lx, ly [m] or lx_lambda_cr, ly_lambda_cr, restitution, "
-                   "epsilon, v_c [m/s], exponent, floor (README: physical units).")
+                   "epsilon, v_c [m/s], exponent, floor (docs/guide/physical-units.md).")
 @click.option("--snapshot-every", "snapshot_every", type=float,
               help="Snapshot cadence [orbits].")
 @click.option("--checkpoint-every", "checkpoint_every", type=float,
@@ -503,7 +536,8 @@ def run_cmd(config_file, output, force, **flags):
         sim = Simulation(cfg)
     except ConfigError as e:
         raise RingboxError(str(e)) from None
-    what = " (the default run: Daisaka & Ida 1999, Table 3, row 1)" if is_default else ""
+    what = (f" (the default run: Daisaka & Ida 1999, Table 3, row 1, by {cfg.integrator}, "
+            f"{cfg.gravity} gravity in {cfg.gravity_precision})" if is_default else "")
     sizes = ("" if cfg.sizes.uniform else f", radii {cfg.r_min:.3g}-{cfg.r_p:.3g} r_h "
              f"(q = {cfg.size_index:g})")
     law = (f"epsilon = {cfg.epsilon:g}" if cfg.restitution == "constant"
@@ -817,10 +851,14 @@ PLOT_HELP = """PNG figures of a run (the movie: an animated GIF).
   snapshot     face-on and edge-on view of one snapshot (Fig. 2)
   timeseries   velocity dispersions in time, t_min and the mean marked (Fig. 4)
   spectrum     power spectrum of vx_rms(t) after t_min, the peak marked (Fig. 6)
+  viscosity    the viscosity's parts (translational, collisional, gravitational) and their
+               sum in time, and the energy balance
   velocity     (vx, vy + 1.5 x) of one snapshot, the major axis drawn (Fig. 8b)
   ks           cumulative distribution of vx / vx_rms against the Gaussian (Fig. 8c)
   tracks       x(t), vx(t) of a few particles, continuous across the boundary (Figs. 8d, 8e)
   bulk         bulk and local vx dispersions over the snapshots (Fig. 11)
+  regions      three small regions of one snapshot marked in space and in the total, local
+               and bulk velocity spaces (Figs. 10, 12)
   correlation  autocorrelation map and its cross sections, lambda_ob marked (Figs. 13, 14)
   movie        face-on view over all snapshots, RUN-movie.gif (.mp4 with -o, needs ffmpeg)
   all          every kind but movie (add --movie for it too)
@@ -836,13 +874,13 @@ spectrum, say) is skipped with a note on stderr.
 @click.option("--kind", type=click.Choice([*PLOT_KINDS, "all"]), default="all",
               show_default=True, help="Which figure(s).")
 @click.option("--snapshot", "index", type=int, default=-1, show_default=True,
-              help="Snapshot index for snapshot, velocity, ks (the last of three) and "
-                   "correlation (negative counts from the end).")
+              help="Snapshot index for snapshot, velocity, ks (the last of three), regions "
+                   "and correlation (negative counts from the end).")
 @click.option("--ids", help="Comma-separated particle ids for --kind tracks (default: three "
                             "spread over the ids).")
 @click.option("--t-min", "t_min", type=float,
-              help="Start of the equilibrium part [orbits] for timeseries and spectrum "
-                   "(default: the relaxation time of vx_rms).")
+              help="Start of the equilibrium part [orbits] for timeseries, spectrum and "
+                   "viscosity (default: the relaxation time of vx_rms).")
 @click.option("--movie", "with_movie", is_flag=True, help="With --kind all, make the movie too.")
 @click.option("--output", "-o", type=click.Path(dir_okay=False, path_type=Path),
               help="File to write (one kind only; default RUN-<kind>.png, RUN-movie.gif).")
@@ -1239,6 +1277,14 @@ class RunFailed(click.ClickException):
     exit_code = 1
 
 
+def _made_line(done: dict) -> str:
+    """What a sweep did (tools.sweep.sweep's results: each run's status before it)."""
+    made = sorted(k for k, v in done.items() if v["before"] == "missing")
+    resumed = sorted(k for k, v in done.items() if v["before"] == "partial")
+    return (f"runs: {len(done) - len(made) - len(resumed)} already finished; made: "
+            f"{', '.join(made) or 'none'}; resumed: {', '.join(resumed) or 'none'}")
+
+
 @cli.command("reproduce", help=REPRODUCE_HELP)
 @click.argument("name", metavar="NAME")
 @click.option("--quick", is_flag=True, help="A CI-sized version: fewer orbits and particles.")
@@ -1301,16 +1347,175 @@ def reproduce_cmd(name, quick, scheduler, out, report_dir, workers, step_study, 
     else:
         try:
             done = reproduce.run_experiment(exp, out, scheduler=scheduler, n_workers=workers,
-                                            progress=True)
+                                            progress=f"ringbox reproduce {name}")
         except ConfigError as e:
             raise RingboxError(str(e)) from None
         except SweepError as e:
             raise RunFailed(f"{e}.") from None
-        made = sorted(k for k, v in done.items() if v["status"] == "missing")
-        resumed = sorted(k for k, v in done.items() if v["status"] == "partial")
-        click.echo(f"runs: {len(done) - len(made) - len(resumed)} already finished; made: "
-                   f"{', '.join(made) or 'none'}; resumed: {', '.join(resumed) or 'none'}",
-                   err=True)
+        click.echo(_made_line(done), err=True)
     report = reproduce.write_report(exp, out, report_dir, partial=no_run)
     click.echo(f"report:  {report}")
     click.echo(f"results: {report.with_name('results.json')}")
+
+
+# --- sweep ----------------------------------------------------------------------------------
+
+SWEEP_HELP = """Run a grid of simulations, tabulate what ringbox analyze finds in each, and plot.
+
+GRID.toml holds RingConfig keys, the base of every run (a [physical] table too, as for
+ringbox run), and a [grid] table of lists: every combination of one value from each list is
+a run (the Cartesian product). [[runs]] tables add runs one by one (their keys are swept
+too), beside a [grid] or instead of it:
+
+\b
+  n = 400                 # the base: every run's
+  lx = 40.0
+  ly = 40.0
+  integrator = "sei"
+  orbits = 5.0
+  [grid]
+  epsilon = [0.1, 0.5]    # 2 x 2 = 4 runs
+  rh_ratio = [0.7, 0.82]
+  [[runs]]                # and a fifth
+  epsilon = 0.9
+  rh_ratio = 1.0
+
+Each run is its own file DIR/<name>.h5, named after its swept values
+(epsilon0.1_rh_ratio0.7.h5; DIR: --out, default runs/sweeps/<GRID's name>). Running the
+same command again skips the finished runs and resumes the unfinished ones from their
+checkpoints; a file made with another configuration is an error. The runs go in parallel
+through dask.distributed, as for ringbox reproduce: a LocalCluster with one worker process
+per core (--workers), or an existing cluster (--scheduler ADDRESS).
+
+The summary table, --csv (default DIR/summary.csv), has one row per run: its name, its
+status, the swept values, then every quantity of ringbox analyze (a swept quantity of the
+same name, such as tau, is the asked value; the run's own is <key>_summary). Summaries are
+kept in DIR/summaries.json and redone only for run files that changed. --plot QTY:PARAM
+(repeat it) draws a quantity of the table against a swept parameter, one line per
+combination of the other swept values, with the errors of the mean as bars where the table
+has <QTY>_err: DIR/<QTY>-vs-<PARAM>.png. --no-run tabulates and plots the files as they
+are. examples/grid.toml is Tables 1 and 2 of the paper in miniature.
+"""
+
+
+def _plot_specs(specs, grid, grid_file: Path) -> list[tuple[str, str]]:
+    """--plot QTY:PARAM entries as (quantity, parameter), or a RingboxError for a bad one."""
+    from .paper.summary import KEYS
+
+    out = []
+    for spec in specs:
+        quantity, sep, param = (x.strip() for x in spec.partition(":"))
+        if not sep or not quantity or not param:
+            raise RingboxError(f"--plot takes QTY:PARAM, a quantity of ringbox analyze and a "
+                               f"swept parameter (vx_rms:{grid.params[0]}), got {spec!r}.")
+        if quantity not in KEYS:
+            raise RingboxError(f"--plot {spec}: {quantity!r} is not a quantity of ringbox "
+                               f"analyze; they are {', '.join(KEYS)}.")
+        if param not in grid.params:
+            raise RingboxError(f"--plot {spec}: {param!r} is not a swept parameter of "
+                               f"'{grid_file}'; they are {', '.join(grid.params)}.")
+        out.append((quantity, param))
+    return out
+
+
+def _sweep_figure_path(out: Path, quantity: str, param: str) -> Path:
+    return out / f"{quantity}-vs-{param}.png"
+
+
+@cli.command("sweep", help=SWEEP_HELP)
+@click.argument("grid_file", metavar="GRID.toml", type=click.Path(path_type=Path))
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path),
+              help="Directory of the run files (default runs/sweeps/<GRID's name>).")
+@click.option("--workers", type=int,
+              help="Worker processes of the LocalCluster (default: one per core).")
+@click.option("--scheduler", metavar="ADDRESS",
+              help="Address of a running dask scheduler (default: a LocalCluster here).")
+@click.option("--plot", "plot_specs", multiple=True, metavar="QTY:PARAM",
+              help="Draw quantity QTY of the table against swept parameter PARAM, "
+                   "DIR/QTY-vs-PARAM.png (repeat it for more).")
+@click.option("--csv", "csv_path", type=click.Path(dir_okay=False, path_type=Path),
+              help="The summary table (default DIR/summary.csv).")
+@click.option("--t-min", "t_min", type=float,
+              help="Start of the equilibrium averages [orbits] (default: each run's "
+                   "relaxation time of vx_rms, by MSER).")
+@click.option("--no-run", "no_run", is_flag=True,
+              help="Run nothing: tabulate and plot the run files as they are.")
+def sweep_cmd(grid_file, out, workers, scheduler, plot_specs, csv_path, t_min, no_run):
+    from .core.config import ConfigError
+    from .tools import sweep as S
+
+    if workers is not None and workers < 1:
+        raise RingboxError(f"--workers must be at least 1, got {workers}.")
+    if workers is not None and scheduler:
+        raise RingboxError("--workers applies to the local cluster; not with --scheduler.")
+    if t_min is not None and not (_is_number(t_min) and t_min >= 0):
+        raise RingboxError(f"--t-min must be a number of orbits >= 0, got {t_min!r}.")
+    try:
+        grid = S.Grid.from_toml(grid_file)
+    except ConfigError as e:
+        raise RingboxError(str(e)) from None
+    specs = _plot_specs(plot_specs, grid, grid_file)
+    out = Path(out) if out is not None else S.DEFAULT_SWEEP_ROOT / grid_file.stem
+    if out.exists() and not out.is_dir():
+        raise RingboxError(f"--out '{out}' exists and is not a directory.")
+    tasks = grid.tasks(out)
+    try:
+        before = {t.name: S.status(t.path, r.config) for t, r in zip(tasks, grid.runs,
+                                                                      strict=True)}
+    except ConfigError as e:  # MismatchError: a file of another configuration
+        raise RingboxError(str(e)) from None
+    if no_run and all(s == "missing" for s in before.values()):
+        raise RingboxError(f"--no-run: none of the {len(tasks)} run files is in '{out}'; "
+                           "nothing to tabulate.")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise RingboxError(f"Cannot create --out '{out}': {e.strerror or e}.") from None
+    csv_path = Path(csv_path) if csv_path is not None else out / "summary.csv"
+    _check_figure_output(csv_path, "--csv file", {".csv"})
+    for quantity, param in specs:
+        _check_figure_output(_sweep_figure_path(out, quantity, param), "figure")
+    n_done = sum(s == "finished" for s in before.values())
+    click.echo(f"ringbox {__version__}: {len(tasks)} runs of '{grid_file}' over "
+               f"{', '.join(grid.params)} in {out}, {n_done} finished", err=True)
+    failure = None
+    if not no_run:
+        try:
+            done = S.sweep(tasks, scheduler=scheduler, n_workers=workers,
+                           progress=f"ringbox sweep {grid_file.name}")
+        except ConfigError as e:
+            raise RingboxError(str(e)) from None
+        except S.SweepError as e:
+            failure = e  # the table of the others first
+        else:
+            click.echo(_made_line(done), err=True)
+    show = sys.stderr.isatty()
+
+    def progress(k, total):
+        if show:
+            click.echo(f"\ranalysing run {k}/{total}", err=True, nl=k == total)
+
+    from .paper.summary import QUANTITIES, AnalysisError
+
+    try:
+        rows = S.summary_table(grid, out, t_min_orbits=t_min, progress=progress)
+    except (AnalysisError, ConfigError) as e:
+        raise RingboxError(str(e)) from None
+    S.write_csv(rows, csv_path, S.table_columns(grid))
+    click.echo(f"table:   {csv_path}")
+    units = {key: unit for key, unit, _ in QUANTITIES}
+    for quantity, param in specs:
+        path = _sweep_figure_path(out, quantity, param)
+        unit = units[quantity]
+        try:
+            fig = plots.draw_sweep(rows, S.summary_column(grid, quantity), param,
+                                   others=[p for p in grid.params if p != param],
+                                   ylabel=f"{quantity} [{unit}]" if unit else quantity,
+                                   title=f"{grid_file.name}: {quantity} against {param}")
+        except plots.CannotPlot as e:
+            click.echo(f"ringbox: note: no figure of {quantity} against {param}: {e}.",
+                       err=True)
+            continue
+        click.echo(f"figure:  {plots.save(fig, path)}")
+    if failure is not None:
+        raise RunFailed(f"{failure}.")

@@ -339,7 +339,9 @@ def draw_spectrum(period, power, *, peak=None, peak_err=None, candidate=None,
 def draw_velocity(u_x, u_y, *, angle=None, axis_ratio=None, t=None, title=None) -> Figure:
     """Scatter of the peculiar velocities (vx, vy + 1.5 x) of one snapshot, like Fig. 8b, with
     the major axis of the distribution (``angle`` in degrees from +vx towards +vy, as
-    ``analysis.velocity_ellipse`` gives it) drawn through the mean."""
+    ``analysis.velocity_ellipse`` gives it) drawn through the mean. The heading gives the time
+    (``t`` in 1/Omega) under ``title``, and N when there is no title (a run's title,
+    ``run_title``, says N itself)."""
     u_x = np.asarray(u_x, dtype=float)
     u_y = np.asarray(u_y, dtype=float)
     fig = _new_figure(figsize=(5.2, 5.0), layout="constrained")
@@ -364,8 +366,11 @@ def draw_velocity(u_x, u_y, *, angle=None, axis_ratio=None, t=None, title=None) 
     ax.set_aspect("equal")
     ax.axhline(0, color="0.7", lw=0.5, zorder=0)
     ax.axvline(0, color="0.7", lw=0.5, zorder=0)
-    heading = f"N = {len(u_x):,}" if t is None else f"{_orbits_label(t)},  N = {len(u_x):,}"
-    ax.set_title(heading if title is None else f"{title}\n{heading}", fontsize="medium")
+    # N only without a title: figure_velocity's, run_title, states it already
+    heading = ",  ".join(x for x in (None if t is None else _orbits_label(t),
+                                     f"N = {len(u_x):,}" if title is None else None) if x)
+    ax.set_title(f"{title}\n{heading}" if title and heading else title or heading,
+                 fontsize="medium")
     _ticks_in(ax)
     return fig
 
@@ -816,6 +821,65 @@ def draw_series_overlay(series, *, ylabel=r"$\langle v_x^2\rangle^{1/2}\ [r_h\Om
     ax.set(xlabel=r"$t\ [T_K]$", ylabel=ylabel)
     ax.set_ylim(bottom=0)
     ax.legend(frameon=False, fontsize="small", ncols=2 if len(series) > 6 else 1)
+    if title:
+        ax.set_title(title, fontsize="medium")
+    _ticks_in(ax)
+    return fig
+
+
+def _is_real(v) -> bool:
+    return isinstance(v, int | float | np.integer | np.floating) and not isinstance(v, bool)
+
+
+def draw_sweep(rows, quantity: str, param: str, *, others=(), err: str | None = None,
+               xlabel: str | None = None, ylabel: str | None = None, title=None) -> Figure:
+    """A quantity of a sweep's summary table against one swept parameter, one line per
+    combination of the values of the ``others`` swept parameters (``ringbox sweep --plot``).
+
+    ``rows``: dicts, one per run (``ringbox.tools.sweep.summary_table``), holding ``param``,
+    the ``others`` and ``quantity`` (any units: the labels say them). Error bars from the
+    column ``err`` (default ``<quantity>_err`` where rows hold it: the error of the mean). A
+    run whose quantity is None or not finite is left out; a numeric ``param`` is an axis in
+    its units, any other (integrator names, booleans) is categorical, in the order met.
+    CannotPlot when no run has a finite value of ``quantity``, or it is not a number.
+    """
+    rows = list(rows)
+    if err is None and any(r.get(f"{quantity}_err") is not None for r in rows):
+        err = f"{quantity}_err"
+    text = [r[quantity] for r in rows if r.get(quantity) is not None
+            and not _is_real(r[quantity])]
+    if text:
+        raise CannotPlot(f"{quantity} is not a number (it is {text[0]!r} for a run)")
+    points = [r for r in rows if _is_real(r.get(quantity)) and math.isfinite(r[quantity])
+              and r.get(param) is not None]
+    if not points:
+        raise CannotPlot(f"no run has a value of {quantity}")
+    numeric = all(_is_real(r[param]) for r in points)
+    order = list(dict.fromkeys(r[param] for r in rows if r.get(param) is not None))
+    position = (lambda v: float(v)) if numeric else order.index
+    groups: dict[tuple, list] = {}
+    for r in points:
+        groups.setdefault(tuple(r.get(o) for o in others), []).append(r)
+    fig = _new_figure(figsize=(6.0, 4.2), layout="constrained")
+    ax = fig.subplots()
+    for k, (key, members) in enumerate(groups.items()):
+        members.sort(key=lambda r: position(r[param]))
+        x = [position(r[param]) for r in members]
+        y = [float(r[quantity]) for r in members]
+        yerr = None
+        if err is not None:
+            yerr = [float(r[err]) if _is_real(r.get(err)) and math.isfinite(r[err]) else 0.0
+                    for r in members]
+        label = ", ".join(f"{o} = {v:g}" if _is_real(v) else f"{o} = {v}"
+                          for o, v in zip(others, key, strict=True)) or None
+        ax.errorbar(x, y, yerr=yerr, fmt=_MARKERS[k % len(_MARKERS)],
+                    ls=_LINE_STYLES[(k // 10) % len(_LINE_STYLES)], color=f"C{k % 10}",
+                    ms=5, capsize=3, lw=1.0, label=label)
+    if not numeric:
+        ax.set_xticks(range(len(order)), [str(v) for v in order])
+    ax.set(xlabel=xlabel or param, ylabel=ylabel or quantity)
+    if others:
+        ax.legend(frameon=False, fontsize="small", ncols=2 if len(groups) > 6 else 1)
     if title:
         ax.set_title(title, fontsize="medium")
     _ticks_in(ax)

@@ -8,7 +8,8 @@ The paper measures the period of the regular oscillation of <vx^2>^(1/2)(t) (sam
   linear trend, tapered by a window (Hann by default) and optionally zero-padded;
 - ``peak_period`` finds the most significant peak between ``min_period`` and ``max_period``
   against a fitted AR(1) red-noise background, calls it a regular oscillation when it is
-  both significant and carries at least half of the series' variance, refines its period by
+  significant, carries at least half of the series' variance and is a peak inside the band,
+  not the edge of a rise that goes on beyond it (``EDGE_DROP``), refines its period by
   a parabola through the log power of the three bins around it (exact for a Gaussian-shaped
   peak, and the Hann main lobe is close to one), and quotes the peak's half width at half
   maximum as the uncertainty;
@@ -45,17 +46,28 @@ PEAK_BINS = 3
 #: oscillation does not produce a degenerate (r -> 1) background.
 MAX_LAG1 = 0.999
 
+#: A candidate is a peak only if the significance falls below this share of its own value
+#: between it and each end of the searched band: its half maximum lies inside the band on both
+#: sides, so it has a period and a width there. Otherwise it is the edge of a rise that goes on
+#: beyond the band (a short series' red excess over the AR(1) fit rising to its long-period end:
+#: a 3-orbit run gave significance 21 and 87% of the variance at exactly T / 4), and is no
+#: regular oscillation whatever its significance.
+EDGE_DROP = 0.5
+
 #: Default zero-padding factor of ``peak_period``: the periodogram is evaluated on a grid this
 #: many times finer than the natural 1/T spacing, so the peak and its half width are sampled.
 PAD = 8
 
 
 class PeakPeriod(NamedTuple):
-    period: float | None  # None unless the peak is a regular oscillation (both tests pass)
+    period: float | None  # None unless the peak is a regular oscillation (every test passes)
     uncertainty: float | None  # half width at half maximum of the peak, as a period
     significance: float  # peak power / fitted red-noise background
     power_fraction: float  # share of the series' variance in the peak
     candidate: float  # period of the most significant peak, whatever the tests say
+    # "long" or "short": the candidate is that end of the band (EDGE_DROP), not a peak in it
+    edge: str | None = None
+    band: tuple[float, float] | None = None  # (min_period, max_period) searched, units of t
 
 
 def _uniform_step(t: np.ndarray) -> float:
@@ -117,11 +129,17 @@ def power_spectrum(t, x, *, window: str = "hann", detrend: str = "linear", pad: 
     return freq, power
 
 
-def _band(freq: np.ndarray, n: int, dt: float, min_period, max_period) -> np.ndarray:
+def _band_limits(n: int, dt: float, min_period, max_period) -> tuple[float, float]:
+    """(min_period, max_period) searched: the given ones, else [4 dt, n dt / 4]."""
     lo = 4.0 * dt if min_period is None else float(min_period)
     hi = n * dt / 4.0 if max_period is None else float(max_period)
     if not 0 < lo < hi:
         raise ValueError(f"need 0 < min_period < max_period, got {lo} and {hi}")
+    return lo, hi
+
+
+def _band(freq: np.ndarray, n: int, dt: float, min_period, max_period) -> np.ndarray:
+    lo, hi = _band_limits(n, dt, min_period, max_period)
     band = (freq >= 1.0 / hi) & (freq <= 1.0 / lo) & (freq > 0)
     if band.sum() < 3:
         raise ValueError("the period band holds fewer than 3 frequencies; widen it or use a "
@@ -136,13 +154,17 @@ def _lag1(y: np.ndarray) -> np.ndarray:
     return np.clip(r, 0.0, MAX_LAG1)
 
 
-def _detect(x: np.ndarray, dt: float, min_period, max_period, pad: int, window: str):
-    """(freq, power, i, significance, power_fraction) along the last axis of x.
+def _detect(x: np.ndarray, dt: float, min_period, max_period, pad: int, window: str,
+            with_edge: bool = False):
+    """(freq, power, i, significance, power_fraction) along the last axis of x, and with
+    ``with_edge`` the edge code after them.
 
     i is the padded bin of the most significant peak in the band: the highest ratio of the
     power to the fitted AR(1) background. Its significance is that ratio, and its power
     fraction the share of the series' (detrended, windowed) variance within +-PEAK_BINS
-    natural bins of it.
+    natural bins of it. The edge code is 1 when the ratio does not fall below EDGE_DROP of
+    the peak's between it and the band's long-period end (its lowest frequency), else -1 when
+    it does not toward the short-period end, else 0 (a peak inside the band).
     """
     n = x.shape[-1]
     freq, power = _periodogram(x, dt, window, "linear", pad)
@@ -169,7 +191,15 @@ def _detect(x: np.ndarray, dt: float, min_period, max_period, pad: int, window: 
     peak = (np.take_along_axis(csum, hi[..., None], axis=-1)[..., 0]
             - np.take_along_axis(csum, lo[..., None], axis=-1)[..., 0])
     fraction = np.where(total > 0, peak / np.where(total > 0, total, 1.0), 0.0)
-    return freq, power, i, significance, fraction
+    if not with_edge:
+        return freq, power, i, significance, fraction
+    # the band runs from low to high frequency: up to k is its long-period side
+    j = np.arange(ratio.shape[-1])
+    floor = EDGE_DROP * significance
+    long_side = np.min(np.where(j <= k[..., None], ratio, np.inf), axis=-1) >= floor
+    short_side = np.min(np.where(j >= k[..., None], ratio, np.inf), axis=-1) >= floor
+    edge = np.where(long_side, 1, np.where(short_side, -1, 0))
+    return freq, power, i, significance, fraction, edge
 
 
 def red_noise_significance(n: int, r: float = 0.0, min_period: float | None = None,
@@ -214,14 +244,20 @@ def peak_period(t, x, min_period: float | None = None, max_period: float | None 
     process fitted to the detrended series (its lag-1 autocorrelation r gives the shape
     (1 - r^2) / (1 - 2 r cos(2 pi f dt) + r^2), the median of power / shape its level, a
     periodogram ordinate being background x chi^2_2 / 2 with median ln 2), and the candidate
-    is the bin of highest power / background: its ``significance``. Two conditions make it
+    is the bin of highest power / background: its ``significance``. Three conditions make it
     the period of a regular oscillation, as the paper's strong peak at tau = 1.2 is:
     - significance > ``threshold`` (not noise: <1% false alarms, see SIGNIFICANCE_THRESHOLD);
     - ``power_fraction`` >= ``min_power_fraction``: the peak (+-PEAK_BINS natural bins)
       carries at least half of the series' variance, i.e. the oscillation dominates the
       fluctuation. A pure sine of amplitude A in white noise of variance s^2 has the fraction
       (A^2 / 2) / (A^2 / 2 + s^2). A weak but real oscillation (the paper's "no peak" at
-      tau = 0.3 still holds one of ~1.5% amplitude near 0.5 t_K) fails this one.
+      tau = 0.3 still holds one of ~1.5% amplitude near 0.5 t_K) fails this one;
+    - it is a peak inside the band: its significance falls below ``EDGE_DROP`` (half) of its
+      value between it and each end of the band. A maximum at (or still rising toward) an end
+      is the edge of power that goes on beyond the band, not a period: ``edge`` is then
+      "long" or "short" (which end), and ``candidate`` that bin's period, unrefined. In the
+      default band a sine in noise needs about 5 cycles in the series to pass (its Hann peak's
+      half width is ~0.72 / T, and the band ends at 4 / T).
 
     The period is refined by a parabola through the log power of the peak bin of the
     zero-padded (``pad``) periodogram and its two neighbours (a Gaussian-shaped peak is a
@@ -231,29 +267,33 @@ def peak_period(t, x, min_period: float | None = None, max_period: float | None 
     a pure sine, broader when the oscillation itself drifts or is damped, as Fig. 7d's wider
     peaks are), not a statistical standard error.
 
-    Returns ``PeakPeriod(period, uncertainty, significance, power_fraction, candidate)``;
-    ``candidate`` is the refined period of the most significant peak whatever the tests say,
-    period and uncertainty are it and its width when both tests pass, else None.
+    Returns ``PeakPeriod(period, uncertainty, significance, power_fraction, candidate, edge,
+    band)``; ``candidate`` is the refined period of the most significant peak whatever the
+    tests say, period and uncertainty are it and its width when every test passes, else None;
+    ``band`` is the (min_period, max_period) searched.
     """
     t = np.asarray(t, dtype=float)
     x = np.asarray(x, dtype=float)
     if x.shape != t.shape:
         raise ValueError("t and x must have the same shape")
     dt = _uniform_step(t)
-    freq, power, i, significance, fraction = _detect(x, dt, min_period, max_period, pad,
-                                                    window)
+    band = _band_limits(len(x), dt, min_period, max_period)
+    freq, power, i, significance, fraction, edge_code = _detect(
+        x, dt, min_period, max_period, pad, window, with_edge=True)
     i, significance, fraction = int(i), float(significance), float(fraction)
+    edge = {1: "long", -1: "short"}.get(int(edge_code))
     peak = float(power[i])
     df = freq[1] - freq[0]
     f_peak = freq[i]
-    if 0 < i < len(power) - 1 and np.all(power[i - 1:i + 2] > 0):
+    # a parabola through a slope that rises out of the band would put the "peak" outside it
+    if edge is None and 0 < i < len(power) - 1 and np.all(power[i - 1:i + 2] > 0):
         la, lb, lc = np.log(power[i - 1:i + 2])
         denom = la - 2.0 * lb + lc
         if denom < 0:
             f_peak = freq[i] + 0.5 * df * (la - lc) / denom
     candidate = 1.0 / f_peak
-    if not (significance > threshold and fraction >= min_power_fraction):
-        return PeakPeriod(None, None, significance, fraction, float(candidate))
+    if edge is not None or not (significance > threshold and fraction >= min_power_fraction):
+        return PeakPeriod(None, None, significance, fraction, float(candidate), edge, band)
     # half width at half maximum on each side, by linear interpolation of the power
     half = 0.5 * peak
     widths = []
@@ -269,4 +309,4 @@ def peak_period(t, x, min_period: float | None = None, max_period: float | None 
         widths.append(freq[j] - df * (half - power[j]) / (power[j - 1] - power[j]) - f_peak)
     hwhm_f = float(np.mean(widths)) if widths else df
     return PeakPeriod(float(candidate), float(candidate**2 * hwhm_f), significance, fraction,
-                      float(candidate))
+                      float(candidate), None, band)

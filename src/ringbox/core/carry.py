@@ -44,7 +44,15 @@ import numpy as np
 from . import durable, units
 from .config import ConfigError
 from .filelock import drop_lock, take_lock
-from .runfile import _FILE_SPACE, RunFileWriteError, check_output, open_run, write_image
+from .runfile import (
+    _FILE_SPACE,
+    SCALE_ATTRS,
+    RunFileWriteError,
+    check_output,
+    describe_timeseries,
+    open_run,
+    write_image,
+)
 
 # Snapshots kept by default: the first cadence times after the relaxation, evenly spaced over
 # the run to its end, at most this many (plus the last). At N 42780 a float32 snapshot packs
@@ -263,7 +271,10 @@ def _copy(src: h5py.File, dst: h5py.File, kept, dtype: str, record: dict) -> dic
         out = ts.create_dataset(name, data=ds[...], maxshape=(None,),
                                 chunks=ds.chunks or True, fillvalue=ds.fillvalue,
                                 **_COMPRESSION)
-        _copy_attrs(ds.attrs, out.attrs)
+        # the dimension-scale attributes are references into src: describe_timeseries makes
+        # them anew in dst
+        _copy_attrs(ds.attrs, out.attrs, skip=SCALE_ATTRS)
+    describe_timeseries(ts)
     max_error = {"pos": 0.0, "vel": 0.0}
     for name in kept:
         g, out = src["snapshots"][name], snaps.create_group(name)
@@ -295,9 +306,10 @@ def _copy_group(g: h5py.Group, out: h5py.Group) -> None:
         _copy_attrs(ds.attrs, out[key].attrs)
 
 
-def _copy_attrs(attrs, out) -> None:
+def _copy_attrs(attrs, out, skip=frozenset()) -> None:
     for key in attrs:
-        _copy_attr(attrs, out, key)
+        if key not in skip:
+            _copy_attr(attrs, out, key)
 
 
 def _copy_attr(attrs, out, key: str) -> None:

@@ -2,17 +2,25 @@
 
 Layout::
 
-    /                 attrs: config (JSON of the resolved config), ringbox_version, numpy_version,
-                      numba_version, h5py_version, threads, start_time (ISO), hostname,
-                      python_version, and any extra attributes the caller gives
-    /timeseries/NAME  equal-length 1-D datasets (resizable, chunked), one per column
+    /                 attrs: config (JSON of the resolved config), description, units_system
+                      (Hill units: r_h, 1/Omega, one orbit 2 pi), ringbox_version,
+                      numpy_version, numba_version, h5py_version, threads, start_time (ISO),
+                      hostname, python_version, and any extra attributes the caller gives
+    /timeseries/NAME  equal-length 1-D datasets (resizable, chunked), one per column; t is
+                      their HDF5 dimension scale (attr orbit = 2 pi), so netCDF readers see a
+                      table with coordinate t (``describe_timeseries``)
     /snapshots/000012 pos (N, 3) f8, vel (N, 3) f8 (full rotating-frame velocities), id (N,) i8;
-                      attr t (1/Omega); names are zero-padded indices in time order
+                      attrs t (1/Omega), t_units; names are zero-padded indices in time order
     /particles        with a size distribution only: id (N,) i8, radius (N,) f8 (r_h), mass (N,)
                       f8 (Hill units: the largest particle's is 3/2), each with attr units; fixed
                       for the run, so snapshots stay pos, vel and id
     /checkpoint       the latest restartable state: arrays as datasets, scalars and strings as
                       attributes (dicts and lists as JSON strings, named in attr ``__json__``)
+
+Every dataset has attributes ``units`` (Hill units; "" for a dimensionless number or a count)
+and ``description`` (one line), from ``TIMESERIES_COLUMNS``, ``SNAPSHOT_FIELDS``,
+``CHECKPOINT_FIELDS`` and ``_PARTICLE_FIELDS``. A file written before them reads as well (the
+reader falls back on those tables), and a commit with rows adds them to its timeseries.
 
 Robustness: the run file is never modified in place. HDF5 gives no atomic group replacement, and
 a file open for writing can be left unreadable by a kill, so every ``RunWriter.commit`` copies
@@ -50,10 +58,11 @@ from typing import NamedTuple
 import h5py
 import numpy as np
 
-from . import durable
+from . import durable, units
 from .config import ConfigError
 from .filelock import RunFileBusy, WriterLock, drop_lock, held, lock_path, take_lock
 from .outputs import check_writable, file_kind
+from .transport import COLUMN_UNITS as _TRANSPORT_UNITS
 
 _CHUNK_ROWS = 1024
 _JSON_KEYS = "__json__"
@@ -73,6 +82,153 @@ ENTRY_OVERHEAD_BYTES = 1024
 COMMIT_SLACK_BYTES = 256 * 1024
 
 
+# --- what the file's contents mean ----------------------------------------------------------
+# Every dataset carries attributes ``units`` (a string in Hill units; "" for a dimensionless
+# number or a count) and ``description`` (one line), so that a file read without ringbox (h5py,
+# h5dump, xarray) says what it holds.
+
+#: the root's ``units_system`` attribute
+UNITS_SYSTEM = ("Hill units: lengths in r_h (the mutual Hill radius of two of the largest "
+                "particles), times in 1/Omega (one orbit is 2 pi = 6.283185307179586), "
+                "G = 1, masses in r_h^3 Omega^2 / G (an equal particle's is 1.5), velocities "
+                "in r_h Omega in the frame rotating with the ring")
+#: the root's ``description`` attribute
+FILE_DESCRIPTION = ("A ringbox run: a shearing-box N-body simulation of a patch of planetary "
+                    "ring (/timeseries: a row per sample; /snapshots: the particles at times; "
+                    "/checkpoint: the state a resume continues from; config: the run's "
+                    "parameters as JSON)")
+#: the ``orbit`` attribute of the ``t`` column: one orbit in its units, 1/Omega
+ORBIT = units.T_ORBIT
+
+#: The timeseries columns: name -> (units, description). The one table of what each column
+#: means: the writer stores it with the column, ``Timeseries`` falls back on it for files
+#: written before the attributes existed. A sample's rms velocities are peculiar (vy + 1.5
+#: Omega x); the tallies (n_collisions, max_overlap, mean_epsilon, the transport columns but
+#: nu_trans, nu_grav) are over the interval since the previous sample.
+TIMESERIES_COLUMNS: dict[str, tuple[str, str]] = {
+    "t": ("1/Omega", "time of the sample (one orbit is 2 pi: attribute orbit)"),
+    "vx_rms": ("r_h Omega", "radial velocity dispersion <vx^2>^1/2, number-weighted"),
+    "vy_rms": ("r_h Omega", "azimuthal velocity dispersion <(vy + 1.5 Omega x)^2>^1/2, "
+               "number-weighted"),
+    "vz_rms": ("r_h Omega", "vertical velocity dispersion <vz^2>^1/2, number-weighted"),
+    "dt": ("1/Omega", "the last step the integrator's criteria chose (before a cadence time "
+           "shortened it)"),
+    "n_collisions": ("", "impacts since the previous sample"),
+    "max_overlap": ("", "deepest overlap since the previous sample, as a fraction of the "
+                    "pair's contact distance (2 r_p for equal spheres)"),
+    "n_steps": ("", "integration steps since the run's start"),
+    "mean_epsilon": ("", "mean coefficient of restitution of the impacts since the previous "
+                     "sample (NaN without impacts)"),
+    "vx_rms_m": ("r_h Omega", "radial velocity dispersion, mass-weighted "
+                 "(sum m vx^2 / sum m)^1/2"),
+    "vy_rms_m": ("r_h Omega", "azimuthal velocity dispersion, mass-weighted"),
+    "vz_rms_m": ("r_h Omega", "vertical velocity dispersion, mass-weighted"),
+    # core/transport.py: its units are the module's own COLUMN_UNITS
+    **{name: (_TRANSPORT_UNITS[name], text) for name, text in (
+        ("nu_trans", "translational viscosity sum m u_x u_y / (1.5 Omega M) at the sample"),
+        ("nu_coll", "collisional viscosity: the impacts' (r_i - r_j)_x J_y / (1.5 Omega M) "
+         "per unit time since the previous sample"),
+        ("nu_grav", "gravitational viscosity: the pairs' (r_i - r_j)_x F_y / (1.5 Omega M) "
+         "at the sample"),
+        ("nu_total", "kinematic viscosity nu_trans + nu_coll + nu_grav"),
+        ("heating", "viscous heating (1.5 Omega)^2 nu_total per unit mass"),
+        ("dissipation", "kinetic energy lost in impacts per unit mass and time since the "
+         "previous sample"),
+        ("overlap_work", "energy that overlap removal added per unit mass and time since the "
+         "previous sample"),
+    )},
+}
+_UNKNOWN = ("unknown", "not described by this version of ringbox")
+
+#: the snapshots' datasets: name -> (units, description)
+SNAPSHOT_FIELDS: dict[str, tuple[str, str]] = {
+    "pos": ("r_h", "positions (x radial, y azimuthal, z vertical) in the box, (N, 3)"),
+    "vel": ("r_h Omega", "full rotating-frame velocities (shear vy = -1.5 Omega x included), "
+            "(N, 3)"),
+    "id": ("", "particle ids, the rows of /particles, (N,)"),
+}
+#: the checkpoint's arrays: name -> (units, description)
+CHECKPOINT_FIELDS: dict[str, tuple[str, str]] = {
+    "pos": SNAPSHOT_FIELDS["pos"],
+    "vel": SNAPSHOT_FIELDS["vel"],
+    "g": ("r_h Omega^2", "self-gravity acceleration at the checkpoint, (N, 3)"),
+    "jg": ("r_h Omega^3", "time derivative (jerk) of the self-gravity acceleration, (N, 3)"),
+    "id": SNAPSHOT_FIELDS["id"],
+    "radius": ("r_h", "particle radii in the checkpoint's order, (N,)"),
+    "mass": ("r_h^3 Omega^2 / G", "particle masses in the checkpoint's order, (N,)"),
+}
+_GROUP_DESCRIPTIONS = {
+    "timeseries": "a row per sample: equal-length columns with t (1/Omega) as their dimension",
+    "snapshots": "the particles at times: groups named by their index in time order, "
+                 "attribute t (1/Omega)",
+    "particles": "each particle's radius and mass, fixed for the run (a size distribution)",
+}  # not the checkpoint's: its group attributes are its entries
+
+
+def _describe(ds: h5py.Dataset, meaning: tuple[str, str], *, fixed: bool = False) -> None:
+    """Units and description on ``ds``, where it lacks them (a file older than them).
+
+    ``fixed``: as strings of fixed length, which live in the dataset's header and go with it
+    (h5py reads them as bytes). The default, a variable-length string (read as str), lives in
+    the file's global heap, which a reopened file does not reuse: the checkpoint's datasets,
+    rewritten at every commit, would leak about 4 kB each time."""
+    for key, value in zip(("units", "description"), meaning, strict=True):
+        if key in ds.attrs:
+            continue
+        if fixed:
+            data = value.encode()
+            ds.attrs.create(key, data, dtype=h5py.string_dtype("utf-8", max(len(data), 1)))
+        else:
+            ds.attrs[key] = value
+
+
+def describe_timeseries(ts: h5py.Group) -> None:
+    """Every column of the /timeseries group ``ts`` described (``TIMESERIES_COLUMNS``) and
+    attached to ``t`` as its HDF5 dimension scale, so that netCDF readers
+    (``xarray.open_dataset(path, group="timeseries", engine="h5netcdf")``) see t as the
+    coordinate. Idempotent; it upgrades a file written before the scales. RunWriter calls it on
+    every commit with rows; a tool that writes a timeseries group of its own (core/carry.py)
+    calls it too, after copying the columns without ``SCALE_ATTRS``: those are references
+    into the file they were made in."""
+    for key, value in (("description", _GROUP_DESCRIPTIONS["timeseries"]),
+                       ("units_system", UNITS_SYSTEM)):
+        if key not in ts.attrs:  # what xarray shows as the Dataset's attributes
+            ts.attrs[key] = value
+    for name, ds in ts.items():
+        _describe(ds, TIMESERIES_COLUMNS.get(name, _UNKNOWN))
+    t = ts.get("t")
+    if not isinstance(t, h5py.Dataset):
+        return
+    if "orbit" not in t.attrs:
+        t.attrs["orbit"] = ORBIT
+    columns = [ds for name, ds in ts.items() if name != "t"]
+    attached = [_attached(ds, t) for ds in columns]
+    if not t.is_scale or None in attached:
+        # never made (an older file), or copied from another file with the attributes whose
+        # references point into that one (HDF5 cannot follow them): made again here
+        for ds in (t, *columns):
+            for key in SCALE_ATTRS & set(ds.attrs):
+                del ds.attrs[key]
+        t.make_scale("t")
+        attached = [False] * len(columns)
+    for ds, done in zip(columns, attached, strict=True):
+        if not done:
+            ds.dims[0].attach_scale(t)
+
+
+def _attached(ds: h5py.Dataset, t: h5py.Dataset) -> bool | None:
+    """Whether ``ds`` has ``t`` as its dimension scale; None when its scale attribute is broken
+    (references that do not resolve in this file)."""
+    try:
+        return bool(h5py.h5ds.is_attached(ds.id, t.id, 0))
+    except (ValueError, RuntimeError, KeyError):
+        return None
+
+
+#: the attributes HDF5 dimension scales keep (references into their own file): not to be copied
+SCALE_ATTRS = frozenset({"CLASS", "NAME", "REFERENCE_LIST", "DIMENSION_LIST"})
+
+
 def _tmp_path(path: Path) -> Path:
     return path.with_name(path.name + ".tmp")
 
@@ -88,8 +244,8 @@ def _json_default(obj):
 def _plain(value):
     """An attribute value as the Python type it was written from."""
     if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, bytes):
+        value = value.item()
+    if isinstance(value, bytes):  # a fixed-length string (_describe)
         return value.decode()
     return value
 
@@ -182,7 +338,7 @@ def check_output(path, *, force: bool = False) -> Path:
         lock = WriterLock(path).acquire(path)  # a real attempt to make a file beside it
         lock.release()
     if file_kind(path, "run file") and not force:
-        raise FileExistsError(f"{path} exists; use --force to overwrite it")
+        raise FileExistsError(f"{path} exists; pass force=True to replace it")
     check_writable(_tmp_path(path), "run file's temporary")
     return path
 
@@ -240,8 +396,10 @@ class RunWriter:
         lock, fresh = take_lock(path)
         try:
             if file_kind(path, "run file") and not force:
-                raise FileExistsError(f"{path} exists; use --force to overwrite it")
-            attrs = {"config": json.dumps(config, default=_json_default), **_provenance()}
+                raise FileExistsError(f"{path} exists; pass force=True to replace it")
+            attrs = {"config": json.dumps(config, default=_json_default),
+                     "description": FILE_DESCRIPTION, "units_system": UNITS_SYSTEM,
+                     **_provenance()}
             attrs.update(extra_attrs or {})
             # Built in memory, written with plain writes: HDF5 never meets a full disk.
             image = io.BytesIO()
@@ -251,6 +409,10 @@ class RunWriter:
                     f.create_group(name, track_order=True)
                 if particles is not None:
                     _write_particles(f.create_group("particles"), particles)
+                for name, text in _GROUP_DESCRIPTIONS.items():
+                    if name in f:
+                        f[name].attrs["description"] = text
+                describe_timeseries(f["timeseries"])
             write_image(path, image)
         except BaseException:
             if fresh:
@@ -470,24 +632,31 @@ class RunWriter:
             n = ds.shape[0]
             ds.resize((n + values.size,))
             ds[n:] = values
+        describe_timeseries(ts)
 
     def _write_snapshots(self, snaps: h5py.Group) -> None:
         for t, pos, vel, ids in self._snapshots:
             g = snaps.create_group(f"{self._next_snapshot:06d}")
             g.attrs["t"] = t
-            g["pos"], g["vel"], g["id"] = pos, vel, ids
+            g.attrs["t_units"] = "1/Omega"
+            for name, data in (("pos", pos), ("vel", vel), ("id", ids)):
+                g[name] = data
+                _describe(g[name], SNAPSHOT_FIELDS[name])
             self._next_snapshot += 1
 
 
-# the /particles group's datasets: name -> (dtype, units)
-_PARTICLE_FIELDS = {"id": (np.int64, "1"), "radius": (np.float64, "r_h"),
-                    "mass": (np.float64, "G m / (r_h^3 Omega^2) (Hill units)")}
+# the /particles group's datasets: name -> (dtype, units, description)
+_PARTICLE_FIELDS = {
+    "id": (np.int64, "", "particle ids, the ids of the snapshots and the checkpoint"),
+    "radius": (np.float64, "r_h", "particle radii (the largest is r_p = 1 / (2 rh_ratio))"),
+    "mass": (np.float64, "r_h^3 Omega^2 / G", "particle masses, 1.5 (radius / r_p)^3"),
+}
 
 
 def _write_particles(g: h5py.Group, particles: dict) -> None:
-    for name, (dtype, unit) in _PARTICLE_FIELDS.items():
+    for name, (dtype, unit, text) in _PARTICLE_FIELDS.items():
         g.create_dataset(name, data=np.asarray(particles[name], dtype=dtype))
-        g[name].attrs["units"] = unit
+        _describe(g[name], (unit, text))
 
 
 def write_image(path: Path, image: io.BytesIO) -> None:
@@ -517,6 +686,7 @@ def _write_checkpoint(g: h5py.Group, checkpoint: dict) -> None:
     for key, value in checkpoint.items():
         if isinstance(value, np.ndarray):
             g[key] = value
+            _describe(g[key], CHECKPOINT_FIELDS.get(key, _UNKNOWN), fixed=True)
         elif isinstance(value, dict | list | tuple):
             # e.g. a numpy Generator's state, whose 128-bit integers fit no HDF5 type
             g.attrs[key] = json.dumps(value, default=_json_default)
@@ -620,10 +790,20 @@ class Snapshot(NamedTuple):
 
 
 class Timeseries(Mapping):
-    """Column name -> 1-D array, also by attribute (``series.vx_rms``); len() counts columns."""
+    """Column name -> 1-D array, also by attribute (``series.vx_rms``); len() counts columns.
 
-    def __init__(self, columns: dict[str, np.ndarray]):
+    ``t`` is in 1/Omega (``t / ORBIT`` in orbits); ``units`` and ``descriptions`` map each column
+    to its units (Hill units, "" when dimensionless) and meaning, as the file stores them or,
+    for a file older than those attributes, as ``TIMESERIES_COLUMNS`` has them.
+    ``to_dataframe()`` and ``to_xarray()`` hand the table to pandas and xarray.
+    """
+
+    def __init__(self, columns: dict[str, np.ndarray],
+                 meta: Mapping[str, tuple[str, str]] | None = None):
         self._columns = columns
+        meta = dict(meta or {})
+        self._meta = {name: meta.get(name) or TIMESERIES_COLUMNS.get(name, _UNKNOWN)
+                      for name in columns}
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self._columns[name]
@@ -647,6 +827,65 @@ class Timeseries(Mapping):
     def n_rows(self) -> int:
         return len(next(iter(self._columns.values()))) if self._columns else 0
 
+    @property
+    def units(self) -> dict[str, str]:
+        """Column -> its units ("1/Omega", "r_h Omega", ...; "" for a dimensionless one)."""
+        return {name: m[0] for name, m in self._meta.items()}
+
+    @property
+    def descriptions(self) -> dict[str, str]:
+        """Column -> what it holds, in one line."""
+        return {name: m[1] for name, m in self._meta.items()}
+
+    def _t(self, what: str) -> np.ndarray:
+        if "t" not in self._columns:
+            raise ValueError(f"The timeseries has no t column to index {what} by.")
+        return self._columns["t"]
+
+    def to_dataframe(self):
+        """The timeseries as a ``pandas.DataFrame``: index ``t`` (1/Omega), a column for each
+        other column (copies); ``df.attrs["units"]`` and ``df.attrs["description"]`` map every
+        column and ``t`` to its units and meaning, ``df.attrs["orbit"]`` is one orbit in t's
+        units (2 pi), so ``df.index / df.attrs["orbit"]`` is the time in orbits.
+
+        Needs pandas (``pip install pandas``); ValueError without a t column.
+        """
+        try:
+            import pandas as pd
+        except ImportError:
+            raise ImportError("Timeseries.to_dataframe needs pandas: pip install pandas") \
+                from None
+        t = self._t("a DataFrame")
+        df = pd.DataFrame({name: np.array(col) for name, col in self._columns.items()
+                           if name != "t"}, index=pd.Index(np.array(t), name="t"))
+        df.attrs["units"] = self.units
+        df.attrs["description"] = self.descriptions
+        df.attrs["orbit"] = ORBIT
+        return df
+
+    def to_xarray(self):
+        """The timeseries as an ``xarray.Dataset``: coordinate (and dimension) ``t`` (1/Omega,
+        attribute ``orbit`` = 2 pi, so ``ds.t / ds.t.orbit`` is the time in orbits) and a
+        variable for each other column (copies), each with attributes ``units`` and
+        ``description``; the Dataset's attribute ``units_system`` says what the units are. The
+        same Dataset as ``xarray.open_dataset(path, group="timeseries", engine="h5netcdf")`` of
+        a file this version wrote, and also for older files.
+
+        Needs xarray (``pip install xarray``); ValueError without a t column.
+        """
+        try:
+            import xarray as xr
+        except ImportError:
+            raise ImportError("Timeseries.to_xarray needs xarray: pip install xarray") from None
+        t = self._t("a Dataset")
+        attrs = {name: {"units": u, "description": d} for name, (u, d) in self._meta.items()}
+        coords = {"t": ("t", np.array(t), {**attrs["t"], "orbit": ORBIT})}
+        data = {name: ("t", np.array(col), attrs[name]) for name, col in self._columns.items()
+                if name != "t"}
+        return xr.Dataset(data, coords=coords,
+                          attrs={"description": _GROUP_DESCRIPTIONS["timeseries"],
+                                 "units_system": UNITS_SYSTEM})
+
     def __repr__(self) -> str:
         return f"Timeseries({self.n_rows} rows: {', '.join(self._columns)})"
 
@@ -655,7 +894,8 @@ class Run:
     """A run file, read-only and never held open.
 
     Attributes, timeseries, snapshot times and checkpoint are read at once; snapshot arrays are
-    read on demand, each by opening and closing the file.
+    read on demand, each by opening and closing the file. ``run.timeseries.to_dataframe()`` and
+    ``run.timeseries.to_xarray()`` give the timeseries to pandas and xarray, with its units.
     """
 
     def __init__(self, path):
@@ -697,18 +937,21 @@ class Run:
             if not isinstance(f.get(name), h5py.Group):
                 raise RunFileError(f"{where} is not a whole ringbox run file: it has no "
                                    f"'{name}' group.")
-        columns = {}
+        columns, meta = {}, {}
         for name, ds in f["timeseries"].items():
             if not isinstance(ds, h5py.Dataset) or ds.ndim != 1:
                 raise RunFileError(f"The timeseries column '{name}' of {where} is not a 1-D "
                                    "dataset; the file is damaged.")
             columns[name] = ds[...]
+            units_, text = (_plain(ds.attrs.get(k)) for k in ("units", "description"))
+            if isinstance(units_, str) and isinstance(text, str) and units_ != _UNKNOWN[0]:
+                meta[name] = (units_, text)
         lengths = {name: len(col) for name, col in columns.items()}
         if len(set(lengths.values())) > 1:
             shown = ", ".join(f"{k} {n}" for k, n in lengths.items())
             raise RunFileError(f"The timeseries columns of {where} have unequal lengths "
                                f"({shown}); the file is damaged.")
-        self.timeseries = Timeseries(columns)
+        self.timeseries = Timeseries(columns, meta)
         snaps = f["snapshots"]
         self._snapshot_names = sorted(snaps)
         times = []
@@ -777,4 +1020,5 @@ class Run:
 
 
 def open_run(path) -> Run:
+    """The run file at ``path`` as a ``Run`` (RunFileError, one sentence, if it is not one)."""
     return Run(path)

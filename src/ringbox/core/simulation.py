@@ -291,7 +291,9 @@ class Simulation:
             checkpoint_every=None, sample_every=None, force: bool = False, progress=False):
         """Run until ``orbits`` in all (default: the config's), writing the run file.
 
-        Cadences are in orbits and default to the config's. Returns the open run (``Run``).
+        Cadences are in orbits and default to the config's. ``force`` replaces an existing
+        ``output`` (the CLI's ``--force``); ``progress=True`` draws a progress bar (simulated
+        time, speed, time left) on stderr. Returns the open run (``Run``).
 
         Run in the main thread, SIGINT, SIGTERM and SIGHUP stop it between two steps (the stop
         waits for the step under way: seconds at N 1e5, and numba's compilation of its kernels

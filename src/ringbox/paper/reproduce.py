@@ -157,7 +157,8 @@ def check(exp: Experiment, out: Path) -> dict[str, str]:
 def run_experiment(exp: Experiment, out: Path, *, scheduler=None, n_workers=None,
                    progress=True) -> dict:
     """Bring every run file of ``exp`` in ``out`` to its end; returns the sweep's results."""
-    return sweep(tasks(exp, Path(out)), scheduler=scheduler, n_workers=n_workers, progress=progress)
+    label = f"ringbox reproduce {exp.name}" if progress is True else progress
+    return sweep(tasks(exp, Path(out)), scheduler=scheduler, n_workers=n_workers, progress=label)
 
 
 def measure(exp: Experiment, out: Path, names=None) -> dict:

@@ -10,7 +10,9 @@ What is computed, and from what (the analysis library does the work; this module
 the data and averages):
 
 - Equilibrium (Tables 1-3): ``analysis.equilibrium`` of vx_rms, vy_rms, vz_rms from the
-  timeseries after ``t_min`` (``analysis.relaxation_time`` of vx_rms unless given). ``Q``
+  timeseries after ``t_min`` (``analysis.relaxation_time`` of vx_rms unless given; a run too
+  short for it to judge, whose t_min comes out as its first sample, gets a note and an
+  ``AnalysisWarning``: ``short_relaxation``). ``Q``
   (Eq. 1), ``lambda_cr`` (Eq. 21) and ``lambda_un`` (Table 4) from the equilibrium vx_rms and
   Sigma = n m / (lx ly); ``v_es`` the surface escape velocity.
 - Spectrum (Fig. 6): ``analysis.peak_period`` of vx_rms(t) after t_min, in its default band.
@@ -35,6 +37,7 @@ the data and averages):
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 
@@ -43,6 +46,7 @@ import numpy as np
 from .. import analysis
 from ..core import units
 from ..core.box import peculiar
+from ..core.config import RingboxWarning
 from ..core.runfile import Run, Snapshot, open_run
 
 T_ORBIT = units.T_ORBIT
@@ -67,6 +71,20 @@ Progress = Callable[[int, int], None]
 
 class AnalysisError(ValueError):
     """The run file cannot be analysed as asked (for example --t-min after its end)."""
+
+
+class AnalysisWarning(RingboxWarning):
+    """The analysis goes ahead on data too short for one of its choices (the CLI prints it as
+    one line, ``ringbox: warning: ...``)."""
+
+
+#: ``analysis.relaxation_time`` averages its series in batches of ``RELAX_BATCH_ORBITS`` (one
+#: orbit, to average the ~0.6 t_K oscillation out) only when the series holds this many of
+#: them; a shorter one gets batches of n // 8 samples, shorter than that oscillation, and fewer
+#: than 4 batches (20 samples) no MSER at all, its first sample. There MSER cannot tell the
+#: transient from the equilibrium, and often keeps both (the first 0.5 orbit of the N 21290,
+#: tau 1.2 run: t_min 0, through the initial drop of vx_rms).
+RELAX_MIN_BATCHES = 8
 
 
 # key, unit, meaning (the paper's name or equation): the order of the table and of the JSON
@@ -229,6 +247,31 @@ def equilibrium_start(run: Run, t_min_orbits: float | None = None,
     if floor_orbits is not None and floor_orbits * T_ORBIT < float(ts.t[-1]):
         t_min = max(t_min, floor_orbits * T_ORBIT)
     return t_min
+
+
+def short_relaxation(run: Run, t_min: float | None) -> str | None:
+    """Why an automatic t_min (``equilibrium_start`` without t_min_orbits) cannot be trusted,
+    or None: when it is the timeseries' first sample and the series is shorter than
+    ``RELAX_MIN_BATCHES`` batches of ``analysis.dispersion.RELAX_BATCH_ORBITS``, so the
+    equilibrium averages start at the run's start and include its transient. A longer run
+    whose relaxation comes out at its first sample was judged on whole-orbit batches (one
+    continued from a relaxed state: no transient to drop), and a t_min after the first sample
+    was found; neither gets a reason."""
+    ts = run.timeseries
+    if t_min is None or ts.n_rows == 0 or t_min > ts.t[0]:
+        return None
+    span = float(ts.t[-1] - ts.t[0])
+    batch_orbits = analysis.dispersion.RELAX_BATCH_ORBITS
+    if ts.n_rows >= 2 and span > 0:
+        # relaxation_time's own choice: batches of one orbit's samples, unless n // 8 is fewer
+        full_batch = round(batch_orbits * T_ORBIT / (span / (ts.n_rows - 1)))
+        if ts.n_rows >= RELAX_MIN_BATCHES * full_batch:
+            return None
+    return (f"the run is {span / T_ORBIT:.3g} orbits long, shorter than the "
+            f"{RELAX_MIN_BATCHES} batches of {batch_orbits:g} orbit that the relaxation time "
+            f"(MSER) needs, so the equilibrium averages start at its first sample, "
+            f"t = {ts.t[0] / T_ORBIT:.3g} orbits, and include the initial transient; give "
+            "t_min (--t-min) or run longer")
 
 
 def snapshots_after(run: Run, t_min: float | None,
@@ -472,7 +515,8 @@ def _height_block(stats: list[dict]) -> Block:
 
 def _spectrum_block(run: Run, t_min: float) -> Block:
     """The peak of vx_rms(t)'s spectrum after t_min (Fig. 6); its period only when the peak is
-    a regular oscillation (significant and carrying enough of the variance)."""
+    a regular oscillation (significant, carrying enough of the variance, and inside the band
+    searched rather than at its edge)."""
     try:
         _, _, peak = spectrum(run, t_min)
     except AnalysisError as e:
@@ -484,6 +528,19 @@ def _spectrum_block(run: Run, t_min: float) -> Block:
         values["spectrum_peak_period"] = _orbits(peak.period)
         values["spectrum_peak_err"] = _orbits(peak.uncertainty)
         return values, {}
+    if peak.edge is not None:
+        lo, hi = (b / units.T_ORBIT for b in peak.band)
+        if peak.edge == "long":
+            span = (run.timeseries.t[-1] - t_min) / units.T_ORBIT
+            end = (f"the band ends at a quarter of the {span:.3g} orbits after t_min: a longer "
+                   "run resolves longer periods")
+        else:
+            end = "the band ends at four samples per period"
+        return values, {"spectrum_peak_period": (
+            f"no regular oscillation: the strongest peak ({peak.significance:.3g} x the "
+            f"red-noise background, {100 * peak.power_fraction:.0f}% of the variance) lies at "
+            f"the {peak.edge}-period edge of the searched band ({lo:.3g}-{hi:.3g} t_K) and the "
+            f"power still rises beyond it, so it is no peak; {end}")}
     return values, {"spectrum_peak_period": (
         f"no regular oscillation: the strongest peak, at "
         f"{peak.candidate / units.T_ORBIT:.3g} t_K, is {peak.significance:.3g} x the "
@@ -608,8 +665,9 @@ def summarize(path, t_min_orbits: float | None = None, *,
     keys, units and meanings, and the module docstring for how each is measured).
 
     ``t_min_orbits`` fixes the start of the equilibrium averages (default: the relaxation time
-    of vx_rms, not before ``t_min_floor_orbits`` when given). ``progress(done, total)`` is
-    called as the snapshots are analysed.
+    of vx_rms, not before ``t_min_floor_orbits`` when given; when the run is too short for it,
+    ``short_relaxation``, ``notes["t_min"]`` says so and an ``AnalysisWarning`` is emitted).
+    ``progress(done, total)`` is called as the snapshots are analysed.
     """
     run = open_run(Path(path))
     sigma = sigma_of(run.config, run.particles)
@@ -618,6 +676,10 @@ def summarize(path, t_min_orbits: float | None = None, *,
     _merge(out, _parameters_block(run, sigma))
     t_min = equilibrium_start(run, t_min_orbits, t_min_floor_orbits)
     out["t_min"] = _orbits(t_min)
+    why = None if t_min_orbits is not None else short_relaxation(run, t_min)
+    if why is not None:
+        out["notes"]["t_min"] = why
+        warnings.warn(why, AnalysisWarning, stacklevel=2)
     if _has_samples_after(run, t_min):
         _merge(out, _equilibrium_block(run, t_min, sigma))
         _merge(out, _viscosity_block(run, t_min, sigma))

@@ -51,15 +51,21 @@ from ..core.config import ConfigError, RingConfig
 from ..core.units import T_ORBIT
 
 # The stored config must equal the asked one on these (floats to REL_TOL) to reuse a file.
+# Every input that changes the trajectory is here: a user's grid may sweep any of them (the
+# restitution law and the sizes included), and a file made with another value must not be
+# taken for the asked run.
 PINNED = ("n", "lx", "ly", "epsilon", "rh_ratio", "seed", "gravity", "collisions",
           "integrator", "alpha", "dt_max", "dt_sei", "eta_coll", "collision_sweeps",
-          "tree_theta", "gravity_precision", "slab_thickness", "max_filling", "v_init",
+          "collision_backtrack", "tree_theta", "gravity_precision", "restitution",
+          "restitution_vc", "restitution_exponent", "restitution_floor", "size_distribution",
+          "size_ratio", "size_index", "slab_thickness", "max_filling", "v_init",
           "q_init_min", "orbits", "sample_every", "snapshot_every", "checkpoint_every")
 REL_TOL = 1e-9
 END_SLACK = 1e-9  # relative: the slack Simulation.run allows its own end
 POLL_S = 0.5  # seconds between two looks at the futures for the progress display
 READ_S = 5.0  # seconds between two reads of the running runs' checkpoints (how far they are)
 KEY_PREFIX = "ringbox-run"  # task keys are KEY_PREFIX-<run name>-<random>
+DEFAULT_LABEL = "ringbox sweep"  # the progress display's name of what runs, unless told
 
 
 class MismatchError(ConfigError):
@@ -249,12 +255,16 @@ def _cost_rank(task: Task) -> float:
 
 
 def sweep(tasks: Iterable[Task], *, scheduler: str | None = None, n_workers: int | None = None,
-          progress: bool = True) -> dict[str, dict]:
-    """Bring every task's run file to its end, in parallel; returns {name: task result}.
+          progress: bool | str = True) -> dict[str, dict]:
+    """Bring every task's run file to its end, in parallel; returns {name: result}, each
+    {"status": the file's status now ("finished"), "before": its status when the sweep
+    began ("missing", "partial" or "finished": made, resumed or skipped), "wall_s": the
+    seconds this sweep spent on it}.
 
     Finished files are skipped without starting a cluster. Every file is checked against its
     config first (MismatchError). A task that fails leaves the others running; SweepError at
-    the end names the failed ones.
+    the end names the failed ones. ``progress``: False for no display, True for one named
+    DEFAULT_LABEL, or the name to show (``ringbox reproduce table1``).
     """
     tasks = list(tasks)
     todo = []
@@ -262,7 +272,7 @@ def sweep(tasks: Iterable[Task], *, scheduler: str | None = None, n_workers: int
     for task in tasks:
         s = status(task.path, RingConfig(**task.inputs))
         if s == "finished":
-            results[task.name] = {"status": "finished", "wall_s": 0.0}
+            results[task.name] = {"status": "finished", "before": "finished", "wall_s": 0.0}
         else:
             todo.append(task)
     if not todo:
@@ -282,12 +292,19 @@ def sweep(tasks: Iterable[Task], *, scheduler: str | None = None, n_workers: int
             return client.submit(run_task, str(t.path.absolute()), t.inputs, pure=False,
                                  key=f"{KEY_PREFIX}-{t.name}-{uuid.uuid4().hex[:8]}")
 
-        failed = _wait(client, queue, submit, results, len(tasks) - len(todo), progress,
-                       {t.name: t.path for t in todo})
+        label = progress if isinstance(progress, str) else DEFAULT_LABEL
+        failed = _wait(client, queue, submit, results, len(tasks) - len(todo), bool(progress),
+                       {t.name: t.path for t in todo}, label=label)
     finally:
         client.close()
         if cluster is not None:
             cluster.close()
+    for task in todo:
+        if task.name in results:
+            # run_task says what it found; the caller asks what there is now
+            found = results[task.name]
+            results[task.name] = {"status": status(task.path, RingConfig(**task.inputs)),
+                                  "before": found["status"], "wall_s": found["wall_s"]}
     if failed:
         raise SweepError(failed)
     return results
@@ -312,17 +329,20 @@ def _slots(client) -> int:
 
 
 def _wait(client, queue: list, submit, results: dict, n_skipped: int, progress: bool,
-          paths: dict | None = None) -> dict:
+          paths: dict | None = None, *, label: str = DEFAULT_LABEL) -> dict:
     """Submit the queued tasks, in order, as worker threads free up, and collect them as they
-    finish, with a rich display of done / running / waiting runs on stderr; returns
-    {name: error} of the failed ones."""
+    finish, with a rich display of done / running / waiting runs on stderr, headed ``label``;
+    returns {name: error} of the failed ones."""
     from rich.console import Console
+    from rich.markup import escape
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
     failed: dict[str, str] = {}
     queue = list(queue)
     total = len(queue) + n_skipped
-    bar = Progress(TextColumn("[bold]ringbox reproduce[/]"), BarColumn(), MofNCompleteColumn(),
+    # the label is text, neither rich markup nor a format string (TextColumn formats it)
+    heading = escape(label).replace("{", "{{").replace("}", "}}")
+    bar = Progress(TextColumn(f"[bold]{heading}[/]"), BarColumn(), MofNCompleteColumn(),
                    TextColumn("{task.fields[text]}"), console=Console(stderr=True),
                    disable=not progress)
     with bar:
@@ -359,3 +379,276 @@ def _wait(client, queue: list, submit, results: dict, n_skipped: int, progress: 
             if pending:
                 time.sleep(POLL_S)
     return failed
+
+
+# --- a user's grid of runs (ringbox sweep) ---------------------------------------------------
+
+GRID_TABLE = "grid"  # GRID.toml's table of lists, whose Cartesian product are the runs
+RUNS_TABLE = "runs"  # and its optional array of tables, one run each, beside or instead
+PHYSICAL_TABLE = "physical"  # a base ring given in SI (core/physical.py), as in ringbox run
+DEFAULT_SWEEP_ROOT = Path("runs") / "sweeps"  # ringbox sweep's DIR: DEFAULT_SWEEP_ROOT/<stem>
+SUMMARY_CACHE = "summaries.json"  # DIR's summaries, reused while a run file is unchanged
+# characters kept in a run's file name; any other in a text value becomes '-'
+_NAME_CHARS = frozenset("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789.+-")
+
+
+def _config_keys() -> list[str]:
+    return [f.name for f in fields(RingConfig) if f.init]
+
+
+@dataclass(frozen=True)
+class GridRun:
+    """One run of a grid: ``name`` (its file is DIR/<name>.h5), ``values`` (each swept
+    parameter's value: as given, or the run's resolved one where its [[runs]] entry leaves the
+    parameter out), ``inputs`` (RingConfig's keyword arguments) and the resolved ``config``."""
+
+    name: str
+    values: dict
+    inputs: dict
+    config: RingConfig
+
+
+@dataclass(frozen=True)
+class Grid:
+    """A user's sweep: the swept parameters (``params``, in the order given) and the runs.
+
+    Made from a mapping (``Grid.from_mapping``) or a TOML file (``Grid.from_toml``) of
+    RingConfig keys, the base of every run (a ``[physical]`` table included), plus
+
+    * ``[grid]``: a table of non-empty lists; every combination of one value from each list is
+      a run (the Cartesian product, the first key varying slowest);
+    * ``[[runs]]``: tables of RingConfig keys, one run each, over the base (their keys are swept
+      parameters too).
+
+    Every run is checked by resolving its RingConfig, so a bad value stops the whole sweep with
+    one ConfigError before anything runs.
+    """
+
+    params: tuple[str, ...]
+    runs: tuple[GridRun, ...]
+
+    @classmethod
+    def from_toml(cls, path) -> Grid:
+        """The grid of the TOML file at ``path`` (ConfigError for anything wrong with it)."""
+        from ..core.config import parse_toml, read_config_text
+
+        where = f"The grid file '{os.fspath(path)}'"
+        return cls.from_mapping(parse_toml(read_config_text(path), where), where)
+
+    @classmethod
+    def from_mapping(cls, d, where: str = "The grid") -> Grid:
+        """The grid of ``d`` (a GRID.toml as a dict); ``where`` names it in error messages."""
+        import itertools
+        from collections.abc import Mapping
+
+        from ..core.config import expand_physical
+
+        if not isinstance(d, Mapping):
+            raise ConfigError(f"{where} must be a table of keys, got {type(d).__name__}.")
+        keys = _config_keys()
+        valid = [*keys, PHYSICAL_TABLE, GRID_TABLE, RUNS_TABLE]
+        unknown = [k for k in d if k not in valid]
+        if unknown:
+            raise ConfigError(f"Unknown key{'s' * (len(unknown) > 1)} "
+                              f"{', '.join(repr(k) for k in unknown)} in {_lower(where)}; valid "
+                              f"keys are RingConfig's ({', '.join(keys)}), [{PHYSICAL_TABLE}], "
+                              f"[{GRID_TABLE}] and [[{RUNS_TABLE}]].")
+        base = {k: v for k, v in d.items() if k not in (GRID_TABLE, RUNS_TABLE)}
+        grid = d.get(GRID_TABLE, {})
+        runs = d.get(RUNS_TABLE, [])
+        if not isinstance(grid, Mapping):
+            raise ConfigError(f"{where}'s '{GRID_TABLE}' must be a table of lists "
+                              "([grid] with lines such as tau = [0.4, 0.8]).")
+        if not isinstance(runs, list) or not all(isinstance(r, Mapping) for r in runs):
+            raise ConfigError(f"{where}'s '{RUNS_TABLE}' must be an array of tables "
+                              f"([[{RUNS_TABLE}]] entries of RingConfig keys).")
+        for key, values in grid.items():
+            if key not in keys:
+                raise ConfigError(f"The [{GRID_TABLE}] key {key!r} of {_lower(where)} is not a "
+                                  f"RingConfig key; valid keys are {', '.join(keys)}.")
+            if not isinstance(values, list):
+                raise ConfigError(f"[{GRID_TABLE}] {key} must be a list of values, as in "
+                                  f"{key} = [{_text(values)}], got {_shown(values)}.")
+            if not values:
+                raise ConfigError(f"[{GRID_TABLE}] {key} is an empty list; give it at least "
+                                  "one value, or leave the key out.")
+            if key in base:
+                raise ConfigError(f"{key} is given both as a base value and in [{GRID_TABLE}] "
+                                  f"of {_lower(where)}; keep one.")
+        for k, run in enumerate(runs, 1):
+            bad = [key for key in run if key not in keys]
+            if bad:
+                raise ConfigError(f"[[{RUNS_TABLE}]] entry {k} of {_lower(where)} has "
+                                  f"{', '.join(repr(b) for b in bad)}, not RingConfig "
+                                  f"key{'s' * (len(bad) > 1)}; valid keys are "
+                                  f"{', '.join(keys)}.")
+        points = [dict(zip(grid, combo, strict=True))
+                  for combo in itertools.product(*grid.values())] if grid else []
+        points += [dict(r) for r in runs]
+        if not points:
+            raise ConfigError(f"{where} has no runs: give a [{GRID_TABLE}] table of lists "
+                              f"(tau = [0.4, 0.8]) or [[{RUNS_TABLE}]] entries.")
+        params = tuple(dict.fromkeys([*grid, *(k for r in runs for k in r)]))
+        out, seen = [], {}
+        for point in points:
+            for key, value in point.items():
+                if isinstance(value, dict | list):
+                    raise ConfigError(f"{key} = {_shown(value)} in {_lower(where)}: a swept "
+                                      "value must be a number, a string or a boolean.")
+            try:
+                inputs = expand_physical({**base, **point})
+                cfg = RingConfig(**inputs)
+            except ConfigError as e:
+                raise ConfigError(f"The run {_run_name(point)} of {_lower(where)}: {e}") from None
+            # a parameter a [[runs]] entry leaves out: the base's value, else the resolved one
+            values = {p: point[p] if p in point else inputs[p] if inputs.get(p) is not None
+                      else getattr(cfg, p) for p in params}
+            name = _run_name(values)
+            if name in seen:
+                raise ConfigError(f"{where} names the run {name} twice ({_shown(seen[name])} "
+                                  f"and {_shown(point)}); each run must differ in a swept "
+                                  "value.")
+            seen[name] = point
+            out.append(GridRun(name, values, inputs, cfg))
+        return cls(params, tuple(out))
+
+    def tasks(self, out) -> list[Task]:
+        """The sweep's tasks: each run in ``out``/<name>.h5."""
+        return [Task(r.name, Path(out) / f"{r.name}.h5", r.inputs) for r in self.runs]
+
+
+def _lower(where: str) -> str:
+    return where[:1].lower() + where[1:]
+
+
+def _shown(value) -> str:
+    from ..core.config import shown
+
+    return shown(value)
+
+
+def _text(value) -> str:
+    """A swept value as it goes into a file name: TOML's spelling of booleans, the shortest
+    round-trip repr of a float (0.3, 1e-05), text with anything but letters, digits and
+    '.+-' as '-'."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)
+    return "".join(c if c in _NAME_CHARS else "-" for c in str(value))
+
+
+def _run_name(values: dict) -> str:
+    """'tau0.4_epsilon0.5': each swept parameter and its value, in the grid's order."""
+    return "_".join(f"{k}{_text(v)}" for k, v in values.items()) or "base"
+
+
+def read_grid(grid) -> Grid:
+    """``grid`` as a Grid: a Grid, a mapping (a GRID.toml as a dict) or the path of a TOML
+    file."""
+    if isinstance(grid, Grid):
+        return grid
+    if isinstance(grid, str | os.PathLike):
+        return Grid.from_toml(grid)
+    return Grid.from_mapping(grid)
+
+
+def summary_column(grid: Grid, key: str) -> str:
+    """The table's column of summary quantity ``key``: the key itself, or ``<key>_summary``
+    when the grid sweeps a parameter of that name (its column holds the asked value; the
+    summary's, what the run has: tau when n was derived from it)."""
+    return f"{key}_summary" if key in grid.params else key
+
+
+def table_columns(grid: Grid) -> list[str]:
+    """The summary table's columns: run, status, the swept parameters, then every quantity of
+    ``ringbox analyze`` (paper.summary.QUANTITIES, ``summary_column``) and its notes."""
+    from ..paper.summary import KEYS
+
+    return ["run", "status", *grid.params, *(summary_column(grid, k) for k in KEYS), "notes"]
+
+
+def summary_table(grid, out, *, t_min_orbits: float | None = None,
+                  progress=None) -> list[dict]:
+    """One row per run of ``grid`` (a Grid, mapping or TOML path) in ``out``: its name, its
+    status (``status``), its swept values and, for a finished run, the quantities of
+    ``ringbox analyze`` (paper.summary.summarize, the averages from ``t_min_orbits``, default
+    the relaxation time), in ``table_columns``' order; the quantities of an unfinished run are
+    None. Summaries are kept in out/summaries.json and reused while a run file is unchanged.
+    ``progress(done, total)`` is called as the runs are analysed."""
+    import json
+
+    from ..paper.summary import KEYS, summarize
+
+    grid = read_grid(grid)
+    out = Path(out)
+    cache_path = out / SUMMARY_CACHE
+    try:
+        cache = json.loads(cache_path.read_text())
+        cache = cache if isinstance(cache, dict) else {}
+    except (OSError, ValueError):
+        cache = {}
+    rows, changed = [], False
+    for k, (run, task) in enumerate(zip(grid.runs, grid.tasks(out), strict=True)):
+        state = status(task.path, run.config)
+        row = {"run": run.name, "status": state, **run.values}
+        summary = {}
+        if state == "finished":
+            st = task.path.stat()
+            stamp = [st.st_size, st.st_mtime_ns, t_min_orbits]
+            entry = cache.get(run.name)
+            if isinstance(entry, dict) and entry.get("stamp") == stamp:
+                summary = entry.get("summary") or {}
+            else:
+                summary = summarize(task.path, t_min_orbits)
+                cache[run.name] = {"stamp": stamp, "summary": summary}
+                changed = True
+        for key in KEYS:
+            row[summary_column(grid, key)] = summary.get(key)
+        notes = summary.get("notes") or {}
+        row["notes"] = "; ".join(f"{key}: {why}" for key, why in notes.items()) or None
+        rows.append(row)
+        if progress is not None:
+            progress(k + 1, len(grid.runs))
+    if changed:
+        with contextlib.suppress(OSError):  # a cache: the table is right without it
+            cache_path.write_text(json.dumps(cache, indent=1, allow_nan=False) + "\n")
+    return rows
+
+
+def write_csv(rows: list[dict], path, columns: list[str]) -> Path:
+    """The summary table as CSV at ``path``: a header of ``columns``, one line per row (None
+    as an empty field); returns the path."""
+    import csv
+
+    path = Path(path)
+    with open(path, "w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(columns)
+        for row in rows:
+            writer.writerow(["" if row.get(c) is None else row.get(c) for c in columns])
+    return path
+
+
+def sweep_grid(grid, out, *, scheduler: str | None = None, n_workers: int | None = None,
+               progress: bool | str = True, csv=None, t_min_orbits: float | None = None,
+               summary_progress=None) -> list[dict]:
+    """Run every run of ``grid`` (a Grid, a mapping or the path of a GRID.toml) in its own
+    file ``out``/<name>.h5 through ``sweep`` (resumable: finished files are skipped, partial
+    ones resumed), then write the summary table to ``csv`` (default ``out``/summary.csv) and
+    return its rows (``summary_table``). When runs fail the table of the others is written
+    first, then SweepError is raised."""
+    grid = read_grid(grid)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    csv_path = out / "summary.csv" if csv is None else Path(csv)
+    failure = None
+    try:
+        sweep(grid.tasks(out), scheduler=scheduler, n_workers=n_workers, progress=progress)
+    except SweepError as e:
+        failure = e
+    rows = summary_table(grid, out, t_min_orbits=t_min_orbits, progress=summary_progress)
+    write_csv(rows, csv_path, table_columns(grid))
+    if failure is not None:
+        raise failure
+    return rows
