@@ -12,6 +12,7 @@ import re
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -140,18 +141,12 @@ FLAGS = ["--n", N_SMALL, "--lx", f"{SIDE:.3f}", "--ly", f"{SIDE:.3f}",
          "--gravity-precision", DEFAULT_RUN["gravity_precision"],
          "--orbits", 0.5, "--snapshot-every", DEFAULT_RUN["snapshot_every"]]
 
-# README's first Python example, with a smaller box and shorter runs
-README_EXAMPLE = """
-from ringbox import RingConfig, Simulation, open_run
-
-cfg = RingConfig(tau=0.4, epsilon=0.5, rh_ratio=0.82, lx=20.0, ly=20.0, seed=1,
-                 gravity="direct", collisions=True, integrator="hermite")
-run = Simulation(cfg).run(orbits=0.05, output="run.h5")   # returns the open run
-series = open_run("run.h5").timeseries                   # t, vx_rms, vy_rms, vz_rms, ...
-last = run.snapshot(-1)                                   # t, pos (N, 3), vel (N, 3), ...
-sim = Simulation(cfg, pos=last.pos, vel=last.vel, t=last.t)  # from given particles
-sim.run(orbits=0.1, output="mine.h5", snapshot_every=0.01)   # cadences in orbits
-
+# README's first Python example as the README has it, with shorter runs (the same calls), and
+# a line that reports what it made
+README = Path(__file__).resolve().parent.parent / "README.md"
+README_BLOCK = re.search(r"```python\n(.*?)```", README.read_text(), re.S).group(1)
+SHORTER = {"orbits=2,": "orbits=0.05,", "orbits=3,": "orbits=0.1,"}  # the run, then its sequel
+README_EXAMPLE = re.sub("|".join(SHORTER), lambda m: SHORTER[m.group(0)], README_BLOCK) + """
 import json
 mine = open_run("mine.h5")
 print(json.dumps({"n": cfg.n, "rows": series.n_rows, "vx_rms": float(series.vx_rms[-1]),
@@ -199,8 +194,9 @@ def test_a_newcomers_path_run_analyze_plot_python(tmp_path):
                             text=True, timeout=300)
     assert python.returncode == 0, python.stderr
     d = json.loads(python.stdout.strip().splitlines()[-1])
-    assert d["n"] == round(0.4 * 400 / (math.pi * (1 / (2 * 0.82)) ** 2))  # tau lx ly / pi r_p^2
+    assert d["n"] == round(0.4 * 900 / (math.pi * (1 / (2 * 0.82)) ** 2))  # tau lx ly / pi r_p^2
     assert d["rows"] == 4 and 0 < d["vx_rms"] < 20
     assert d["t_last"] == pytest.approx(0.05 * 2 * math.pi)
-    assert np.diff(d["mine_times"]) == pytest.approx([0.01 * 2 * math.pi] * 5)
+    # the sequel: its start and then every 0.1 orbit, to its end at 0.1
+    assert d["mine_times"] == pytest.approx([0.05 * 2 * math.pi, 0.1 * 2 * math.pi])
     assert d["mine_times"][-1] == pytest.approx(0.1 * 2 * math.pi) and d["mine_n"] == d["n"]
