@@ -261,9 +261,11 @@ def test_a_signal_at_0_4_orbit_keeps_the_0_4_orbit_and_resumes_bit_for_bit(tmp_p
 # on the command line: slow enough that the bar (updated every 0.2 s) shows 0.40 orbit before
 # the checkpoint at 0.5 (about 3 s an orbit on 2 quiet cores, 14 s under load 5), and long
 # enough that a faster machine still stops before the end
-CLI_CFG = dict(SIG_CFG, n=400, lx=32.0, ly=32.0, orbits=0.8)
+# 4 orbits: long enough that the run cannot end (at about 100 orbits a minute on an idle
+# machine) between the bar's showing 0.4 and the Ctrl-C
+CLI_CFG = dict(SIG_CFG, n=400, lx=32.0, ly=32.0, orbits=4.0)
 CLI_ARGS = ["--n", "400", "--lx", "32", "--ly", "32", "--rh-ratio", "0.82", "--epsilon", "0.5",
-            "--seed", "3", "--integrator", "sei", "--orbits", "0.8"]
+            "--seed", "3", "--integrator", "sei", "--orbits", "4"]
 
 
 @pytest.fixture(scope="module")
@@ -302,7 +304,7 @@ def test_ctrl_c_in_a_terminal_at_0_4_orbit_then_resume(tmp_path, cli_uninterrupt
             if not chunk:
                 break
             out += chunk
-            times = re.findall(rb"t = ([0-9.]+) / 0\.80 orbits", out[-2000:])
+            times = re.findall(rb"t = ([0-9.]+) / 4\.00 orbits", out[-2000:])
             if shown is None and times and float(times[-1]) >= 0.4:
                 shown = float(times[-1])
                 os.write(fd, b"\x03")
@@ -310,16 +312,16 @@ def test_ctrl_c_in_a_terminal_at_0_4_orbit_then_resume(tmp_path, cli_uninterrupt
         _, status = os.waitpid(pid, 0)
         os.close(fd)
     text = out.decode(errors="replace")
-    assert shown is not None and shown < 0.8, text[-2000:]
+    assert shown is not None and shown < 4.0, text[-2000:]
     assert os.waitstatus_to_exitcode(status) == 130, text[-2000:]
     assert "ringbox: stopped by SIGINT at t = " in text
     ck = _assert_whole(path).checkpoint
-    assert (shown - 0.005) * TWO_PI <= ck["t"] < 0.8 * TWO_PI  # what the bar showed is kept
+    assert (shown - 0.005) * TWO_PI <= ck["t"] < 4.0 * TWO_PI  # what the bar showed is kept
     assert f"t = {ck['t'] / TWO_PI:.6g} orbits" in text
     r = subprocess.run([sys.executable, "-m", "ringbox", "resume", str(path)], env=_env(),
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
-    assert f"from t = {ck['t'] / TWO_PI:.6g} to 0.8 orbits" in r.stdout
+    assert f"from t = {ck['t'] / TWO_PI:.6g} to 4 orbits" in r.stdout
     run = _assert_whole(path)
     _assert_same_run(run, cli_uninterrupted)
     _assert_same_checkpoint(run, cli_uninterrupted)
