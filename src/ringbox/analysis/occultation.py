@@ -172,6 +172,9 @@ def transmission_map(pos, radius, box: ShearingBox, t: float, elevations, azimut
     fx, fy = ray_feet(box.lx, box.ly, n_rays, np.random.default_rng(seed))
     out = np.empty((len(elevations), len(azimuths)))
     for i, b in enumerate(elevations):
+        if b == 90.0:  # face-on the shadows are circles: one cast serves every azimuth
+            out[i] = 1.0 - shadows(pos, radius, box, t, b, 0.0).blocked(fx, fy).mean()
+            continue
         for j, phi in enumerate(azimuths):
             out[i, j] = 1.0 - shadows(pos, radius, box, t, b, phi).blocked(fx, fy).mean()
     return out

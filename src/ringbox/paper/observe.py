@@ -74,7 +74,10 @@ def observe_snapshot(pos, radius, box: ShearingBox, t: float, *, elevations, azi
     """One snapshot's T fan, face-on T, gaps and wakes, and per-elevation asymmetry."""
     T = oc.transmission_map(pos, radius, box, t, elevations, azimuths, n_rays=n_rays,
                             seed=seed)
-    T_face, _ = oc.transmission(pos, radius, box, t, 90.0, 0.0, n_rays=n_rays, seed=seed)
+    if 90.0 in elevations:  # the fan's face-on row: the same feet, the same cast
+        T_face = float(T[list(elevations).index(90.0), 0])
+    else:
+        T_face, _ = oc.transmission(pos, radius, box, t, 90.0, 0.0, n_rays=n_rays, seed=seed)
     tau_map = oc.normal_optical_depth_map(pos, radius, box, t, pixel=pixel, seed=seed)
     try:
         gw = oc.gaps_and_wakes(tau_map)
