@@ -36,8 +36,11 @@ SMALL_ORBITS = 0.1
 METHODS = [("hermite", "direct", "float64"), ("hermite", "tree", "float64"),
            ("hermite", "none", "float64"), ("sei", "direct", "float64"),
            ("sei", "direct", "float32"), ("sei", "tree", "float64"), ("sei", "none", "float64")]
+# SEI with one collision check a step, as when the hashes were recorded (collision_checks = 1;
+# the default's checks within a step are tested in test_collision_checks.py and test_resume.py)
 CASES = {f"{i}-{g}{'32' if p == 'float32' else ''}-{'coll' if c else 'nocoll'}":
-         dict(SMALL, integrator=i, gravity=g, gravity_precision=p, collisions=c)
+         dict(SMALL, integrator=i, gravity=g, gravity_precision=p, collisions=c,
+              collision_checks=1)
          for i, g, p in METHODS for c in (True, False)}
 # the ring of the CLI's default run (DEFAULT_RUN in cli.py: Table 3's first row) with the paper's
 # method (Hermite, float64 direct), its first 0.2 orbit

@@ -58,9 +58,11 @@ def _assert_same_checkpoint(run, ref):
 # --- 1. a clean stop at a checkpoint time ---------------------------------------------------
 
 
-# the integrators, and SEI's float32 gravity (its own kernel, so its own resume check)
+# the integrators, SEI's float32 gravity (its own kernel, so its own resume check) and SEI's
+# collision checks within a step (a candidate list built each step)
 METHODS = {"hermite": dict(integrator="hermite"), "sei": dict(integrator="sei"),
-           "sei-float32": dict(integrator="sei", gravity_precision="float32")}
+           "sei-float32": dict(integrator="sei", gravity_precision="float32"),
+           "sei-checks": dict(integrator="sei", collision_checks=4)}
 
 
 @pytest.fixture(scope="module", params=list(METHODS))

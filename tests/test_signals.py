@@ -72,8 +72,8 @@ def _signal_in_step(sim, k, signum=signal.SIGINT, also=()):
     advance = sim.integrator.advance
     calls = [0]
 
-    def advance_and_signal(state, h, prep):
-        out = advance(state, h, prep)
+    def advance_and_signal(state, h, prep, collide=None):
+        out = advance(state, h, prep, collide)
         calls[0] += 1
         if calls[0] == k:
             for s in (signum, *also):
@@ -217,9 +217,9 @@ def test_the_handlers_are_the_runs_only_while_it_runs(tmp_path):
         during = []
         advance = sim.integrator.advance
 
-        def advance_and_look(state, h, prep):
+        def advance_and_look(state, h, prep, collide=None):
             during.append({s: signal.getsignal(s) for s in STOP_SIGNALS})
-            return advance(state, h, prep)
+            return advance(state, h, prep, collide)
 
         sim.integrator.advance = advance_and_look
         sim.run(output=tmp_path / "main.h5")

@@ -55,7 +55,8 @@ def _energy(pos, vel, mass=units.MASS):
     return float(0.5 * mass * (np.sum(u * u) + np.sum(pos[:, 2] ** 2)))
 
 
-def test_energy_identity_of_a_non_gravitating_run(tmp_path):
+@pytest.mark.parametrize("checks", [1, 4])
+def test_energy_identity_of_a_non_gravitating_run(tmp_path, checks):
     """Without self-gravity SEI's drift is the exact free epicycle, whose peculiar energy
     changes only by 1.5 Omega sum m u_x u_y; impacts and overlap removal change it by the
     tallies. So between two snapshots E changes by the integral of the translational heating
@@ -64,7 +65,7 @@ def test_energy_identity_of_a_non_gravitating_run(tmp_path):
     snapshots."""
     cfg = RingConfig(n=300, tau=0.6, epsilon=0.5, rh_ratio=0.82, gravity="none",
                      integrator="sei", seed=4, orbits=0.3, sample_every=0.001,
-                     snapshot_every=0.1, checkpoint_every=0.3)
+                     snapshot_every=0.1, checkpoint_every=0.3, collision_checks=checks)
     run = Simulation(cfg).run(output=tmp_path / "e.h5")
     ts = run.timeseries
     m_total = cfg.n * units.MASS

@@ -48,11 +48,17 @@ DEFAULT_DT_MAX = 0.02
 # and vx_rms over 20 orbits, 3.03 (seeds 1-3; 2.96 at 2000 steps), agrees with Hermite's 3.08
 # (seeds 1-2) and REBOUND's 3.13, fluctuation 0.3 (validation/sei_table1.py). 1000 also divides
 # the default sample cadence (0.016 orbit = 16 steps), so no step is shortened between samples.
-# Caveat at tau 1.2 in large boxes: Table 3's N 21290 row gave vx_rms 5.16 at this step and 5.80
-# at t_K / 2000 (one seed each, 2.7 statistical errors apart; docs/reproduction/README.md).
+# At tau 1.2 (N 21290, from one relaxed state) vx_rms is on the same plateau from t_K/500 to
+# t_K/4000 (5.60-5.86, errors 0.07-0.19; docs/validation/collision_checks.md); the overlaps are
+# kept shallow by the collision checks within the step (DEFAULT_COLLISION_CHECKS).
 DEFAULT_DT_SEI = units.T_ORBIT / 1000
 DEFAULT_ETA_COLL = 0.05
 DEFAULT_COLLISION_SWEEPS = 1
+# Collisions resolved 4 times a step of integrator="sei" (integrators/sei.py, from one candidate
+# search, contacts.py): at tau 1.2 (N 21290) the deepest overlap of a step falls from 0.116 of a
+# diameter (median 0.070) with one check to 0.021 (median 0.011), at 1.07x the cost of a step
+# (docs/validation/collision_checks.md). Run files from before the key keep one (runfile.py).
+DEFAULT_COLLISION_CHECKS = 4
 DEFAULT_TREE_THETA = 0.5  # kernels.tree.TREE_THETA; docs/performance/tree_accuracy.md
 # Precision of the pair arithmetic of gravity="direct" under integrator="sei" (the kick's
 # acceleration-only kernel). float32 pair maths (positions rounded to float32, sums in float32,
@@ -100,6 +106,7 @@ _SET = ("n", "tau", "lx", "ly")  # tau = n pi r_p^2 / (lx ly): three of these fi
 MAX_N = 2**53  # a derived n comes from a float, whose integers are exact up to 2**53
 MAX_SEED = 2**63  # seeds below 2**63: an int64 in the run file and the checkpoint's JSON
 MAX_COLLISION_SWEEPS = 1000  # each sweep is one more pass over the step's overlapping pairs
+MAX_COLLISION_CHECKS = 64  # each check is one more collision search a step
 MIN_ALPHA = 1e-3  # Eq. 10's coefficient: 10x below the finest step study (0.01)
 MIN_ETA_COLL = 1e-3  # the collision step cap: 25x below the finest step study (0.025)
 MAX_STEPS = 10**9  # the fewest steps a run may need (orbits t_K / its longest step)
@@ -213,6 +220,8 @@ _RULES = {
     # int64 loop count to nothing)
     "collision_sweeps": (_integer, f"in [1, {MAX_COLLISION_SWEEPS}]",
                          lambda x: 1 <= x <= MAX_COLLISION_SWEEPS),
+    "collision_checks": (_integer, f"in [1, {MAX_COLLISION_CHECKS}]",
+                         lambda x: 1 <= x <= MAX_COLLISION_CHECKS),
     # above 1 a node could be taken whole by a particle inside it (kernels/tree.py)
     "tree_theta": (real_number, "in [0, 1]", lambda x: 0 <= x <= 1),
     "slab_thickness": (real_number, "> 2 (particle radii)", lambda x: x > 2),
@@ -297,6 +306,8 @@ class RingConfig:
     dt_sei: float = DEFAULT_DT_SEI  # the fixed step of integrator="sei", 1/Omega
     eta_coll: float = DEFAULT_ETA_COLL  # largest approach per step, as a fraction of 2 r_p
     collision_sweeps: int = DEFAULT_COLLISION_SWEEPS
+    # SEI only: collisions are resolved this many times a step, evenly (1: at its end)
+    collision_checks: int = DEFAULT_COLLISION_CHECKS
     # resolve each impact at its contact time within the step, not by Eqs. 8-9's overlap
     # removal at its end (kernels/collisions.py: _bounce_at_contact); off: the paper's method
     collision_backtrack: bool = False

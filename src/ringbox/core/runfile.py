@@ -970,7 +970,8 @@ class Run:
 
         if not isinstance(self.config, dict):
             raise ConfigError(f"{self.path}'s config attribute is not an object.")
-        return RingConfig.from_dict(self.config)
+        # a file written before collision_checks existed was run with one check a step
+        return RingConfig.from_dict({"collision_checks": 1, **self.config})
 
     def simulation(self, i: int = -1):
         """A new ``Simulation`` that starts from snapshot i (its particles, at its time), with

@@ -6,7 +6,8 @@ registries: the integrator (integrators/), the self-gravity solver bound to the 
 works. One step::
 
     prep = integrator.prepare(state); h = integrator.timestep(state, prep)
-    x1, v1, g1, jg1 = integrator.advance(state, h, prep)     # asks the solver for gravity
+    x1, v1, g1, jg1 = integrator.advance(state, h, prep, collide)  # asks the solver for
+                                                    # gravity; SEI: collide within the step
     box.wrap(x1, v1, t1); resolve_collisions(x1, v1, ..., law)  # the loop's own work
                                                     # (resolve_collisions_sized with radii)
     g1, jg1 = integrator.after_collisions(...)                # e.g. Hermite's gravity update
@@ -38,6 +39,7 @@ from . import cadence, runaway, transport, units
 from .box import ShearingBox, peculiar
 from .collision_laws import make_law
 from .config import ConfigError, RingConfig
+from .contacts import ContactList
 from .gravity import make_gravity
 from .initial import initial_conditions
 from .integrators import make_integrator
@@ -189,11 +191,19 @@ class Simulation:
         if prep is None:
             prep = self.prepare()
         t1 = s.t + h
-        x1, v1, g1, jg1 = self.integrator.advance(s, h, prep)
+        c = self.integrator.collision_checks
+        contacts = None
+        if c > 1 and self.config.collisions:
+            contacts = ContactList(self.box, 2.0 * (self.config.r_p if s.radius is None
+                                                    else float(s.radius.max())))
+        checks = _Checks(self, contacts)
+        x1, v1, g1, jg1 = self.integrator.advance(s, h, prep,
+                                                  checks if self.config.collisions else None)
         n_coll, overlap, changed, old_pos, old_vel, tally = self._boundaries_and_collisions(
-            x1, v1, t1, h)
+            x1, v1, t1, h / c, contacts, final=True)
         g1, jg1 = self.integrator.after_collisions(x1, v1, t1, g1, jg1, changed, old_pos,
                                                    old_vel)
+        n_coll, overlap, tally = checks.total(n_coll, overlap, tally)
         return n_coll, overlap, tally, (x1, v1, g1, jg1, t1)
 
     def _accept(self, h: float, x1, v1, g1, jg1, t1) -> None:
@@ -202,12 +212,27 @@ class Simulation:
         s.n_steps += 1
         s.last_dt = h
 
-    def _boundaries_and_collisions(self, x1, v1, t1, h=0.0):
+    def _boundaries_and_collisions(self, x1, v1, t1, h=0.0, contacts=None, final=True):
         """Wrap the stepped state at t1, then resolve collisions in place (those that touched
-        within the step h at their contact time, with collision_backtrack); returns
-        resolve_collisions' (n, overlap, changed, old_pos, old_vel) and its tallies (the
-        TALLY_* array: the sum of the epsilons applied, the flux, the energies)."""
+        within the h since the last check at their contact time, with collision_backtrack);
+        returns resolve_collisions' (n, overlap, changed, old_pos, old_vel) and its tallies
+        (the TALLY_* array: the sum of the epsilons applied, the flux, the energies). With a
+        step's ``contacts`` (contacts.py) the pairs are its candidates, and the state is
+        wrapped only after the ``final`` check of the step (the list wraps it when it
+        searches again)."""
         cfg = self.config
+        if contacts is not None:
+            tally = np.zeros(N_TALLY)
+            backtrack = float(h) if cfg.collision_backtrack else 0.0
+            s = self.state
+            with self.timers("collisions"):
+                out = contacts.resolve(x1, v1, t1, 2.0 * cfg.r_p if s.radius is None
+                                       else s.radius, s.mass, self._law_args,
+                                       cfg.collision_sweeps, tally, backtrack)
+            if final:
+                with self.timers("boundaries"):
+                    self.box.wrap(x1, v1, t1)
+            return (*out, tally)
         with self.timers("boundaries"):
             self.box.wrap(x1, v1, t1)
         if not cfg.collisions:
@@ -443,6 +468,32 @@ class Simulation:
                 s.i_checkpoint = cadence.next_index(t, cfg.checkpoint_every)
             if ck_due or force_snapshot or final:
                 self._commit()
+
+
+class _Checks:
+    """The collision checks an integrator makes within a step (``collide`` of
+    integrators/base.py), each the loop's own (``_boundaries_and_collisions``), summed with the
+    step's last."""
+
+    def __init__(self, sim: Simulation, contacts=None):
+        self._sim = sim
+        self._contacts = contacts
+        self._n = 0
+        self._overlap = 0.0
+        self._tally = None
+
+    def __call__(self, x, v, t, since) -> None:
+        n, overlap, _changed, _old_pos, _old_vel, tally = \
+            self._sim._boundaries_and_collisions(x, v, t, since, self._contacts, final=False)
+        self._n += n
+        self._overlap = max(self._overlap, overlap)
+        self._tally = tally if self._tally is None else self._tally + tally
+
+    def total(self, n, overlap, tally):
+        """(collisions, deepest overlap, tallies) of the whole step, its last check's given."""
+        if self._tally is not None:
+            tally = self._tally + tally
+        return self._n + n, max(self._overlap, overlap), tally
 
 
 def _finite(pos, vel) -> bool:

@@ -56,8 +56,9 @@ from ..core.units import T_ORBIT
 # taken for the asked run.
 PINNED = ("n", "lx", "ly", "epsilon", "rh_ratio", "seed", "gravity", "collisions",
           "integrator", "alpha", "dt_max", "dt_sei", "eta_coll", "collision_sweeps",
-          "collision_backtrack", "tree_theta", "gravity_precision", "restitution",
-          "restitution_vc", "restitution_exponent", "restitution_floor", "size_distribution",
+          "collision_checks", "collision_backtrack", "tree_theta", "gravity_precision",
+          "restitution", "restitution_vc", "restitution_exponent", "restitution_floor",
+          "size_distribution",
           "size_ratio", "size_index", "slab_thickness", "max_filling", "v_init",
           "q_init_min", "orbits", "sample_every", "snapshot_every", "checkpoint_every")
 REL_TOL = 1e-9

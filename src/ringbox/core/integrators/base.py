@@ -4,11 +4,14 @@ One step of the run loop, as ``Simulation.step`` takes it::
 
     prep = integrator.prepare(state)             # work shared by the next two (Hermite: Eq. 2)
     h = integrator.timestep(state, prep)         # the integrator's own step rule
-    x1, v1, g1, jg1 = integrator.advance(state, h, prep)   # new arrays; gravity is asked here
+    x1, v1, g1, jg1 = integrator.advance(state, h, prep, collide)  # new arrays; asks gravity
     ... the simulation wraps the boundaries and resolves collisions in x1, v1 ...
     g1, jg1 = integrator.after_collisions(x1, v1, t + h, g1, jg1, changed, old_pos, old_vel)
 
-``g1, jg1`` is what the integrator carries to the next step (``State.g``, ``State.jg``).
+An integrator whose ``collision_checks`` is c > 1 resolves collisions c times a step, evenly: it
+calls ``collide(x, v, t, since)`` (wrap, then resolve in place the pairs that touched in the
+``since`` = h / c before t) at h / c, ..., (c - 1) h / c, and the simulation makes the last
+check at h. ``g1, jg1`` is what the integrator carries to the next step (``State.g``, ``State.jg``).
 An integrator holds the config, the bound gravity solver and the simulation's timers; it
 charges its own arithmetic to "integrator" and its gravity calls to "gravity" (and
 "gravity_update" after collisions).
@@ -32,6 +35,8 @@ class Integrator:
     # peak memory per particle of a run with this integrator (the state, the step's temporaries,
     # the collision search), measured: docs/validation/input_bounds.md (Memory)
     bytes_per_particle: ClassVar[int]
+    # collisions resolved this many times a step (the last by the simulation, after advance)
+    collision_checks: int = 1
 
     def __init__(self, config, gravity, timers):
         self.config = config
@@ -48,8 +53,9 @@ class Integrator:
     def timestep(self, state, prep) -> float:
         raise NotImplementedError
 
-    def advance(self, state, h, prep):
-        """(x1, v1, g1, jg1) a step h later, before boundaries and collisions."""
+    def advance(self, state, h, prep, collide=None):
+        """(x1, v1, g1, jg1) a step h later, before the boundaries and the collisions of its
+        end; ``collide`` (None: no collisions) for the checks within the step."""
         raise NotImplementedError
 
     def after_collisions(self, x1, v1, t1, g1, jg1, changed, old_pos, old_vel):

@@ -118,7 +118,7 @@ class Hermite(Integrator):
                 h = min(h, cfg.eta_coll * self.min_contact / (2.0 * umax))
         return h
 
-    def advance(self, state, h, prep):
+    def advance(self, state, h, prep, collide=None):  # one check a step: collide unused
         acc, jerk = prep
         t1 = state.t + h
 

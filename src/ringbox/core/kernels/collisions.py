@@ -551,3 +551,50 @@ def resolve_collisions_sized(pos, vel, lx, ly, offset, radius, mass, law, sweeps
         pos, vel, lx, ly, offset, pairs, dist, radius, mass, law, sweeps, backtrack, acc)
     close_tally(tally, acc)
     return n_coll, max_overlap, changed, old_pos, old_vel
+
+
+# --- a step's candidate pairs (integrators that check collisions several times a step) -------
+
+
+@nb.njit(cache=True)
+def largest_drift(pos, pos0, tau):
+    """The largest move of a particle from pos0 in the time tau since, less the shear flow's
+    at its start (y by -SHEAR x0 tau): max |pos - pos0 + (0, SHEAR x0 tau, 0)|. Positions are
+    not wrapped in between."""
+    worst = 0.0
+    for i in range(pos.shape[0]):
+        dx = pos[i, 0] - pos0[i, 0]
+        dy = pos[i, 1] - pos0[i, 1] + SHEAR * pos0[i, 0] * tau
+        dz = pos[i, 2] - pos0[i, 2]
+        d = dx * dx + dy * dy + dz * dz
+        if d > worst:
+            worst = d
+    return math.sqrt(worst)
+
+
+@nb.njit(inline="always")
+def _pair_distances(pos, lx, ly, offset, pairs):
+    dist = np.empty(pairs.shape[0])
+    for p in range(pairs.shape[0]):
+        i = pairs[p, 0]
+        j = pairs[p, 1]
+        dx, dy, _dvy, _k = nearest_image(pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], 0.0,
+                                         lx, ly, 1.0 / lx, 1.0 / ly, offset)
+        dz = pos[j, 2] - pos[i, 2]
+        dist[p] = math.sqrt(dx * dx + dy * dy + dz * dz)
+    return dist
+
+
+@nb.njit(cache=True)
+def resolve_listed(pos, vel, lx, ly, offset, pairs, size, mass, law, sweeps, tally=None,
+                   backtrack=0.0):
+    """``resolve_collisions`` over the candidate pairs ``pairs`` (find_pairs' output at a
+    larger reach) instead of a new search: those that overlap now are resolved, in the list's
+    order, the same way (``size``: the diameter or the (N,) radii; ``mass``: None or the (N,)
+    masses). Returns the same tuple; max_overlap is over the candidates overlapping now."""
+    acc = open_tally(tally)
+    dist = _pair_distances(pos, lx, ly, offset, pairs)
+    n_coll, max_overlap, changed, old_pos, old_vel = _resolve(
+        pos, vel, lx, ly, offset, pairs, dist, size, mass, law, sweeps, backtrack, acc)
+    close_tally(tally, acc)
+    return n_coll, max_overlap, changed, old_pos, old_vel

@@ -1,0 +1,73 @@
+"""Issue 13, item 2: Table 3's N 2460 and 5054 rows over 4 seeds (validation/table3_seeds.toml).
+
+    python validation/table3_seeds.py RUN_DIR [OUT.json]
+
+Each run is summarised as ``ringbox reproduce table3`` does (``summary.summarize``: averages
+from the MSER relaxation time, never before 5 t_K). Per row: the mean over the seeds of vx_rms
+with its error (the spread of the seeds' means / sqrt(seeds)), beside the mean of the runs' own
+errors of the mean (autocorrelation) and fluctuations; then the comparison with the paper's
+Table 3 on the errors of the two means: the paper's error of the mean is not given, so it is
+assumed to be its fluctuation times ringbox's ratio of error of the mean to fluctuation (the
+rule of paper/reproduce.py). Results: docs/validation/table3_seeds.md.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from ringbox import open_run
+from ringbox.paper.experiments import STRUCTURED_SETTLING_ORBITS, table
+from ringbox.paper.reproduce import WITHIN_SIGMAS
+from ringbox.paper.summary import summarize
+
+ROWS = (2460, 5054)
+SEEDS = (1, 2, 3, 4)
+KEYS = ("vx_rms", "vx_rms_err", "vx_rms_fluct", "Q", "lambda_ob", "lambda_cr", "t_min", "tau")
+
+
+def main(run_dir: Path, out: Path | None) -> dict:
+    paper = {int(r["N"]): r for r in table("table3_vs_N")}
+    res = {}
+    for n in ROWS:
+        runs = []
+        for seed in SEEDS:
+            path = run_dir / f"n{n}_seed{seed}.h5"
+            s = summarize(path, t_min_floor_orbits=STRUCTURED_SETTLING_ORBITS)
+            deepest = float(open_run(path).timeseries.max_overlap.max())
+            runs.append({k: s.get(k) for k in KEYS} | {"seed": seed, "max_overlap": deepest})
+        v = np.array([r["vx_rms"] for r in runs])
+        mean = float(v.mean())
+        err_seeds = float(v.std(ddof=1) / math.sqrt(len(v)))
+        err_runs = float(np.mean([r["vx_rms_err"] for r in runs]) / math.sqrt(len(v)))
+        fluct = float(np.mean([r["vx_rms_fluct"] for r in runs]))
+        p, p_fluct = paper[n]["vx_rms"], paper[n]["vx_err"]
+        p_err = p_fluct * err_seeds * math.sqrt(len(v)) / fluct  # the same ratio, one run
+        combined = math.hypot(err_seeds, p_err)
+        res[n] = {"runs": runs, "vx_rms_mean": mean, "vx_rms_err_seeds": err_seeds,
+                  "vx_rms_err_autocorrelation": err_runs, "vx_rms_fluct": fluct,
+                  "paper": p, "paper_fluct": p_fluct, "paper_err_assumed": p_err,
+                  "difference": mean - p, "combined_err": combined,
+                  "within": abs(mean - p) <= WITHIN_SIGMAS * combined,
+                  "within_fluct": abs(mean - p) <= math.hypot(fluct, p_fluct)}
+        print(f"N {n}: vx_rms {mean:.2f} +- {err_seeds:.2f} (seeds; autocorrelation "
+              f"{err_runs:.2f}), fluctuation {fluct:.2f}; paper {p} (+- {p_fluct}); "
+              f"difference {mean - p:+.2f} = {(mean - p) / combined:+.1f} combined errors "
+              f"(paper's assumed {p_err:.2f})")
+        for r in runs:
+            print(f"   seed {r['seed']}: {r['vx_rms']:.2f} +- {r['vx_rms_err']:.2f} "
+                  f"(fluct {r['vx_rms_fluct']:.2f}), Q {r['Q']:.2f}, lambda_ob "
+                  f"{r['lambda_ob']:.1f} (lambda_cr {r['lambda_cr']:.1f}), t_min "
+                  f"{r['t_min']:.1f}, deepest overlap {r['max_overlap']:.3f}")
+    if out:
+        out.write_text(json.dumps({str(k): v for k, v in res.items()}, indent=1,
+                                  default=float) + "\n")
+    return res
+
+
+if __name__ == "__main__":
+    main(Path(sys.argv[1]), Path(sys.argv[2]) if len(sys.argv) > 2 else None)
