@@ -157,37 +157,31 @@ def test_a_sized_run_binds_masses_bounds_its_step_by_the_smallest_pair_and_conse
     # the collision part of each step is checked on its own
     import ringbox.core.simulation as simulation
 
-    kernel, seen = simulation.resolve_collisions_sized, []
+    def momentum_checked(kernel, mass_at, seen):
+        """kernel, asserting that each call keeps sum m v (the masses are its argument
+        mass_at) and recording its impacts in seen."""
 
-    def checked(pos, vel, lx, ly, offset, radius, mass, *rest):
-        before = mass @ vel
-        out = kernel(pos, vel, lx, ly, offset, radius, mass, *rest)
-        seen.append(out[0])
-        assert np.allclose(mass @ vel, before, rtol=0, atol=1e-12 * np.abs(before).max())
-        return out
+        def checked(*args):
+            mass, vel = args[mass_at], args[1]
+            before = mass @ vel
+            out = kernel(*args)
+            seen.append(out[0])
+            assert np.allclose(mass @ vel, before, rtol=0, atol=1e-12 * np.abs(before).max())
+            return out
 
-    monkeypatch.setattr(simulation, "resolve_collisions_sized", checked)
-    sim = Simulation(cfg.replace(gravity="none", integrator="sei", collision_checks=1))
-    for _ in range(60):
-        sim.step(sim.timestep())
-    assert len(seen) == 60 and sum(seen) > 0
-    # and with four checks a step, through the step's candidate list (contacts.py)
+        return checked
+
     import ringbox.core.contacts as contacts
 
-    listed, seen_listed = contacts.resolve_listed, []
-
-    def checked_listed(pos, vel, lx, ly, offset, pairs, radius, mass, *rest):
-        before = mass @ vel
-        out = listed(pos, vel, lx, ly, offset, pairs, radius, mass, *rest)
-        seen_listed.append(out[0])
-        assert np.allclose(mass @ vel, before, rtol=0, atol=1e-12 * np.abs(before).max())
-        return out
-
-    monkeypatch.setattr(contacts, "resolve_listed", checked_listed)
-    sim = Simulation(cfg.replace(gravity="none", integrator="sei", collision_checks=4))
-    for _ in range(60):
-        sim.step(sim.timestep())
-    assert len(seen_listed) == 240 and sum(seen_listed) > 0
+    # one check a step searches anew; four go through the step's candidate list (contacts.py)
+    for module, name, mass_at, checks in ((simulation, "resolve_collisions_sized", 6, 1),
+                                          (contacts, "resolve_listed", 7, 4)):
+        seen = []
+        monkeypatch.setattr(module, name, momentum_checked(getattr(module, name), mass_at, seen))
+        sim = Simulation(cfg.replace(gravity="none", integrator="sei", collision_checks=checks))
+        for _ in range(60):
+            sim.step(sim.timestep())
+        assert len(seen) == 60 * checks and sum(seen) > 0
 
 
 def test_the_run_file_holds_radii_and_masses_and_resume_continues_bit_for_bit(tmp_path):
