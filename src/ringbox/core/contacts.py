@@ -19,9 +19,9 @@ from __future__ import annotations
 from .kernels.collisions import find_pairs, largest_drift, resolve_listed
 from .units import SHEAR
 
-# The skin, as a fraction of the largest contact distance. At tau 1.2 a particle drifts about
-# 0.03 of a diameter a step of t_K/1000; 0.3 keeps one search a step with a margin of ten
-# (docs/validation/collision_checks.md: the searches a step).
+# The skin, as a fraction of the largest contact distance: wider costs more candidates a check,
+# thinner more searches. 0.3 kept one search a step at t_K/1000 in every measured case at tau
+# 1.2 (1.24 a step at t_K/500 with 8 checks; docs/validation/collision_checks.md).
 SKIN = 0.3
 
 
