@@ -463,9 +463,12 @@ def _resolve(pos, vel, lx, ly, offset, pairs, dist, size, mass, law, sweeps, bac
     n = pos.shape[0]
     max_overlap = _max_overlap(pairs, dist, size) if backtrack == 0.0 else 0.0
     slot = np.full(n, -1, dtype=np.int64)
-    changed = np.empty(2 * pairs.shape[0], dtype=np.int64)
-    old_pos = np.empty((2 * pairs.shape[0], 3))
-    old_vel = np.empty((2 * pairs.shape[0], 3))
+    # each particle is remembered once: at most n, however many pairs (a step's candidate list
+    # holds several a particle)
+    room = min(2 * pairs.shape[0], n)
+    changed = np.empty(room, dtype=np.int64)
+    old_pos = np.empty((room, 3))
+    old_vel = np.empty((room, 3))
     n_changed = 0
     n_coll = 0
     for sweep in range(sweeps):
