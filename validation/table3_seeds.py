@@ -30,6 +30,10 @@ SEEDS = (1, 2, 3, 4)
 KEYS = ("vx_rms", "vx_rms_err", "vx_rms_fluct", "Q", "lambda_ob", "lambda_cr", "t_min", "tau")
 
 
+def _shown(x) -> str:
+    return "—" if x is None else f"{x:.3g}"
+
+
 def main(run_dir: Path, out: Path | None) -> dict:
     paper = {int(r["N"]): r for r in table("table3_vs_N")}
     res = {}
@@ -59,10 +63,8 @@ def main(run_dir: Path, out: Path | None) -> dict:
               f"difference {mean - p:+.2f} = {(mean - p) / combined:+.1f} combined errors "
               f"(paper's assumed {p_err:.2f})")
         for r in runs:
-            print(f"   seed {r['seed']}: {r['vx_rms']:.2f} +- {r['vx_rms_err']:.2f} "
-                  f"(fluct {r['vx_rms_fluct']:.2f}), Q {r['Q']:.2f}, lambda_ob "
-                  f"{r['lambda_ob']:.1f} (lambda_cr {r['lambda_cr']:.1f}), t_min "
-                  f"{r['t_min']:.1f}, deepest overlap {r['max_overlap']:.3f}")
+            print(f"   seed {r['seed']}: " + ", ".join(
+                f"{k} {_shown(r[k])}" for k in (*KEYS, "max_overlap") if k != "tau"))
     if out:
         out.write_text(json.dumps({str(k): v for k, v in res.items()}, indent=1,
                                   default=float) + "\n")
