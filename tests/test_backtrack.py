@@ -76,9 +76,11 @@ def test_a_pair_overlapping_a_step_ago_falls_back_to_eqs_8_9():
 
 def _two_layers(n_side=12, gap=0.05, w=40.0):
     """Two sheets of particles a little apart in z, rushing at each other: in one SEI step of
-    1e-3 orbit they move 0.25 r_h each, far into each other."""
+    1e-3 orbit they move 0.25 r_h each, far into each other (one collision check a step: the
+    end-of-step resolution is what is tested)."""
     cfg = RingConfig(n=2 * n_side * n_side, lx=30.0, ly=30.0, rh_ratio=0.82, epsilon=0.5,
-                     gravity="none", integrator="sei", orbits=0.01, q_init_min=0.0)
+                     gravity="none", integrator="sei", orbits=0.01, q_init_min=0.0,
+                     collision_checks=1)
     d = 2 * cfg.r_p
     g = (np.arange(n_side) + 0.5) * (cfg.lx / n_side) - cfg.lx / 2
     x, y = np.meshgrid(g, g, indexing="ij")

@@ -224,8 +224,8 @@ def _signal_at_orbits(sim, orbits, signum):
     advance = sim.integrator.advance
     sent = []
 
-    def advance_and_signal(state, h, prep):
-        out = advance(state, h, prep)
+    def advance_and_signal(state, h, prep, collide=None):
+        out = advance(state, h, prep, collide)
         if not sent and state.t + h >= orbits * TWO_PI:
             sent.append(state.t + h)
             signal.raise_signal(signum)

@@ -198,7 +198,8 @@ RUN_LAWS = {
 def test_a_short_run_records_the_mean_epsilon_of_its_impacts(law, tmp_path, monkeypatch):
     extra, eps_of = RUN_LAWS[law]
     cfg = RingConfig(n=150, tau=0.8, seed=4, integrator="sei", gravity="none",
-                     restitution=law, v_init=3.0, sample_every=0.004, **extra)
+                     restitution=law, v_init=3.0, sample_every=0.004, collision_checks=1,
+                     **extra)
     kernel = simulation_module.resolve_collisions
     steps = []  # per step: the reference's epsilons
 

@@ -26,7 +26,9 @@ from ringbox.core.runaway import OVERLAP_STOP, OVERLAP_WARN, RunawayError, Runaw
 
 TWO_PI = 2.0 * math.pi
 DOCS = Path(__file__).parents[1] / "docs"
-CADENCES = dict(sample_every=0.016, checkpoint_every=0.05, snapshot_every=0.05, seed=1)
+# one collision check a step, as the cases were reported (four let dt_sei = 3.14 run on)
+CADENCES = dict(sample_every=0.016, checkpoint_every=0.05, snapshot_every=0.05, seed=1,
+                collision_checks=1)
 
 # the runaways: each passes the stop depth within its first 0.05 orbit
 RUNAWAYS = {
@@ -37,7 +39,8 @@ RUNAWAYS = {
 }
 # overlaps past the warning depth, not the stop depth (0.31 of a diameter at 0.07 orbit)
 WARNS = dict(n=300, lx=30.0, ly=30.0, integrator="sei", dt_sei=TWO_PI / 200, orbits=0.16,
-             sample_every=0.016, checkpoint_every=0.08, snapshot_every=0.08, seed=2)
+             sample_every=0.016, checkpoint_every=0.08, snapshot_every=0.08, seed=2,
+             collision_checks=1)
 
 
 def _files_rows_and_snapshots_end_at(run, t_good, t_bad):
@@ -86,8 +89,8 @@ def test_a_non_finite_state_stops_with_the_last_good_state(tmp_path):
     sim = Simulation(cfg)
     advance, calls = sim.integrator.advance, [0]
 
-    def advance_to_nan(state, h, prep):  # a fault: one coordinate of one particle lost
-        x1, v1, g1, jg1 = advance(state, h, prep)
+    def advance_to_nan(state, h, prep, collide=None):  # a fault: one coordinate lost
+        x1, v1, g1, jg1 = advance(state, h, prep, collide)
         calls[0] += 1
         if calls[0] == 30:
             v1[7, 2] = np.inf
