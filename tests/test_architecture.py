@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import buildable
 
 from ringbox import RingConfig, Simulation
 from ringbox.core.box import ShearingBox
@@ -25,7 +26,8 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "ringbox"
 # each solver's documented force accuracy against the float64 direct sum (median relative
 # error; docs/validation/accuracy.md, docs/performance/tree_accuracy.md): a new solver adds
 # its own line here
-SOLVER_MEDIAN_ERROR = {"direct": 1e-12, "direct32": 1e-5, "tree": 1e-2, "none": None}
+SOLVER_MEDIAN_ERROR = {"direct": 1e-12, "direct32": 1e-5, "tree": 1e-2, "none": None,
+                       "gpu": 1e-12, "gpu32": 1e-5}
 
 
 def _state(n=400, seed=5, lx=30.0, ly=34.0):
@@ -41,6 +43,7 @@ def _state(n=400, seed=5, lx=30.0, ly=34.0):
 def test_every_solver_matches_the_direct_sum(name):
     cls = GRAVITY_SOLVERS[name]
     assert name in SOLVER_MEDIAN_ERROR, f"register {name}'s accuracy in this test"
+    buildable(cls)
     pos, vel, lx, ly = _state()
     cfg = RingConfig(n=len(pos), lx=lx, ly=ly, gravity=cls.gravity,
                      gravity_precision=cls.precision,
@@ -60,7 +63,7 @@ def test_every_solver_matches_the_direct_sum(name):
 @pytest.mark.parametrize("name", sorted(GRAVITY_SOLVERS))
 def test_every_solvers_update_equals_a_fresh_evaluation(name):
     """After collisions moved a few particles, ``update`` gives the field at the new state."""
-    cls = GRAVITY_SOLVERS[name]
+    cls = buildable(GRAVITY_SOLVERS[name])
     pos, vel, lx, ly = _state(n=300)
     cfg = RingConfig(n=len(pos), lx=lx, ly=ly, gravity=cls.gravity,
                      gravity_precision=cls.precision, integrator="sei", tree_theta=0.0)

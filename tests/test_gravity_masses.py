@@ -26,7 +26,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import on_one_and_two_threads
+from conftest import buildable, on_one_and_two_threads
 from test_gravity import brute_force, particles, straddling_clusters
 from test_tree import (
     ACC_MEDIAN,
@@ -512,7 +512,7 @@ def solver_config(cls, n, lx=LX, ly=LY, **kw):
 def test_solvers_with_equal_masses_are_the_uniform_path_bit_for_bit(name):
     """An array of equal masses takes the uniform path with its own mass: MASS everywhere is
     None bit for bit; 2 MASS everywhere is twice None's field, exactly (a power of 2)."""
-    cls = GRAVITY_SOLVERS[name]
+    cls = buildable(GRAVITY_SOLVERS[name])
     pos, vel, _, _, _, _ = reference()
     n = len(pos)
     cfg = solver_config(cls, n)
@@ -537,7 +537,7 @@ def test_solvers_with_masses(name):
     """Each solver bound to unequal masses: acc_jerk and acc are its kernels' fields with
     those masses (the direct ones the double loop's; the tree's at theta 0 too), and update
     after collisions equals a fresh evaluation."""
-    cls = GRAVITY_SOLVERS[name]
+    cls = buildable(GRAVITY_SOLVERS[name])
     pos, vel, m, acc_bf, jerk_bf, _ = reference()
     n = len(pos)
     cfg = solver_config(cls, n, tree_theta=0.0)

@@ -519,3 +519,28 @@ def test_the_averages_start_no_earlier_than_the_floor():
     assert equilibrium_start(run, floor_orbits=12.0) == early
     # a fixed start wins over both
     assert equilibrium_start(run, 2.0, floor_orbits=5.0) == pytest.approx(2.0 * T_ORBIT)
+
+
+def test_table4_tau12_is_table3s_n42780_run_and_the_small_rows_are_seed_ensembles():
+    t3, t4 = E.get("table3"), E.get("table4")
+    assert t4.run("tau1.2").inputs == t3.run("n42780").inputs
+    assert t4.run("tau1.2").seeds == 1
+    assert [t4.run(k).seeds for k in ("tau0.3", "tau0.6")] == [4, 4]
+    assert t4.t_min_orbits is None and t4.t_min_floor_orbits == E.STRUCTURED_SETTLING_ORBITS
+    fig4 = E.get("fig4", n=5052)
+    assert {r.params["tau"]: r.config.orbits for r in fig4.runs} == E.FIG4_ORBITS
+    assert [r.seeds for r in fig4.runs] == [4, 4]
+
+
+def test_table4_checks_the_pitch_angle_of_the_wakes():
+    exp = E.get("table4")
+    wake = {"lambda_ob": 40.0, "lambda_cr": 41.0, "lambda_un": 90.0}
+    summaries = {"tau0.3": {"lambda_ob": None}, "tau0.6": dict(wake, pitch_angle_deg=20.0),
+                 "tau1.2": dict(wake, pitch_angle_deg=2.0)}
+    checks = {c.statement.split(":")[0] + (" pitch" if "pitch" in c.statement else ""): c.holds
+              for c in exp.checks(exp, summaries)}
+    assert checks == {"tau0.3": True, "tau0.6": True, "tau0.6 pitch": True, "tau1.2": True,
+                      "tau1.2 pitch": False}
+    summaries["tau0.6"]["pitch_angle_deg"] = None
+    undecided = [c for c in exp.checks(exp, summaries) if c.holds is None]
+    assert [c.statement.split(":")[0] for c in undecided] == ["tau0.6"]

@@ -62,7 +62,8 @@ def _assert_same_checkpoint(run, ref):
 # collision checks within a step (a candidate list built each step)
 METHODS = {"hermite": dict(integrator="hermite"), "sei": dict(integrator="sei"),
            "sei-float32": dict(integrator="sei", gravity_precision="float32"),
-           "sei-checks": dict(integrator="sei", collision_checks=4)}
+           "sei-checks": dict(integrator="sei", collision_checks=4),
+           "hermite-aarseth": dict(integrator="hermite", hermite_step="aarseth")}
 
 
 @pytest.fixture(scope="module", params=list(METHODS))

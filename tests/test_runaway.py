@@ -65,6 +65,8 @@ def test_overlaps_past_the_stop_depth_stop_with_the_last_good_state(tmp_path, ca
     for words in (f"{e.depth:.3g} of a diameter", f"{e.step:.4g} 1/Omega", "too large",
                   "lower dt_sei", f"t = {e.t_good / TWO_PI:.6g} orbits", str(path)):
         assert words in message, (words, message)
+    # SEI's other remedy: more collision checks a step (Hermite has none to raise)
+    assert ("raise collision_checks (now 1, at most" in message) == (cfg.integrator == "sei")
     # committed: the checkpoint of the last good state (the step that ran away was not taken),
     # the rows up to it, and a snapshot of the state that ran away
     run = open_run(path)

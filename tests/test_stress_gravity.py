@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import on_one_and_two_threads
+from conftest import buildable, on_one_and_two_threads
 
 from ringbox import RingConfig
 from ringbox.core import units
@@ -261,6 +261,7 @@ def test_tree_field_is_the_same_with_the_stress_asked():
 
 @pytest.mark.parametrize("name", sorted(GRAVITY_SOLVERS))
 def test_every_solver_has_a_stress(name):
+    buildable(GRAVITY_SOLVERS[name])
     pos, vel = state(200, 30.0, 34.0, seed=12, tilt=0.5)
     s = solver(name, len(pos), 30.0, 34.0)
     w = s.stress(pos, vel, 2.3)

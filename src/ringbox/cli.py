@@ -41,6 +41,7 @@ from .core.config import (
 )
 from .core.runaway import RunawayError
 from .core.units import T_ORBIT
+from .paper.experiments import TREE_FASTER_N
 
 try:
     import tomllib
@@ -1238,8 +1239,11 @@ REPRODUCE_HELP = """Run one of the paper's experiments and compare it with the p
   fig7    the oscillation period against N, tau, epsilon, r_h/2r_p
 
 Each run is its own file, DIR/<run>.h5 (DIR: --out, default
-runs/reproduction/NAME, NAME-quick, or NAME-tree-sei with --gravity tree
---integrator sei). Running again skips finished
+runs/reproduction/NAME, NAME-quick, NAME-tree-sei with --gravity tree
+--integrator sei, or NAME-fastest with --fastest); a row of several seeds
+(Table 3's N 2460 and 5054: 4) has DIR/<run>_seed<S>.h5 beside it, and
+the report gives their means with the seeds' spread as the error of the
+mean. Running again skips finished
 runs and resumes killed ones from their checkpoints; an existing file
 made with another configuration is an error. The runs go in parallel
 through dask.distributed: by default a LocalCluster with one worker
@@ -1304,11 +1308,15 @@ def _made_line(done: dict) -> str:
               help="Every run with this gravity solver (default: the experiment's, direct).")
 @click.option("--integrator", type=click.Choice(INTEGRATOR_CHOICES),
               help="Every run with this integrator (default: the experiment's, hermite).")
+@click.option("--fastest", is_flag=True,
+              help="Every run by the fastest validated method at its N: SEI, float32 direct "
+                   f"gravity below N {TREE_FASTER_N}, the tree above (not with --gravity, "
+                   "--integrator).")
 @click.option("--no-run", "no_run", is_flag=True,
               help="Run nothing: report on the run files as they are (unfinished ones measured "
                    "up to where they are, and listed as such).")
 def reproduce_cmd(name, quick, scheduler, out, report_dir, workers, step_study, n, gravity,
-                  integrator, no_run):
+                  integrator, fastest, no_run):
     from .core.config import ConfigError
     from .paper import experiments, reproduce
     from .tools.sweep import SweepError
@@ -1319,7 +1327,7 @@ def reproduce_cmd(name, quick, scheduler, out, report_dir, workers, step_study, 
         raise RingboxError("--workers applies to the local cluster; not with --scheduler.")
     try:
         exp = experiments.get(name, quick=quick, step_study=step_study, n=n, gravity=gravity,
-                              integrator=integrator)
+                              integrator=integrator, fastest=fastest)
     except ConfigError as e:
         raise RingboxError(str(e)) from None
     out = Path(out) if out is not None else reproduce.default_out(exp)
@@ -1339,10 +1347,10 @@ def reproduce_cmd(name, quick, scheduler, out, report_dir, workers, step_study, 
         raise RingboxError(str(e)) from None
     n_done = sum(s == "finished" for s in before.values())
     click.echo(f"ringbox {__version__}: {exp.title}{' (quick)' if exp.quick else ''}: "
-               f"{len(exp.runs)} runs in {out}, {n_done} finished", err=True)
+               f"{len(before)} run files in {out}, {n_done} finished", err=True)
     if no_run:
         if all(s == "missing" for s in before.values()):
-            raise RingboxError(f"--no-run: none of the {len(exp.runs)} run files is in "
+            raise RingboxError(f"--no-run: none of the {len(before)} run files is in "
                                f"'{out}'; nothing to report.")
     else:
         try:

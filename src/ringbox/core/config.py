@@ -53,6 +53,16 @@ DEFAULT_DT_MAX = 0.02
 # kept shallow by the collision checks within the step (DEFAULT_COLLISION_CHECKS).
 DEFAULT_DT_SEI = units.T_ORBIT / 1000
 DEFAULT_ETA_COLL = 0.05
+# Hermite's step criterion: "eq10", the paper's alpha |a| / |da/dt|, or "aarseth", Aarseth's
+# standard criterion (Makino & Aarseth 1992) from the acceleration's first three derivatives,
+# h = sqrt(eta_aarseth (|a| |a2| + |a1|^2) / (|a1| |a3| + |a2|^2)), which does not collapse
+# where |a| passes near zero (integrators/hermite.py; docs/validation/hermite_step.md).
+HERMITE_STEP_CHOICES = ("eq10", "aarseth")
+DEFAULT_HERMITE_STEP = "eq10"
+# Aarseth's eta: docs/validation/hermite_step.md (the free epicycle's and the two-body test's
+# errors, and the steps an orbit, against eta)
+DEFAULT_ETA_AARSETH = 0.02
+MIN_ETA_AARSETH = 1e-6  # as MIN_ALPHA: a smaller one makes steps too short to end a run
 DEFAULT_COLLISION_SWEEPS = 1
 # Collisions resolved 4 times a step of integrator="sei" (integrators/sei.py, from one candidate
 # search, contacts.py): at tau 1.2 (N 21290) the deepest overlap of a step falls from 0.116 of a
@@ -216,6 +226,9 @@ _RULES = {
     "dt_max": (real_number, "in (0, pi) (half an orbit)", lambda x: 0 < x < math.pi),
     "dt_sei": (real_number, "in (0, pi) (half an orbit)", lambda x: 0 < x < math.pi),
     "eta_coll": (real_number, f"in [{MIN_ETA_COLL:g}, 1)", lambda x: MIN_ETA_COLL <= x < 1),
+    "hermite_step": (_choice(HERMITE_STEP_CHOICES), None, None),
+    "eta_aarseth": (real_number, f"in [{MIN_ETA_AARSETH:g}, 1]",
+                    lambda x: MIN_ETA_AARSETH <= x <= 1),
     # more sweeps than MAX_COLLISION_SWEEPS only repeat passes (and 2**63 wraps the kernel's
     # int64 loop count to nothing)
     "collision_sweeps": (_integer, f"in [1, {MAX_COLLISION_SWEEPS}]",
@@ -305,6 +318,8 @@ class RingConfig:
     dt_max: float = DEFAULT_DT_MAX  # step cap, 1/Omega
     dt_sei: float = DEFAULT_DT_SEI  # the fixed step of integrator="sei", 1/Omega
     eta_coll: float = DEFAULT_ETA_COLL  # largest approach per step, as a fraction of 2 r_p
+    hermite_step: str = DEFAULT_HERMITE_STEP  # Hermite's criterion: "eq10" or "aarseth"
+    eta_aarseth: float = DEFAULT_ETA_AARSETH  # hermite_step="aarseth"'s coefficient
     collision_sweeps: int = DEFAULT_COLLISION_SWEEPS
     # SEI only: collisions are resolved this many times a step, evenly (1: at its end)
     collision_checks: int = DEFAULT_COLLISION_CHECKS

@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 
 from . import units
-from .config import RingboxWarning
+from .config import MAX_COLLISION_CHECKS, RingboxWarning
 from .integrators import INTEGRATORS
 
 # A run records a warning when a step's deepest overlap passes this fraction of a diameter:
@@ -63,10 +63,16 @@ def _advice(config, depth: float, step: float) -> str:
     sei_dt.md), so a step of ``step * ADVICE_DEPTH / depth`` keeps them near ADVICE_DEPTH."""
     name = INTEGRATORS[config.integrator].overlap_step_key
     what = f"lower {name} (now {getattr(config, name):.4g})"
-    if not (math.isfinite(depth) and depth > 0):
-        return what
-    return (f"{what}: a step of about {step * ADVICE_DEPTH / depth:.2g} 1/Omega keeps overlaps "
-            f"near {ADVICE_DEPTH:g}")
+    if math.isfinite(depth) and depth > 0:
+        what += (f": a step of about {step * ADVICE_DEPTH / depth:.2g} 1/Omega keeps overlaps "
+                 f"near {ADVICE_DEPTH:g}")
+    takes = INTEGRATORS[config.integrator].takes_collision_checks
+    if takes and config.collision_checks < MAX_COLLISION_CHECKS:
+        # pairs that one resolution leaves pressed together are what goes deep at high tau
+        # (docs/validation/collision_checks.md): more checks a step cost less than a smaller step
+        what += (f"; or raise collision_checks (now {config.collision_checks}, at most "
+                 f"{MAX_COLLISION_CHECKS})")
+    return what
 
 
 def _density(config) -> str:

@@ -156,6 +156,10 @@ CHECKPOINT_FIELDS: dict[str, tuple[str, str]] = {
     "id": SNAPSHOT_FIELDS["id"],
     "radius": ("r_h", "particle radii in the checkpoint's order, (N,)"),
     "mass": ("r_h^3 Omega^2 / G", "particle masses in the checkpoint's order, (N,)"),
+    "a2": ("r_h Omega^4", "second time derivative of the full acceleration (Hermite with "
+           "Aarseth's step criterion), (N, 3)"),
+    "a3": ("r_h Omega^5", "third time derivative of the full acceleration (Hermite with "
+           "Aarseth's step criterion), (N, 3)"),
 }
 _GROUP_DESCRIPTIONS = {
     "timeseries": "a row per sample: equal-length columns with t (1/Omega) as their dimension",

@@ -204,11 +204,13 @@ class Simulation:
         g1, jg1 = self.integrator.after_collisions(x1, v1, t1, g1, jg1, changed, old_pos,
                                                    old_vel)
         n_coll, overlap, tally = checks.total(n_coll, overlap, tally)
-        return n_coll, overlap, tally, (x1, v1, g1, jg1, t1)
+        return n_coll, overlap, tally, (x1, v1, g1, jg1, t1, self.integrator.carried())
 
-    def _accept(self, h: float, x1, v1, g1, jg1, t1) -> None:
+    def _accept(self, h: float, x1, v1, g1, jg1, t1, carried: dict) -> None:
         s = self.state
         s.pos, s.vel, s.g, s.jg, s.t = x1, v1, g1, jg1, t1
+        for key, value in carried.items():
+            setattr(s, key, value)
         s.n_steps += 1
         s.last_dt = h
 

@@ -9,7 +9,9 @@ keeps their checkpoints and their kernels what they were.
 
 ``g`` and ``jg`` are what the integrator carries: Hermite the self-gravity and its jerk at the
 current state (from the predicted state, updated after collisions); SEI the last kick's
-gravity (for inspection) and zeros.
+gravity (for inspection) and zeros. ``a2`` and ``a3``, the full acceleration's second and third
+time derivatives at the current state, are carried by Hermite with Aarseth's step criterion
+(from the last step's Hermite interpolation); None otherwise, and before the first such step.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from .config import ConfigError
 # ``radius`` and ``mass``, (N,) float64
 _ARRAYS = ("pos", "vel", "g", "jg")
 _SIZED = ("radius", "mass")
+_DERIVATIVES = ("a2", "a3")  # Hermite with hermite_step="aarseth", (N, 3) float64
 _TALLIES = ("flux_since_sample", "dissipated_since_sample", "overlap_work_since_sample")
 
 
@@ -59,6 +62,8 @@ class State:
     warnings: list[dict] = field(default_factory=list)
     radius: np.ndarray | None = None
     mass: np.ndarray | None = None
+    a2: np.ndarray | None = None
+    a3: np.ndarray | None = None
 
     @property
     def n(self) -> int:
@@ -84,7 +89,8 @@ class State:
                 "t_last_sample": float(self.t_last_sample),
                 "last_dt": float(self.last_dt),
                 "rng_state": self.rng_state or "", "warnings": list(self.warnings),
-                **({"radius": self.radius, "mass": self.mass} if self.sized else {})}
+                **({"radius": self.radius, "mass": self.mass} if self.sized else {}),
+                **({"a2": self.a2, "a3": self.a3} if self.a2 is not None else {})}
 
     @classmethod
     def from_checkpoint(cls, ck: dict, source="the checkpoint") -> State:
@@ -132,7 +138,27 @@ class State:
                               "resumed.")
         return cls(**arrays, ids=ids.astype(np.int64, copy=False), **scalars,
                    rng_state=rng_state, warnings=_warnings(ck, scalars["t"], source),
-                   **_sizes(ck, n, source))
+                   **_sizes(ck, n, source), **_derivatives(ck, n, source))
+
+
+def _derivatives(ck: dict, n: int, source: str) -> dict:
+    """The checkpoint's a2 and a3 arrays, both or neither, (n, 3) finite."""
+    present = [k for k in _DERIVATIVES if k in ck]
+    if not present:
+        return {}
+    if len(present) == 1:
+        raise ConfigError(f"{source} holds {present[0]} without the other of a2, a3; it "
+                          "cannot be resumed.")
+    try:
+        out = {k: np.ascontiguousarray(ck[k], dtype=np.float64) for k in _DERIVATIVES}
+    except (TypeError, ValueError):
+        raise ConfigError(f"{source} holds a2 or a3 that are not numbers; it cannot be "
+                          "resumed.") from None
+    for k, a in out.items():
+        if a.shape != (n, 3) or not np.isfinite(a).all():
+            raise ConfigError(f"{source} holds an {k} array that is not ({n}, 3) and finite; "
+                              "it cannot be resumed.")
+    return out
 
 
 def _sizes(ck: dict, n: int, source: str) -> dict:

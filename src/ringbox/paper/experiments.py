@@ -48,6 +48,9 @@ EPS_MIN_TOL = 0.1  # ... give or take one row
 PEAK_PERIOD = 0.6  # t_K, Fig. 6: the structured case's vx_rms oscillation
 PEAK_BAND = (0.45, 0.8)  # t_K: "near 0.6"
 FIG7_SPREAD = 1.3  # Fig. 7 a-c: the period "depends little": largest / smallest below this
+# Fig. 13's wakes lean from the azimuth; the paper gives no angle. The band only says "inclined,
+# not azimuthal and not radial" (Salo 1995 and later work find 15-30 deg in such rings).
+PITCH_BAND = (5.0, 45.0)  # degrees from the azimuthal direction
 
 PAPER = "Daisaka & Ida (1999)"
 
@@ -71,14 +74,26 @@ class Reference:
 
 @dataclass(frozen=True)
 class RunSpec:
-    name: str  # the run file is DIR/<name>.h5
+    name: str  # the run file is DIR/<name>.h5 (the first seed's; see ``files``)
     inputs: dict  # RingConfig(**inputs): the pinned configuration
     params: dict  # what tells this row from the others (results.json "params")
     paper: dict = field(default_factory=dict)  # summary key -> Reference
+    # the row is the ensemble of this many runs, seeds inputs["seed"], +1, ...: its values are
+    # the means over the seeds, their errors the seeds' spread (summary.ensemble_summary)
+    seeds: int = 1
 
     @property
     def config(self) -> RingConfig:
         return RingConfig(**self.inputs)
+
+    def files(self) -> list[tuple[str, dict]]:
+        """(file name stem, inputs) of each seed's run: the first seed's file is <name>.h5,
+        the k-th's <name>_seed<s>.h5, s its seed."""
+        first = int(self.inputs.get("seed", RingConfig.seed))
+        out = [(self.name, self.inputs)]
+        for seed in range(first + 1, first + self.seeds):
+            out.append((f"{self.name}_seed{seed}", dict(self.inputs, seed=seed)))
+        return out
 
 
 @dataclass(frozen=True)
@@ -103,13 +118,22 @@ class Experiment:
     checks: Callable[[Experiment, dict], list[Check]] | None = None
     notes: tuple[str, ...] = ()
     command: str = ""  # the options that made it, after 'ringbox reproduce NAME'
+    method: str = ""  # the method's name in the default directory (with_method); "": default
 
     def run(self, name: str) -> RunSpec:
         return next(r for r in self.runs if r.name == name)
 
+    def files(self) -> list[tuple[str, RunSpec, dict]]:
+        """(file name stem, row, inputs) of every run file, the seeds of a row together."""
+        return [(stem, r, inputs) for r in self.runs for stem, inputs in r.files()]
+
+    def row_of(self, stem: str) -> RunSpec:
+        """The row a run file (by its name stem) belongs to."""
+        return next(r for s, r, _ in self.files() if s == stem)
+
     def cost_s(self) -> float:
         """Estimated seconds of one core for every run (the COST_* model)."""
-        return sum(cost_per_orbit(r.config.n) * r.config.orbits for r in self.runs)
+        return sum(cost_per_orbit(r.config.n) * r.config.orbits * r.seeds for r in self.runs)
 
 
 def cost_per_orbit(n: int) -> float:
@@ -290,6 +314,16 @@ STRUCTURED = dict(epsilon=0.4, rh_ratio=0.675, seed=1)
 TABLE3_TAU = 1.2
 TABLE3_ORBITS = 30.0
 STRUCTURED_SETTLING_ORBITS = 5.0
+# Rows whose runs are cheap (at most this N: the paper's two square boxes) are ensembles of
+# SEED_ENSEMBLE seeds; one run's own error of the mean understates the spread between seeds
+# 1.6-4x at N 2460 and 5054 (docs/validation/table3_seeds.md).
+SEED_ENSEMBLE_MAX_N = 5054
+SEED_ENSEMBLE = 4
+
+
+def _seeds(n: int) -> int:
+    """How many seeds a row of N particles runs (Tables 3 and 4, Fig. 4)."""
+    return SEED_ENSEMBLE if n <= SEED_ENSEMBLE_MAX_N else 1
 
 
 def table3() -> Experiment:
@@ -300,7 +334,8 @@ def table3() -> Experiment:
         inputs = dict(STRUCTURED, n=n, tau=TABLE3_TAU, **side, orbits=TABLE3_ORBITS,
                       snapshot_every=1.0, checkpoint_every=0.25)
         runs.append(RunSpec(f"n{n}", inputs, {"n": n, "lx": row["Lx"], "ly": row["Ly"]},
-                            {"vx_rms": _ref(row, "vx_rms", "vx_err", "Table 3")}))
+                            {"vx_rms": _ref(row, "vx_rms", "vx_err", "Table 3")},
+                            seeds=_seeds(n)))
     exp = Experiment("table3", "Table 3: vx_rms against N (tau 1.2, epsilon 0.4, r_h/2r_p "
                      "0.675)", tuple(runs), ("vx_rms",), "n",
                      t_min_floor_orbits=STRUCTURED_SETTLING_ORBITS, checks=_table3_checks)
@@ -323,8 +358,9 @@ def _cost_notes(exp: Experiment) -> tuple[str, ...]:
              "run table has measured s/orbit at smaller N):"]
     for r in exp.runs:
         cfg = r.config
-        lines.append(f"{r.name}: N = {cfg.n}, {cfg.orbits:g} orbits, about "
-                     f"{cost_per_orbit(cfg.n) * cfg.orbits / 3600:.2g} h")
+        seeds = f" x {r.seeds} seeds" if r.seeds > 1 else ""
+        lines.append(f"{r.name}: N = {cfg.n}, {cfg.orbits:g} orbits{seeds}, about "
+                     f"{cost_per_orbit(cfg.n) * cfg.orbits * r.seeds / 3600:.2g} h")
     lines.append(f"All runs: about {exp.cost_s() / 3600:.2g} core-hours.")
     return (" ".join(lines[:1]), *(f"- {x}" for x in lines[1:]))
 
@@ -332,6 +368,9 @@ def _cost_notes(exp: Experiment) -> tuple[str, ...]:
 # --- Table 4: wavelengths ------------------------------------------------------------------------
 
 TABLE4_ORBITS = 15.0  # the paper's Fig. 9 analyses t = 14.3 t_K of the tau 0.3 run
+# Table 4's tau 1.2 row is the paper's N 42780 run, the one of Table 3: here that very run
+# (table3()'s n42780: tau 1.2 exactly, 30 orbits), so one file serves both tables
+TABLE4_FROM_TABLE3 = {1.2: "n42780"}
 TABLE4_QUANTITIES = ("lambda_ob", "lambda_un", "lambda_un_local", "vx_rms", "local_vx_rms")
 
 
@@ -353,9 +392,13 @@ def table4() -> Experiment:
         }
         inputs = dict(STRUCTURED, n=n, lx=lx, ly=ly, orbits=TABLE4_ORBITS, snapshot_every=0.5,
                       checkpoint_every=0.25)
-        runs.append(RunSpec(f"tau{float(key):.1f}", inputs, {"tau": float(key), "n": n}, ref))
+        if float(key) in TABLE4_FROM_TABLE3:
+            inputs = table3().run(TABLE4_FROM_TABLE3[float(key)]).inputs
+        runs.append(RunSpec(f"tau{float(key):.1f}", inputs, {"tau": float(key), "n": n}, ref,
+                            seeds=_seeds(n)))
     exp = Experiment("table4", "Table 4: characteristic wavelengths (epsilon 0.4, r_h/2r_p "
-                     "0.675)", tuple(runs), TABLE4_QUANTITIES, "tau", t_min_orbits=3.0,
+                     "0.675)", tuple(runs), TABLE4_QUANTITIES, "tau",
+                     t_min_floor_orbits=STRUCTURED_SETTLING_ORBITS,
                      checks=_table4_checks)
     return replace(exp, notes=("The paper gives lambda_ob as ~25 and ~50 and no errors for the "
                                "wavelengths: 'within' there uses ringbox's error alone.",
@@ -375,6 +418,11 @@ def _table4_checks(exp: Experiment, summaries: dict) -> list[Check]:
             out.append(Check(f"{r.name}: lambda_ob is nearer lambda_cr than lambda_un "
                              "(Sec. 3.5)", ok,
                              f"lambda_ob {_g(ob)}, lambda_cr {_g(cr)}, lambda_un {_g(un)}"))
+            pitch = s.get("pitch_angle_deg")
+            lo, hi = PITCH_BAND
+            out.append(Check(f"{r.name}: the wakes lean from the azimuth, {lo:g} < pitch < "
+                             f"{hi:g} deg (Fig. 13; the paper gives no angle)",
+                             None if pitch is None else lo < pitch < hi, f"pitch {_g(pitch)}"))
     return out
 
 
@@ -383,7 +431,9 @@ def _table4_checks(exp: Experiment, summaries: dict) -> list[Check]:
 FIG4_PAPER_N = 5052
 FIG4_BOXES = {0.3: 170.5, 1.2: 85.2}  # r_h, at the paper's N
 FIG4_N = 2460  # the size made here (about 1 h per run at the paper's N on this machine)
-FIG4_T_MIN = 3.0  # orbits: both series are relaxed by then (Fig. 4)
+# the paper's lengths: it analyses the tau 0.3 run at 14.3 t_K (Fig. 9) and shows the tau 1.2 one
+# to 30 t_K (Figs. 8d, e)
+FIG4_ORBITS = {0.3: 15.0, 1.2: 30.0}
 # The smallest --n: the quick version's floor (QUICK_MIN_N); fewer particles leave the tau 1.2
 # box under 6 diameters a side and too few neighbours for the bulk velocities (10 nearest)
 # (docs/validation/input_bounds.md).
@@ -406,16 +456,18 @@ def fig4(*, n: int = FIG4_N) -> Experiment:
     runs = []
     scale = math.sqrt(n / FIG4_PAPER_N)
     for tau, box in FIG4_BOXES.items():
-        inputs = dict(STRUCTURED, n=n, lx=box * scale, ly=box * scale, orbits=10.0,
+        inputs = dict(STRUCTURED, n=n, lx=box * scale, ly=box * scale, orbits=FIG4_ORBITS[tau],
                       snapshot_every=0.1, checkpoint_every=0.25)
-        runs.append(RunSpec(f"tau{tau:.1f}_n{n}", inputs, {"tau": tau, "n": n}, refs[tau]))
+        runs.append(RunSpec(f"tau{tau:.1f}_n{n}", inputs, {"tau": tau, "n": n}, refs[tau],
+                            seeds=_seeds(n)))
     notes = [f"The paper's boxes (N {FIG4_PAPER_N}: L 170.5 r_h at tau 0.3, 85.2 r_h at tau 1.2) "
              f"scaled to N = {n} keeping tau (L x sqrt(N / {FIG4_PAPER_N}) = "
              f"{FIG4_BOXES[0.3] * scale:.4g} and {FIG4_BOXES[1.2] * scale:.4g} r_h); the size is "
              f"the experiment's parameter (--n; the paper's is --n {FIG4_PAPER_N}, about "
-             f"{cost_per_orbit(FIG4_PAPER_N) * 10 / 3600:.2g} h per run on one core here by "
+             f"{cost_per_orbit(FIG4_PAPER_N) / 360:.2g} h per 10 orbits on one core here by "
              "the cost model of ringbox.paper.experiments).",
-             f"Averages and the spectrum from t = {FIG4_T_MIN:g} orbits; the KS test is of the "
+             "Averages and the spectrum from the relaxation time (MSER), never before "
+             f"{STRUCTURED_SETTLING_ORBITS:g} orbits; the KS test is of the "
              "last snapshot (ringbox.paper.summary.summarize). A spectral peak is a regular "
              "oscillation when it stands above the fitted red-noise background and carries at "
              "least half of the variance (analysis.peak_period); wakes need a crest of "
@@ -423,7 +475,8 @@ def fig4(*, n: int = FIG4_N) -> Experiment:
     return Experiment("fig4", f"Fig. 4: unstructured (tau 0.3) and structured (tau 1.2) rings, "
                       f"N = {n} (epsilon 0.4, r_h/2r_p 0.675)", tuple(runs),
                       ("vx_rms", "local_vx_rms", "spectrum_peak_period"), "tau",
-                      t_min_orbits=FIG4_T_MIN, checks=_fig4_checks, notes=tuple(notes),
+                      t_min_floor_orbits=STRUCTURED_SETTLING_ORBITS, checks=_fig4_checks,
+                      notes=tuple(notes),
                       command="" if n == FIG4_N else f"--n {n}")
 
 
@@ -466,7 +519,9 @@ def _fig4_checks(exp: Experiment, summaries: dict) -> list[Check]:
 
 # --- Fig. 7: the oscillation period against N, tau, epsilon and r_h/2r_p ------------------------
 
-FIG7_ORBITS = 10.0
+# the paper does not give its runs' lengths; 15 orbits leave 10 after the structured runs'
+# settling time for the spectrum (its resolution in period ~ period^2 / 10 t_K)
+FIG7_ORBITS = 15.0
 FIG7_BOX = 59.3  # r_h: L = 80 m at r_h/2r_p 0.675 (panels b, c)
 FIG7_EPSILONS = (0.1, 0.25, 0.4)  # panel c: the paper does not list its values; these span them
 
@@ -496,7 +551,7 @@ def fig7() -> Experiment:
                             {"panel": "d", "rh_ratio": rh}, {}))
     exp = Experiment("fig7", "Fig. 7: period of the vx_rms oscillation against N, tau, epsilon "
                      "and r_h/2r_p", tuple(runs), ("spectrum_peak_period",), "panel",
-                     t_min_orbits=3.0, checks=_fig7_checks)
+                     t_min_floor_orbits=STRUCTURED_SETTLING_ORBITS, checks=_fig7_checks)
     notes = ("Panel c's epsilons are not listed in the paper; 0.1, 0.25, 0.4 are taken. Panel d "
              "at r_h/2r_p 0.675 uses panel b's box at tau 0.6. Only the structured panels a-c "
              "have a paper value (~0.6 t_K, Fig. 6); panel d is checked for its trend.",
@@ -533,35 +588,63 @@ OPTIONS = {"table1": ("step_study",), "fig4": ("n",)}  # the keyword options eac
 
 
 METHODS = {"gravity": ("direct", "tree"), "integrator": ("hermite", "sei")}
+# --fastest: the fastest validated method at each run's N. SEI at its default step and collision
+# checks (docs/validation/collision_checks.md); gravity by N: the float32 direct sum
+# (docs/validation/accuracy.md) below TREE_FASTER_N, the tree above it. Measured (SEI, a whole
+# step, 2 threads; docs/guide/performance.md): at N 21290 the float32 sum takes 75 ms against the
+# tree's 94, at 42780 297 ms against 184.
+TREE_FASTER_N = 30000
+FASTEST = "fastest"
+
+
+def fastest_method(n: int) -> dict:
+    """The RingConfig method keys of the fastest validated method for N particles."""
+    if n < TREE_FASTER_N:
+        return dict(integrator="sei", gravity="direct", gravity_precision="float32")
+    return dict(integrator="sei", gravity="tree", gravity_precision="float64")
 
 
 def with_method(exp: Experiment, gravity: str | None = None,
-                integrator: str | None = None) -> Experiment:
-    """Every run of ``exp`` with another gravity solver and/or integrator (None: as defined).
-    The run names stay; the method is part of each pinned config (a file made with another
-    method is refused), of the note and of the command."""
+                integrator: str | None = None, *, fastest: bool = False) -> Experiment:
+    """Every run of ``exp`` with another gravity solver and/or integrator (None: as defined),
+    or with ``fastest`` each run by ``fastest_method`` of its N. The run names stay; the
+    method is part of each pinned config (a file made with another method is refused), of
+    the note, of the command and of the default directory."""
     chosen = {k: v for k, v in (("gravity", gravity), ("integrator", integrator)) if v}
     for key, value in chosen.items():
         if value not in METHODS[key]:
             raise ConfigError(f"--{key} must be one of {', '.join(METHODS[key])}, got {value!r}.")
-    if not chosen:
+    if fastest and chosen:
+        raise ConfigError(f"--fastest chooses the method of every run; not with "
+                          f"{', '.join('--' + k for k in chosen)}.")
+    if not chosen and not fastest:
         return exp
-    runs = tuple(replace(r, inputs=dict(r.inputs, **chosen)) for r in exp.runs)
-    said = ", ".join(f"{k} = {v}" for k, v in chosen.items())
-    flags = " ".join(f"--{k} {v}" for k, v in chosen.items())
     direct_costs = set(_cost_notes(exp))  # the O(N^2) Hermite cost model no longer applies
     notes = tuple(n for n in exp.notes if n not in direct_costs)
+    if fastest:
+        runs = tuple(replace(r, inputs=dict(r.inputs, **fastest_method(r.config.n)))
+                     for r in exp.runs)
+        flags, method = "--fastest", FASTEST
+        said = (f"the fastest validated method at each N (`--fastest`): SEI at its default step "
+                f"with collision checks, float32 direct gravity below N {TREE_FASTER_N}, the "
+                "tree above it")
+    else:
+        runs = tuple(replace(r, inputs=dict(r.inputs, **chosen)) for r in exp.runs)
+        flags = " ".join(f"--{k} {v}" for k, v in chosen.items())
+        method = ""
+        said = (f"every run with {', '.join(f'{k} = {v}' for k, v in chosen.items())} "
+                f"(`{flags}`) instead of the defaults of RingConfig")
     return replace(exp, runs=runs, command=" ".join(x for x in (exp.command, flags) if x),
-                   notes=notes + (f"Method: every run with {said} (`{flags}`) instead of the "
-                                  "defaults of RingConfig; the run table gives each run's "
-                                  "measured cost.",))
+                   method=method, notes=notes + (f"Method: {said}; the run table gives each "
+                                                 "run's measured cost.",))
 
 
 def get(name: str, *, quick: bool = False, gravity: str | None = None,
-        integrator: str | None = None, **options) -> Experiment:
+        integrator: str | None = None, fastest: bool = False, **options) -> Experiment:
     """The experiment ``name`` (see ``EXPERIMENTS``); options None are left at their default.
-    ``gravity`` and ``integrator`` apply to every experiment (``with_method``)."""
-    return with_method(_get(name, quick=quick, **options), gravity, integrator)
+    ``gravity``, ``integrator`` and ``fastest`` apply to every experiment (``with_method``)."""
+    return with_method(_get(name, quick=quick, **options), gravity, integrator,
+                       fastest=fastest)
 
 
 def _get(name: str, *, quick: bool = False, **options) -> Experiment:

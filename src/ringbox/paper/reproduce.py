@@ -77,15 +77,16 @@ def _scaled(s, key, v, dv):
 def default_out(exp: Experiment) -> Path:
     # runs with another method than the default one go to a directory named after it
     default = (DEFAULT_GRAVITY, DEFAULT_INTEGRATOR)
-    method = "-".join(dict.fromkeys(r.config.gravity + "-" + r.config.integrator
-                                    for r in exp.runs
-                                    if (r.config.gravity, r.config.integrator) != default))
+    method = exp.method or "-".join(dict.fromkeys(
+        r.config.gravity + "-" + r.config.integrator for r in exp.runs
+        if (r.config.gravity, r.config.integrator) != default))
     return Path("runs") / "reproduction" / "-".join(
         x for x in (exp.name, method, "quick" if exp.quick else "") if x)
 
 
 def tasks(exp: Experiment, out: Path) -> list[Task]:
-    return [Task(r.name, Path(out) / f"{r.name}.h5", r.inputs) for r in exp.runs]
+    """One task per run file: a row of several seeds has one file per seed."""
+    return [Task(stem, Path(out) / f"{stem}.h5", inputs) for stem, _, inputs in exp.files()]
 
 
 def adopt_carried(exp: Experiment, out: Path) -> list[str]:
@@ -119,10 +120,14 @@ def paper_error_of_mean(paper_err, value_err, value_err_mean) -> float | None:
 
 
 def results(exp: Experiment, summaries: dict) -> list[dict]:
-    """The flat results.json list: one object per (run, quantity)."""
+    """The flat results.json list: one object per (run, quantity). A row of several seeds
+    has their means, its error of the mean the seeds' spread (summary.ensemble_summary), and
+    ``n_seeds`` and ``seed_values``; the paper's, one run's, is assumed from one run's error of
+    the mean, the spread itself (sqrt(n_seeds) times the ensemble's)."""
     rows = []
     for r in exp.runs:
         s = summaries[r.name]
+        k = s.get("n_seeds", 1)
         for q in exp.quantities:
             ref = r.paper.get(q)
             value = s.get(q)
@@ -130,7 +135,8 @@ def results(exp: Experiment, summaries: dict) -> list[dict]:
             value_err_mean = ERR_MEAN[q](s) if q in ERR_MEAN else None
             paper = ref.value if ref else None
             paper_err = ref.err if ref else None
-            paper_err_mean = paper_error_of_mean(paper_err, value_err, value_err_mean)
+            one_run = None if value_err_mean is None else value_err_mean * math.sqrt(k)
+            paper_err_mean = paper_error_of_mean(paper_err, value_err, one_run)
             ratio, within = compare(value, value_err_mean, paper, paper_err_mean,
                                     WITHIN_SIGMAS)
             _, within_fluct = compare(value, value_err, paper, paper_err)
@@ -142,7 +148,9 @@ def results(exp: Experiment, summaries: dict) -> list[dict]:
                          "source": ref.source if ref else None, "value": value,
                          "value_err": value_err, "value_err_mean": value_err_mean,
                          "ratio": ratio, "within": within, "within_fluct": within_fluct,
-                         "quick": exp.quick})
+                         "quick": exp.quick, "n_seeds": k,
+                         "seed_values": {stem: x.get(q) for stem, x in s["seeds"].items()}
+                         if "seeds" in s else None})
     return rows
 
 
@@ -162,13 +170,28 @@ def run_experiment(exp: Experiment, out: Path, *, scheduler=None, n_workers=None
 
 
 def measure(exp: Experiment, out: Path, names=None) -> dict:
-    """{run: summary} of the runs ``names`` (default all); the others get an empty dict."""
-    from .summary import summarize
+    """{row: summary} from the run files ``names`` (stems; default all): a row of several seeds
+    gets the ensemble of those of its files measured (summary.ensemble_summary), a row with
+    none an empty dict."""
+    from .summary import ensemble_summary, summarize
 
-    names = [r.name for r in exp.runs] if names is None else names
-    return {r.name: summarize(Path(out) / f"{r.name}.h5", exp.t_min_orbits,
-                              t_min_floor_orbits=exp.t_min_floor_orbits)
-            if r.name in names else {} for r in exp.runs}
+    names = [stem for stem, _, _ in exp.files()] if names is None else names
+    out_rows = {}
+    for r in exp.runs:
+        got = {stem: summarize(Path(out) / f"{stem}.h5", exp.t_min_orbits,
+                               t_min_floor_orbits=exp.t_min_floor_orbits)
+               for stem, _ in r.files() if stem in names}
+        out_rows[r.name] = ensemble_summary(got) if got else {}
+    return out_rows
+
+
+def file_summaries(exp: Experiment, summaries: dict) -> dict:
+    """{run file stem: its own summary} from ``measure``'s rows ({} where not measured)."""
+    out = {}
+    for stem, r, _ in exp.files():
+        s = summaries.get(r.name) or {}
+        out[stem] = s["seeds"].get(stem, {}) if "seeds" in s else (s if stem == r.name else {})
+    return out
 
 
 def write_report(exp: Experiment, out: Path, report_dir: Path | None = None, *,
@@ -190,14 +213,17 @@ def write_report(exp: Experiment, out: Path, report_dir: Path | None = None, *,
     ends = {k: reached(open_run(out / f"{k}.h5")) / units.T_ORBIT for k, v in state.items()
             if v == "partial"}
     use = [k for k, v in state.items() if v == "finished" or (
-        partial and ends.get(k, 0) >= PARTIAL_MIN_FRACTION * exp.run(k).config.orbits * (1 - 1e-9)
-    )]
+        partial and ends.get(k, 0) >= PARTIAL_MIN_FRACTION * exp.row_of(k).config.orbits
+        * (1 - 1e-9))]
     summaries = measure(exp, out, use)
     rows = results(exp, summaries)
     for row in rows:
-        row["status"] = state[row["run"]]
-        if row["run"] in ends:
-            row["reached_orbits"] = ends[row["run"]]
+        stems = [stem for stem, _ in exp.run(row["run"]).files()]
+        states = {state[stem] for stem in stems}
+        row["status"] = states.pop() if len(states) == 1 else "partial"
+        reached_orbits = [ends[stem] for stem in stems if stem in ends]
+        if reached_orbits:
+            row["reached_orbits"] = min(reached_orbits)
     checks = exp.checks(exp, summaries) if exp.checks else []
     (report_dir / "results.json").write_text(json.dumps(rows, indent=1, allow_nan=False) + "\n")
     (report_dir / "summaries.json").write_text(json.dumps(summaries, indent=1,
@@ -236,20 +262,21 @@ def _run_table(exp: Experiment, out: Path, summaries: dict, ends: dict) -> list[
 
     lines = ["| run | N | tau | epsilon | r_h/2r_p | box (r_h) | orbits | averaged from (t_K) | "
              "deepest overlap | steps/orbit | wall (s) | s/orbit |", "|" + "---|" * 12]
-    for r in exp.runs:
-        cfg, s = r.config, summaries[r.name]
+    per_file = file_summaries(exp, summaries)
+    for name, _, inputs in exp.files():
+        cfg, s = RingConfig(**inputs), per_file[name]
         if not s:
-            lines.append(f"| {r.name} | {cfg.n} | {cfg.tau:.4g} | {cfg.epsilon:g} | "
+            lines.append(f"| {name} | {cfg.n} | {cfg.tau:.4g} | {cfg.epsilon:g} | "
                          f"{cfg.rh_ratio:g} | {cfg.lx:.4g} x {cfg.ly:.4g} | {cfg.orbits:g} | "
                          "not finished |" + " — |" * 4)
             continue
-        ts = open_run(out / f"{r.name}.h5").timeseries
+        ts = open_run(out / f"{name}.h5").timeseries
         overlap = float(ts.max_overlap.max()) if ts.n_rows and "max_overlap" in ts else None
         steps = (float(ts.n_steps[-1]) / (ts.t[-1] / units.T_ORBIT)
                  if ts.n_rows and "n_steps" in ts and ts.t[-1] > 0 else None)
-        record = wall_record(out / f"{r.name}.h5")
-        done = ends.get(r.name, cfg.orbits)
-        orbits = f"{cfg.orbits:g}" if r.name not in ends else f"{done:.4g} of {cfg.orbits:g}"
+        record = wall_record(out / f"{name}.h5")
+        done = ends.get(name, cfg.orbits)
+        orbits = f"{cfg.orbits:g}" if name not in ends else f"{done:.4g} of {cfg.orbits:g}"
         wall, per_orbit = "—", "—"
         if record is not None:
             seconds, made = record
@@ -259,7 +286,7 @@ def _run_table(exp: Experiment, out: Path, summaries: dict, ends: dict) -> list[
             covered = made if made is not None else done
             per_orbit = f"{seconds / covered:.3g}" if covered else "—"
         lines.append(
-            f"| {r.name} | {cfg.n} | {cfg.tau:.4g} | {cfg.epsilon:g} | {cfg.rh_ratio:g} | "
+            f"| {name} | {cfg.n} | {cfg.tau:.4g} | {cfg.epsilon:g} | {cfg.rh_ratio:g} | "
             f"{cfg.lx:.4g} x {cfg.ly:.4g} | {orbits} | {_fmt(s.get('t_min'), 3)} | "
             f"{'—' if overlap is None else f'{overlap:.2%}'} | "
             f"{'—' if steps is None else f'{steps:.0f}'} | {wall} | {per_orbit} |")
@@ -277,10 +304,11 @@ def _markdown(exp, out, where, summaries, rows, checks: list[Check], figures, st
     if unfinished:
         cmd += " --no-run"
         said = []
+        measured = file_summaries(exp, summaries)
         for k, v in unfinished.items():
-            end = exp.run(k).config.orbits
+            end = exp.row_of(k).config.orbits
             said.append(f"{k}: {v}" + (f", measured up to {ends[k]:.4g} of {end:g} orbits"
-                                       if summaries[k] else ", not measured" + (
+                                       if measured[k] else ", not measured" + (
                                            f" (at {ends[k]:.4g} of {end:g} orbits)"
                                            if k in ends else "")))
         lines += [f"**INCOMPLETE REPORT**: {len(unfinished)} of {len(state)} runs are not "
@@ -295,12 +323,16 @@ def _markdown(exp, out, where, summaries, rows, checks: list[Check], figures, st
               "ringbox's ratio of error of the mean to fluctuation). `within` judges the means: "
               f"|ringbox - paper| <= {WITHIN_SIGMAS:g} sqrt(err_ringbox² + err_paper²) (a "
               "missing error counts as 0); `fluct` is the older rule on the fluctuations, "
-              "|ringbox - paper| <= sqrt(paper_err² + ringbox_err²).", "",
+              "|ringbox - paper| <= sqrt(paper_err² + ringbox_err²). A row of several seeds "
+              "has the means over its seeds, its ± the seeds' mean fluctuation, its [err] the "
+              "seeds' spread, std / sqrt(seeds) (the paper's, one run's, then assumed from the "
+              "spread itself).", "",
               "## Comparison with the paper", "",
               "| run | params | quantity | paper [err] | (from) | Salo (1995) | ringbox [err] | "
               "ratio | within | fluct |", "|---|---|---|---|---|---|---|---|---|---|"]
     for row in rows:
-        lines.append(f"| {row['run']} | {_params(row['params'])} | {row['quantity']} | "
+        seeds = f" ({row['n_seeds']} seeds)" if row["n_seeds"] > 1 else ""
+        lines.append(f"| {row['run']}{seeds} | {_params(row['params'])} | {row['quantity']} | "
                      f"{_pm(row['paper'], row['paper_err'])}{_bracket(row['paper_err_mean'])} "
                      f"| {row['source'] or ''} | {_pm(row['salo'], row['salo_err'])} | "
                      f"{_pm(row['value'], row['value_err'])}{_bracket(row['value_err_mean'])} "
@@ -319,6 +351,12 @@ def _markdown(exp, out, where, summaries, rows, checks: list[Check], figures, st
                          f"{_fmt(r['paper'])}, difference {r['value'] - r['paper']:+.3g} against "
                          f"{WITHIN_SIGMAS:g} combined errors of the means, {bound:.3g} "
                          f"(ratio {r['ratio']:.3f}).")
+    ensembles = [r for r in rows if r["n_seeds"] > 1]
+    if ensembles:
+        lines += ["", "Seed ensembles, each seed's value:", ""]
+        for r in ensembles:
+            lines.append(f"- {r['run']} {r['quantity']}: " + ", ".join(
+                f"{stem} {_fmt(v)}" for stem, v in r["seed_values"].items()))
     if checks:
         lines += ["", "## The paper's statements, computed", "",
                   "| statement | holds | from |", "|---|---|---|"]
@@ -391,13 +429,12 @@ def _figures(exp: Experiment, out: Path, report_dir: Path, summaries: dict, rows
             ylabel=f"{q} [{UNITS.get(q, '')}]", title=textwrap.fill(exp.title, TITLE_WIDTH),
             xticks=xticks, lines=lines))
     series = []
-    for r in exp.runs:
-        if not summaries[r.name]:
+    for name, s in file_summaries(exp, summaries).items():
+        if not s:
             continue
-        ts = open_run(out / f"{r.name}.h5").timeseries
-        t_min = summaries[r.name].get("t_min")
-        series.append((f"{r.name}", ts.t, ts.vx_rms,
-                       None if t_min is None else t_min * units.T_ORBIT))
+        ts = open_run(out / f"{name}.h5").timeseries
+        t_min = s.get("t_min")
+        series.append((name, ts.t, ts.vx_rms, None if t_min is None else t_min * units.T_ORBIT))
     figures.append(plots.plot_series_overlay(
         series, report_dir / "timeseries.png",
         title=textwrap.fill(f"{exp.title}; vx_rms(t), dotted: start of the averages",

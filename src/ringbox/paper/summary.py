@@ -394,6 +394,42 @@ def _mean(values) -> float | None:
     return float(np.mean(values)) if values else None
 
 
+def _number(v) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool)
+
+
+def ensemble_summary(summaries: dict[str, dict]) -> dict:
+    """One row's summary from its seeds' runs' summaries ({run file stem: summary}): each number
+    the mean over the seeds; each error of the mean (KEY_err beside KEY) the seeds' spread,
+    std (ddof 1) / sqrt(k), which counts what differs between runs and one run's own error
+    does not (at N 2460 and 5054 that error understates the spread 1.6-4x,
+    docs/validation/table3_seeds.md); a number that some seed lacks is None, with a note.
+    Everything else is the first seed's. "seeds" keeps the runs' summaries, "n_seeds" counts
+    them. One seed: its summary as it is."""
+    if len(summaries) == 1:
+        return next(iter(summaries.values()))
+    runs = list(summaries.values())
+    k = len(runs)
+    out = dict(runs[0])
+    out["notes"] = dict(runs[0].get("notes") or {})
+    for key in runs[0]:
+        values = [s.get(key) for s in runs]
+        if key == "notes" or not any(_number(v) for v in values):
+            continue
+        if not all(_number(v) for v in values):
+            out[key] = None
+            out["notes"].setdefault(key, f"not measured in every seed ({sum(map(_number, values))}"
+                                         f" of {k})")
+        elif any(v != values[0] for v in values):
+            out[key] = float(np.mean(values))
+    for key in out:
+        base = key[: -len("_err")] if key.endswith("_err") else None
+        if base in out and _number(out[base]):
+            out[key] = float(np.std([s[base] for s in runs], ddof=1) / math.sqrt(k))
+    out.update(n_seeds=k, seeds=dict(summaries))
+    return out
+
+
 # Each ``_..._block`` below measures one group of QUANTITIES and returns (values, notes): the
 # keys it could fill, and why the ones it could not are None. ``summarize`` merges them in
 # order, so the notes keep the order in which the blocks are met.

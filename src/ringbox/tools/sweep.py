@@ -55,7 +55,8 @@ from ..core.units import T_ORBIT
 # restitution law and the sizes included), and a file made with another value must not be
 # taken for the asked run.
 PINNED = ("n", "lx", "ly", "epsilon", "rh_ratio", "seed", "gravity", "collisions",
-          "integrator", "alpha", "dt_max", "dt_sei", "eta_coll", "collision_sweeps",
+          "integrator", "alpha", "dt_max", "dt_sei", "eta_coll", "hermite_step", "eta_aarseth",
+          "collision_sweeps",
           "collision_checks", "collision_backtrack", "tree_theta", "gravity_precision",
           "restitution", "restitution_vc", "restitution_exponent", "restitution_floor",
           "size_distribution",

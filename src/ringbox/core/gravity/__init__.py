@@ -3,19 +3,21 @@
 Each solver is one class in its own module, bound to the box (and the particles' masses) once
 (``solver(config, box, masses=None)``),
 with one call for each thing an integrator asks of gravity (``base.GravitySolver``). A
-RingConfig selects one by its ``gravity`` and ``gravity_precision`` keys; a new solver (a GPU
-sum, say) is a module with a ``GravitySolver`` subclass and one entry here.
+RingConfig selects one by its ``gravity`` and ``gravity_precision`` keys; a new solver is a
+module with a ``GravitySolver`` subclass and one entry here (as the GPU sum, gpu.py, is).
 """
 
 from __future__ import annotations
 
 from .base import GravitySolver
 from .direct import DirectGravity, DirectGravity32
+from .gpu import GpuGravity, GpuGravity32
 from .none import NoGravity
 from .tree import TreeGravity
 
 GRAVITY_SOLVERS: dict[str, type[GravitySolver]] = {
-    cls.name: cls for cls in (DirectGravity, DirectGravity32, TreeGravity, NoGravity)
+    cls.name: cls
+    for cls in (DirectGravity, DirectGravity32, TreeGravity, NoGravity, GpuGravity, GpuGravity32)
 }
 
 

@@ -79,6 +79,11 @@ class GravitySolver:
         return self.mass_args[0] if self.mass_args else None
 
     @classmethod
+    def available(cls) -> bool:
+        """Whether this process can build the solver (the GPU ones need a CUDA GPU)."""
+        return True
+
+    @classmethod
     def memory_bytes(cls, config, masses: bool = False) -> float:
         """Peak memory of this solver's own arrays beyond the particles' (core/memory.py);
         masses: whether it is bound to unequal masses (its copy of them, MASS_BYTES each)."""

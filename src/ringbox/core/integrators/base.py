@@ -37,6 +37,8 @@ class Integrator:
     bytes_per_particle: ClassVar[int]
     # collisions resolved this many times a step (the last by the simulation, after advance)
     collision_checks: int = 1
+    # whether config.collision_checks sets that number (else it is always 1)
+    takes_collision_checks: ClassVar[bool] = False
 
     def __init__(self, config, gravity, timers):
         self.config = config
@@ -62,3 +64,9 @@ class Integrator:
         """The carried forces once collisions changed the particles ``changed`` (old_pos,
         old_vel: their states before); by default nothing carried goes stale."""
         return g1, jg1
+
+    def carried(self) -> dict:
+        """State fields besides g, jg that the last ``advance`` made for the next step (for
+        Hermite with Aarseth's criterion, a2 and a3); the simulation sets them on the state
+        when it accepts the step, so a checkpoint holds them. By default none."""
+        return {}

@@ -17,7 +17,18 @@ epicyclic propagator, which keeps the epicycle's amplitude and errs only in phas
 
 Step size (Eq. 10 and two bounds, all named in RingConfig):
     h = min( alpha min_i |a_i|/|da_i/dt|,  dt_max,  eta_coll 2 r_p / (2 max_i |u_i|) )
-with a the full acceleration of Eq. (2) and u the peculiar velocity. The last bound keeps the
+with a the full acceleration of Eq. (2) and u the peculiar velocity. Eq. 10 collapses where a
+particle's |a| passes near zero (the tidal, Coriolis and gravity terms cancel) though nothing
+there changes fast; ``hermite_step = "aarseth"`` replaces its first term by Aarseth's criterion
+(Makino & Aarseth 1992, Eq. 7),
+    h_i = sqrt( eta_aarseth (|a| |a2| + |a1|^2) / (|a1| |a3| + |a2|^2) ),
+a1, a2, a3 the first three time derivatives of a, where |a1|^2 and |a2|^2 keep the step finite
+as |a| -> 0. a2 and a3 come from the last step's Hermite interpolation, from a and its jerk at
+both ends (before that step's collisions, which are jumps, not motion),
+    a2(t0) = (-6 (a0 - a1) - h (4 j0 + 2 j1)) / h^2,   a3 = (12 (a0 - a1) + 6 h (j0 + j1)) / h^3,
+    a2(t1) = a2(t0) + h a3,
+and are carried in the state (``State.a2``, ``a3``: a checkpoint resumes bit for bit); the first
+step, with none, takes Eq. 10's. The last bound keeps the
 approach of any pair in one step below eta_coll of a diameter (2 max |u| bounds every relative
 speed), hence overlaps shallow; with a size distribution the diameter is that of the smallest
 particles, 2 r_min (``Integrator.min_contact``), the shortest contact distance of any pair.
@@ -40,6 +51,31 @@ import numpy as np
 from ..box import peculiar
 from ..kernels.hill import CORIOLIS, TIDAL, derivatives
 from .base import Integrator
+
+
+def _norm(a):
+    return np.sqrt(np.einsum("ij,ij->i", a, a))
+
+
+def interpolated_derivatives(a0, j0, a1, j1, h):
+    """(a2, a3) at the end of a step h from the acceleration and jerk at both ends: the cubic
+    Hermite interpolant's second derivative there and its (constant) third."""
+    da = a0 - a1
+    a2_start = (-6.0 * da - h * (4.0 * j0 + 2.0 * j1)) / (h * h)
+    a3 = (12.0 * da + 6.0 * h * (j0 + j1)) / (h * h * h)
+    return a2_start + h * a3, a3
+
+
+def aarseth_step(eta, a, a1, a2, a3) -> float:
+    """Aarseth's criterion, the smallest over the particles; inf when every denominator is 0
+    (no particle changes)."""
+    na, n1, n2, n3 = _norm(a), _norm(a1), _norm(a2), _norm(a3)
+    num = na * n2 + n1 * n1
+    den = n1 * n3 + n2 * n2
+    moving = den > 0.0
+    if not moving.any():
+        return float("inf")
+    return float(np.sqrt(eta * np.min(num[moving] / den[moving])))
 
 _I = np.eye(3)
 
@@ -102,15 +138,22 @@ class Hermite(Integrator):
     def prepare(self, state):
         return derivatives(state.pos, state.vel, state.g, state.jg)
 
+    def __init__(self, config, gravity, timers):
+        super().__init__(config, gravity, timers)
+        self._aarseth = config.hermite_step == "aarseth"
+        self._carried = {}
+
     def timestep(self, state, prep) -> float:
         cfg = self.config
         acc, jerk = prep
-        amag = np.sqrt(np.einsum("ij,ij->i", acc, acc))
-        jmag = np.sqrt(np.einsum("ij,ij->i", jerk, jerk))
-        moving = jmag > 0.0
         h = cfg.dt_max
-        if moving.any():
-            h = min(h, cfg.alpha * float(np.min(amag[moving] / jmag[moving])))
+        if self._aarseth and state.a2 is not None:
+            h = min(h, aarseth_step(cfg.eta_aarseth, acc, jerk, state.a2, state.a3))
+        else:
+            amag, jmag = _norm(acc), _norm(jerk)
+            moving = jmag > 0.0
+            if moving.any():
+                h = min(h, cfg.alpha * float(np.min(amag[moving] / jmag[moving])))
         if cfg.collisions:
             u = peculiar(state.pos, state.vel)
             umax = float(np.sqrt(np.max(np.einsum("ij,ij->i", u, u))))
@@ -127,7 +170,15 @@ class Hermite(Integrator):
                 return self.gravity.acc_jerk(xp, vp, t1)
 
         with self.timers("integrator"):
-            return hermite_step(state.pos, state.vel, acc, jerk, h, gravity)
+            x1, v1, g1, jg1 = hermite_step(state.pos, state.vel, acc, jerk, h, gravity)
+            if self._aarseth:
+                a1, j1 = derivatives(x1, v1, g1, jg1)
+                a2, a3 = interpolated_derivatives(acc, jerk, a1, j1, h)
+                self._carried = {"a2": a2, "a3": a3}
+            return x1, v1, g1, jg1
+
+    def carried(self) -> dict:
+        return self._carried
 
     def after_collisions(self, x1, v1, t1, g1, jg1, changed, old_pos, old_vel):
         if not len(changed) or not self.gravity.active:

@@ -33,6 +33,7 @@ class SEI(Integrator):
     uses_jerk = False
     step_bound_key = "dt_sei"
     overlap_step_key = "dt_sei"
+    takes_collision_checks = True
     bytes_per_particle = 300  # measured peaks 272-276
 
     def __init__(self, config, gravity, timers):
