@@ -20,6 +20,12 @@ own tests (1e-12 relative; 1e-10 at the large t), float32 as test_gravity.py's a
 test_gravity_masses.py's bounds on the CPU float32 kernel. Where a CUDA toolkit is installed,
 a second child compiles the kernels to PTX for a real GPU. The simulator measures nothing
 about speed.
+
+On a machine with a GPU, ``RINGBOX_GPU_TESTS=device`` runs the same child without the
+simulator (NUMBA_ENABLE_CUDASIM removed from its environment), so every check above holds the
+kernels as compiled for that GPU (FMAs, libdevice's rint) to the same bounds; the child then
+refuses to run where numba.cuda finds no GPU, so the mode cannot pass on the simulator
+unnoticed (benchmarks/gpu_device_check.sh sets it).
 """
 
 from __future__ import annotations
@@ -48,6 +54,8 @@ MASSES_CASE = "paper_box"
 RUN = {"n": 40, "tau": 0.4, "seed": 7}
 SEI_STEPS, HERMITE_STEPS = 30, 8
 CHILD_TIMEOUT_S = 600
+# where the child runs the kernels: numba's simulator, or with RINGBOX_GPU_TESTS=device the GPU
+DEVICE = os.environ.get("RINGBOX_GPU_TESTS") == "device"
 
 
 def _lattice():
@@ -75,6 +83,14 @@ def _child(inputs: str, outputs: str) -> None:
 
     data = np.load(inputs)
     out = {}
+    if DEVICE:
+        from numba import config, cuda
+
+        if config.ENABLE_CUDASIM or not cuda.is_available():
+            sys.exit("RINGBOX_GPU_TESTS=device, but numba.cuda finds no GPU (or the simulator "
+                     "is on)")
+        name = cuda.get_current_device().name
+        out["device"] = np.array(name.decode() if isinstance(name, bytes) else str(name))
 
     def solver(cls_name, name, masses=None):
         lx, ly, _ = data[f"{name}/box"]
@@ -159,7 +175,9 @@ def gpu(tmp_path_factory):
     for name, (pos, vel, lx, ly, t) in states.items():
         arrays.update({f"{name}/pos": pos, f"{name}/vel": vel, f"{name}/box": [lx, ly, t]})
     np.savez(tmp / "in.npz", **arrays)
-    env = dict(os.environ, NUMBA_ENABLE_CUDASIM="1")
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_ENABLE_CUDASIM"}
+    if not DEVICE:
+        env["NUMBA_ENABLE_CUDASIM"] = "1"
     proc = subprocess.run([sys.executable, __file__, str(tmp / "in.npz"), str(tmp / "out.npz")],
                           env=env, capture_output=True, text=True, timeout=CHILD_TIMEOUT_S,
                           cwd=HERE)
@@ -167,6 +185,14 @@ def gpu(tmp_path_factory):
     with np.load(tmp / "out.npz") as f:
         results = dict(f)
     return states, arrays["masses"], results
+
+
+@pytest.mark.skipif(not DEVICE, reason="RINGBOX_GPU_TESTS=device runs the child on a GPU")
+def test_device_mode_ran_on_a_gpu(gpu):
+    """With RINGBOX_GPU_TESTS=device the fields above came from a real GPU, named here."""
+    _, _, res = gpu
+    print(f"GPU checks ran on: {res['device']}")
+    assert str(res["device"])
 
 
 def _errors(a, b):
@@ -344,7 +370,7 @@ def test_without_cuda_the_config_is_valid_and_the_solver_refuses(monkeypatch):
 def test_without_the_simulator_no_gpu_is_found_here():
     """A child without NUMBA_ENABLE_CUDASIM: importing ringbox and making the config import
     no numba.cuda; the solver then asks numba.cuda, and unless this machine has a GPU the
-    run is refused with the message above."""
+    run is refused with the message above (with RINGBOX_GPU_TESTS=device it must run)."""
     code = ("import sys\n"
             "from ringbox import RingConfig, Simulation\n"
             "from ringbox.core.config import ConfigError\n"
@@ -362,9 +388,9 @@ def test_without_the_simulator_no_gpu_is_found_here():
                           text=True, timeout=CHILD_TIMEOUT_S)
     assert proc.returncode == 0, proc.stderr[-4000:]
     out = proc.stdout.strip()
-    assert out == "gpu" or out == ("refused: gravity = 'gpu' needs a CUDA GPU and driver "
-                                   "(numba.cuda.is_available() is False); use gravity = "
-                                   "'direct' or 'tree'.")
+    refused = ("refused: gravity = 'gpu' needs a CUDA GPU and driver "
+               "(numba.cuda.is_available() is False); use gravity = 'direct' or 'tree'.")
+    assert out == "gpu" or (not DEVICE and out == refused)
 
 
 # --- the device code, compiled for a real GPU -------------------------------------------------

@@ -120,3 +120,16 @@ def test_the_checkpoint_carries_the_derivatives_and_an_eq10_run_none(tmp_path):
 def test_bad_criterion_input_is_a_config_error(key, value, fragment):
     with pytest.raises(ConfigError, match=fragment):
         RingConfig(**{key: value})
+
+
+def test_a_sliver_step_carries_the_derivatives_on_instead_of_interpolating_rounding():
+    sim = _free_run("aarseth")
+    for _ in range(3):
+        sim.step(sim.timestep())
+    a2, a3 = sim.state.a2.copy(), sim.state.a3.copy()
+    h = 1e-9 * sim.timestep()  # a landing step far below AARSETH_MIN_FRACTION of the criterion
+    sim.step(h)
+    np.testing.assert_array_equal(sim.state.a2, a2 + h * a3)
+    np.testing.assert_array_equal(sim.state.a3, a3)
+    sim.step(sim.timestep())  # a full step interpolates again
+    assert not np.array_equal(sim.state.a3, a3)

@@ -1181,9 +1181,11 @@ def observe_cmd(run_file, elevations, azimuth_step, n_rays, t_min, max_snapshots
               "ratio.")
 def bench_cmd(quick, full, json_path, plot_path, no_rebound, n_list, steps, repeats,
               viscosity):
-    """Time ringbox (Hermite, SEI x direct, tree) against REBOUND by N and print the tables.
+    """Time ringbox (Hermite, SEI x direct, tree, gpu) against REBOUND by N and print the tables.
 
-    By default N 1600 and 5052 (a few minutes); --full runs the whole table.
+    By default N 1600 and 5052 (a few minutes); --full runs the whole table. The gpu rows
+    (gpu, gpu32) only where numba.cuda finds a GPU; elsewhere a note says they were not
+    measured.
     """
     try:
         from .tools import bench

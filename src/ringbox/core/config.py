@@ -59,8 +59,10 @@ DEFAULT_ETA_COLL = 0.05
 # where |a| passes near zero (integrators/hermite.py; docs/validation/hermite_step.md).
 HERMITE_STEP_CHOICES = ("eq10", "aarseth")
 DEFAULT_HERMITE_STEP = "eq10"
-# Aarseth's eta: docs/validation/hermite_step.md (the free epicycle's and the two-body test's
-# errors, and the steps an orbit, against eta)
+# Aarseth's eta, the usual 0.02 (h ~ sqrt(eta)): on the free epicycles 230 steps for 32 / Omega
+# against Eq. 10's 31221 at alpha 0.02, errors 9e-5 and 4e-9; on the ring (Table 1, tau 0.4) 3x
+# Eq. 10's steps, because the nearest-image force jumps when a pair crosses half the box and
+# a2, a3 are differences of a (docs/validation/hermite_step.md). So Eq. 10 stays the default.
 DEFAULT_ETA_AARSETH = 0.02
 MIN_ETA_AARSETH = 1e-6  # as MIN_ALPHA: a smaller one makes steps too short to end a run
 DEFAULT_COLLISION_SWEEPS = 1

@@ -6,7 +6,8 @@ Two tables, measured in one process so their ratios are meaningful:
    images) as pair interactions per second (N (N - 1) per call), and the full Hermite step as
    particle-steps per second; medians of interleaved repeats.
 2. The scaling table (``scaling_table``): for each N at the paper's parameters for that N
-   (``case_config``), ringbox {hermite, sei} x {direct, tree} with collisions, and REBOUND (SEI,
+   (``case_config``), ringbox {hermite, sei} x {direct, tree, gpu} with collisions (SEI also
+   direct32 and gpu32; gpu and gpu32 where a CUDA GPU is found, ``measurable``), and REBOUND (SEI,
    tree gravity, tree collisions, constant epsilon: benchmarks/rebound_sheet.py, launched as a
    SEPARATE process when it and rebound are found; ringbox never imports rebound) on the same
    initial state. Each code runs ``warmup`` untimed steps (compilation, tree allocation, the
@@ -69,9 +70,11 @@ WARMUP_STEPS = 2
 FIT_MIN_N = 10_000  # the cost-per-orbit exponent is fitted above this N
 HARNESS = Path(__file__).resolve().parents[3] / "benchmarks" / "rebound_sheet.py"
 # (integrator, gravity method); "direct32" is direct gravity in float32 pair arithmetic
-# (RingConfig.gravity_precision, validation/accuracy.py), which exists for SEI only
-COMBOS = (("hermite", "direct"), ("hermite", "tree"), ("sei", "direct"), ("sei", "direct32"),
-          ("sei", "tree"))
+# (RingConfig.gravity_precision, validation/accuracy.py), which exists for SEI only, and
+# "gpu32" its GPU sum (docs/guide/gpu.md). A method whose solver cannot be built in this
+# process (GravitySolver.available(): gpu, gpu32 without a CUDA GPU) is left out with a note.
+COMBOS = (("hermite", "direct"), ("hermite", "tree"), ("hermite", "gpu"), ("sei", "direct"),
+          ("sei", "direct32"), ("sei", "tree"), ("sei", "gpu"), ("sei", "gpu32"))
 FLOAT32_SUFFIX = "32"
 
 
@@ -86,6 +89,37 @@ def method_inputs(integrator: str, gravity: str) -> dict:
 def method_label(cfg: RingConfig) -> str:
     """The gravity column of a row: the COMBOS name of cfg's method."""
     return cfg.gravity + (FLOAT32_SUFFIX if cfg.gravity_precision == "float32" else "")
+
+
+def measurable(combos) -> tuple[tuple, list[str]]:
+    """(the combos this process can time, notes on the others and on the GPU used). Left out:
+    a method whose solver cannot be built here (no CUDA GPU for gpu, gpu32), and the GPU ones
+    under numba's CUDA simulator, which runs the kernels as Python: its times say nothing of
+    a GPU, and at the table's N it would take hours."""
+    from ..core.gravity import GRAVITY_SOLVERS
+    from ..core.gravity.gpu import GpuGravity
+
+    gpu = [c for c in combos if issubclass(GRAVITY_SOLVERS.get(c[1], object), GpuGravity)]
+    if not gpu:
+        return tuple(combos), []
+    names = ", ".join(dict.fromkeys(c[1] for c in gpu))
+    if not all(GRAVITY_SOLVERS[c[1]].available() for c in gpu):
+        why = "no CUDA GPU (numba.cuda finds none)"
+    elif numba.config.ENABLE_CUDASIM:
+        why = "numba's CUDA simulator is on (NUMBA_ENABLE_CUDASIM), which times Python"
+    else:
+        return tuple(combos), [f"{names}: on the GPU {gpu_name()} (numba.cuda); the state "
+                               "stays on the host: positions go to the GPU and the fields "
+                               "come back at every evaluation"]
+    return tuple(c for c in combos if c not in gpu), [f"{names}: not measured, {why}"]
+
+
+def gpu_name() -> str:
+    """The name of numba.cuda's current device (the GPU the gpu rows ran on)."""
+    from numba import cuda
+
+    name = cuda.get_current_device().name
+    return name.decode() if isinstance(name, bytes) else str(name)
 
 
 def median_time(fn, repeats: int = 7) -> float:
@@ -375,8 +409,7 @@ def scaling_table(ns, steps=None, warmup: int = WARMUP_STEPS, with_rebound: bool
     steps per n (default FULL_STEPS, else 3); ``repeats``: rounds over all the codes of one n,
     interleaved so that a burst of load elsewhere hits every code alike; each row is the
     median round of its code; ``log``: called with each result as it comes."""
-    combos = COMBOS if combos is None else combos
-    notes = []
+    combos, notes = measurable(COMBOS if combos is None else combos)
     if with_rebound:
         why = rebound_available()
         if why:
@@ -597,10 +630,18 @@ def main(quick: bool = False, full: bool = False, ns=None, steps=None, rebound: 
         print(f"  done: N {r['n']} {r['code']} {r['integrator']} {r['gravity']}: "
               f"{r.get('s_per_step', float('nan')):.3g} s/step {r.get('error', '')}",
               file=sys.stderr, flush=True)
-    kernel_ns = ns or QUICK_NS
+    # the kernel table is the CPU direct sum: above DIRECT_MAX_PAIRS it would take hours, as
+    # the scaling table's direct rows would
+    kernel_ns = [n for n in ns or QUICK_NS if n * (n - 1) <= DIRECT_MAX_PAIRS]
+    too_big = [str(n) for n in ns or QUICK_NS if n not in kernel_ns]
     k_repeats, ksteps = (3, 5) if quick else (9, 10)
-    kernel_rows, text = kernel_table(kernel_ns, k_repeats, ksteps)
-    echo(text)
+    kernel_rows = []
+    if kernel_ns:
+        kernel_rows, text = kernel_table(kernel_ns, k_repeats, ksteps)
+        echo(text)
+    if too_big:
+        echo(f"Kernel: N {', '.join(too_big)} skipped (the CPU direct sum, over "
+             f"{DIRECT_MAX_PAIRS:.2g} pair terms)")
     if ns is None:
         ns = FULL_NS if full else QUICK_NS
     if steps is None and not full:

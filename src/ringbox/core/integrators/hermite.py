@@ -28,7 +28,10 @@ both ends (before that step's collisions, which are jumps, not motion),
     a2(t0) = (-6 (a0 - a1) - h (4 j0 + 2 j1)) / h^2,   a3 = (12 (a0 - a1) + 6 h (j0 + j1)) / h^3,
     a2(t1) = a2(t0) + h a3,
 and are carried in the state (``State.a2``, ``a3``: a checkpoint resumes bit for bit); the first
-step, with none, takes Eq. 10's. The last bound keeps the
+step, with none, takes Eq. 10's. A step cut much shorter than the criterion's (to land on a
+sample time) interpolates nothing: its differences (a0 - a1) / h^3 would be rounding error, which
+makes the next step shorter still; the carried a2 moves on by h a3 instead
+(``AARSETH_MIN_FRACTION``). The last bound keeps the
 approach of any pair in one step below eta_coll of a diameter (2 max |u| bounds every relative
 speed), hence overlaps shallow; with a size distribution the diameter is that of the smallest
 particles, 2 r_min (``Integrator.min_contact``), the shortest contact distance of any pair.
@@ -78,6 +81,10 @@ def aarseth_step(eta, a, a1, a2, a3) -> float:
     return float(np.sqrt(eta * np.min(num[moving] / den[moving])))
 
 _I = np.eye(3)
+# Below this fraction of the criterion's step a step's Hermite interpolation is not used (see the
+# module docstring): landing steps reach 1e-12 of it, where the a3 estimate is rounding noise
+# ~ 1e-16 |a| / h^3; at a tenth the noise is ~1e-13 of the smooth a3 at the study's steps.
+AARSETH_MIN_FRACTION = 0.1
 
 
 def corrector_matrices(h: float):
@@ -142,6 +149,7 @@ class Hermite(Integrator):
         super().__init__(config, gravity, timers)
         self._aarseth = config.hermite_step == "aarseth"
         self._carried = {}
+        self._h_criterion = 0.0  # the last step timestep() gave (0: none yet)
 
     def timestep(self, state, prep) -> float:
         cfg = self.config
@@ -159,6 +167,7 @@ class Hermite(Integrator):
             umax = float(np.sqrt(np.max(np.einsum("ij,ij->i", u, u))))
             if umax > 0.0:
                 h = min(h, cfg.eta_coll * self.min_contact / (2.0 * umax))
+        self._h_criterion = h
         return h
 
     def advance(self, state, h, prep, collide=None):  # one check a step: collide unused
@@ -172,8 +181,11 @@ class Hermite(Integrator):
         with self.timers("integrator"):
             x1, v1, g1, jg1 = hermite_step(state.pos, state.vel, acc, jerk, h, gravity)
             if self._aarseth:
-                a1, j1 = derivatives(x1, v1, g1, jg1)
-                a2, a3 = interpolated_derivatives(acc, jerk, a1, j1, h)
+                if state.a2 is not None and h < AARSETH_MIN_FRACTION * self._h_criterion:
+                    a2, a3 = state.a2 + h * state.a3, state.a3
+                else:
+                    a1, j1 = derivatives(x1, v1, g1, jg1)
+                    a2, a3 = interpolated_derivatives(acc, jerk, a1, j1, h)
                 self._carried = {"a2": a2, "a3": a3}
             return x1, v1, g1, jg1
 
