@@ -25,7 +25,7 @@ NOT_MEASURED = "gpu, gpu32: not measured, no CUDA GPU (numba.cuda finds none)"
 
 @pytest.fixture
 def no_gpu(monkeypatch):
-    """This machine as one without a GPU, whatever it has (here: none, so nothing is faked)."""
+    """This machine as one without a GPU: where numba.cuda finds one, it is hidden."""
     if GpuGravity.available():
         monkeypatch.setattr(GpuGravity, "available", classmethod(lambda cls: False))
 

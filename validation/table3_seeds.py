@@ -22,8 +22,8 @@ import numpy as np
 
 from ringbox import open_run
 from ringbox.paper.experiments import STRUCTURED_SETTLING_ORBITS, table
-from ringbox.paper.reproduce import WITHIN_SIGMAS
-from ringbox.paper.summary import summarize
+from ringbox.paper.reproduce import WITHIN_SIGMAS, compare, paper_error_of_mean
+from ringbox.paper.summary import ensemble_summary, summarize
 
 ROWS = (2460, 5054)
 SEEDS = (1, 2, 3, 4)
@@ -38,26 +38,28 @@ def main(run_dir: Path, out: Path | None) -> dict:
     paper = {int(r["N"]): r for r in table("table3_vs_N")}
     res = {}
     for n in ROWS:
-        runs = []
+        runs, summaries = [], {}
         for seed in SEEDS:
             path = run_dir / f"n{n}_seed{seed}.h5"
-            s = summarize(path, t_min_floor_orbits=STRUCTURED_SETTLING_ORBITS)
+            s = summaries[seed] = summarize(path, t_min_floor_orbits=STRUCTURED_SETTLING_ORBITS)
             deepest = float(open_run(path).timeseries.max_overlap.max())
             runs.append({k: s.get(k) for k in KEYS} | {"seed": seed, "max_overlap": deepest})
-        v = np.array([r["vx_rms"] for r in runs])
-        mean = float(v.mean())
-        err_seeds = float(v.std(ddof=1) / math.sqrt(len(v)))
-        err_runs = float(np.mean([r["vx_rms_err"] for r in runs]) / math.sqrt(len(v)))
-        fluct = float(np.mean([r["vx_rms_fluct"] for r in runs]))
+        # the row as `ringbox reproduce table3` makes it: the seeds' mean and spread, and the
+        # paper's error of the mean assumed from one run's (paper/reproduce.py)
+        ens = ensemble_summary(summaries)
+        k = len(SEEDS)
+        mean, err_seeds, fluct = ens["vx_rms"], ens["vx_rms_err"], ens["vx_rms_fluct"]
+        err_runs = float(np.mean([r["vx_rms_err"] for r in runs]) / math.sqrt(k))
         p, p_fluct = paper[n]["vx_rms"], paper[n]["vx_err"]
-        p_err = p_fluct * err_seeds * math.sqrt(len(v)) / fluct  # the same ratio, one run
+        p_err = paper_error_of_mean(p_fluct, fluct, err_seeds * math.sqrt(k))
         combined = math.hypot(err_seeds, p_err)
+        _, within = compare(mean, err_seeds, p, p_err, WITHIN_SIGMAS)
+        _, within_fluct = compare(mean, fluct, p, p_fluct)
         res[n] = {"runs": runs, "vx_rms_mean": mean, "vx_rms_err_seeds": err_seeds,
                   "vx_rms_err_autocorrelation": err_runs, "vx_rms_fluct": fluct,
                   "paper": p, "paper_fluct": p_fluct, "paper_err_assumed": p_err,
-                  "difference": mean - p, "combined_err": combined,
-                  "within": abs(mean - p) <= WITHIN_SIGMAS * combined,
-                  "within_fluct": abs(mean - p) <= math.hypot(fluct, p_fluct)}
+                  "difference": mean - p, "combined_err": combined, "within": within,
+                  "within_fluct": within_fluct}
         print(f"N {n}: vx_rms {mean:.2f} +- {err_seeds:.2f} (seeds; autocorrelation "
               f"{err_runs:.2f}), fluctuation {fluct:.2f}; paper {p} (+- {p_fluct}); "
               f"difference {mean - p:+.2f} = {(mean - p) / combined:+.1f} combined errors "
