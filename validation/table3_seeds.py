@@ -2,6 +2,9 @@
 
     python validation/table3_seeds.py RUN_DIR [OUT.json]
 
+(also for the halved-step runs of validation/table3_n2460_dt2000.toml: the rows whose four
+seeds are in RUN_DIR)
+
 Each run is summarised as ``ringbox reproduce table3`` does (``summary.summarize``: averages
 from the MSER relaxation time, never before 5 t_K). Per row: the mean over the seeds of vx_rms
 with its error (the spread of the seeds' means / sqrt(seeds)), beside the mean of the runs' own
@@ -37,7 +40,8 @@ def _shown(x) -> str:
 def main(run_dir: Path, out: Path | None) -> dict:
     paper = {int(r["N"]): r for r in table("table3_vs_N")}
     res = {}
-    for n in ROWS:
+    # the rows whose seeds are all in RUN_DIR (validation/table3_n2460_dt2000.toml has one)
+    for n in [n for n in ROWS if all((run_dir / f"n{n}_seed{s}.h5").exists() for s in SEEDS)]:
         runs, summaries = [], {}
         for seed in SEEDS:
             path = run_dir / f"n{n}_seed{seed}.h5"
