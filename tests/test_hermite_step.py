@@ -133,3 +133,17 @@ def test_a_sliver_step_carries_the_derivatives_on_instead_of_interpolating_round
     np.testing.assert_array_equal(sim.state.a3, a3)
     sim.step(sim.timestep())  # a full step interpolates again
     assert not np.array_equal(sim.state.a3, a3)
+
+
+def test_a_checkpoint_with_half_or_broken_derivatives_is_refused(tmp_path):
+    from ringbox.core.state import State
+
+    sim = _free_run("aarseth", orbits=0.05)
+    sim.run(output=tmp_path / "a.h5")
+    ck = open_run(tmp_path / "a.h5").checkpoint
+    assert State.from_checkpoint(ck).a2 is not None
+    with pytest.raises(ConfigError, match="holds a2 without a3"):
+        State.from_checkpoint({k: v for k, v in ck.items() if k != "a3"})
+    bad = dict(ck, a3=np.full_like(ck["a3"], np.nan))
+    with pytest.raises(ConfigError, match=r"a3 array that is not \(5, 3\) finite"):
+        State.from_checkpoint(bad)

@@ -143,42 +143,35 @@ class State:
 
 def _derivatives(ck: dict, n: int, source: str) -> dict:
     """The checkpoint's a2 and a3 arrays, both or neither, (n, 3) finite."""
-    present = [k for k in _DERIVATIVES if k in ck]
-    if not present:
-        return {}
-    if len(present) == 1:
-        raise ConfigError(f"{source} holds {present[0]} without the other of a2, a3; it "
-                          "cannot be resumed.")
-    try:
-        out = {k: np.ascontiguousarray(ck[k], dtype=np.float64) for k in _DERIVATIVES}
-    except (TypeError, ValueError):
-        raise ConfigError(f"{source} holds a2 or a3 that are not numbers; it cannot be "
-                          "resumed.") from None
-    for k, a in out.items():
-        if a.shape != (n, 3) or not np.isfinite(a).all():
-            raise ConfigError(f"{source} holds an {k} array that is not ({n}, 3) and finite; "
-                              "it cannot be resumed.")
-    return out
+    return _optional_pair(ck, _DERIVATIVES, (n, 3), "a2 or a3", source)
 
 
 def _sizes(ck: dict, n: int, source: str) -> dict:
     """The checkpoint's radius and mass arrays, both or neither, (n,) finite and positive."""
-    present = [k for k in _SIZED if k in ck]
+    return _optional_pair(ck, _SIZED, (n,), "radii or masses", source, positive=True)
+
+
+def _optional_pair(ck: dict, keys: tuple[str, str], shape: tuple, what: str, source: str,
+                   positive: bool = False) -> dict:
+    """Two checkpoint arrays that come together or not at all, of ``shape``, finite (and
+    positive); ConfigError naming what is wrong."""
+    present = [k for k in keys if k in ck]
     if not present:
         return {}
     if len(present) == 1:
-        raise ConfigError(f"{source} holds {present[0]} without "
-                          f"{'mass' if present[0] == 'radius' else 'radius'}; it cannot be "
+        other = keys[1 - keys.index(present[0])]
+        raise ConfigError(f"{source} holds {present[0]} without {other}; it cannot be "
                           "resumed.")
     try:
-        out = {k: np.ascontiguousarray(ck[k], dtype=np.float64) for k in _SIZED}
+        out = {k: np.ascontiguousarray(ck[k], dtype=np.float64) for k in keys}
     except (TypeError, ValueError):
-        raise ConfigError(f"{source} holds radii or masses that are not numbers; it cannot be "
+        raise ConfigError(f"{source} holds {what} that are not numbers; it cannot be "
                           "resumed.") from None
     for k, a in out.items():
-        if a.shape != (n,) or not (np.isfinite(a).all() and (a > 0).all()):
-            raise ConfigError(f"{source} holds a {k} array that is not ({n},) finite and "
-                              "positive; it cannot be resumed.")
+        if a.shape != shape or not (np.isfinite(a).all() and (not positive or (a > 0).all())):
+            shown = f"({shape[0]},)" if len(shape) == 1 else str(shape)
+            raise ConfigError(f"{source} holds a {k} array that is not {shown} finite"
+                              f"{' and positive' if positive else ''}; it cannot be resumed.")
     return out
 
 
