@@ -22,7 +22,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -35,17 +34,6 @@ from ringbox.tools import bench
 GOALS_S = {42780: 5e-3, 1_000_000: 0.5}  # issue 17: the SEI step's wall seconds at that N
 METHODS = (("sei", "gpu"), ("sei", "gpu32"))
 T = 1.0
-
-
-def median_s(fn, repeats: int) -> float:
-    """Median wall seconds of ``repeats`` calls (fn synchronises: its result is on the host or
-    it waits for the device)."""
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
 
 
 def time_method(name: str, pos, vel, cfg, repeats: int) -> dict:
@@ -66,8 +54,8 @@ def time_method(name: str, pos, vel, cfg, repeats: int) -> dict:
 
     solver.acc(pos, vel, T)  # compiles the kernel, allocates on the device
     kernel()
-    with_transfers = median_s(lambda: solver.acc(pos, vel, T), repeats)
-    alone = median_s(kernel, repeats)
+    with_transfers = bench.median_time(lambda: solver.acc(pos, vel, T), repeats)
+    alone = bench.median_time(kernel, repeats)
     return {"n": n, "gravity": name, "precision": cls.precision, "repeats": repeats,
             "with_transfers_s": with_transfers, "kernel_s": alone,
             "pairs_per_s": n * (n - 1) / alone, "goal_sei_step_s": GOALS_S.get(n)}
