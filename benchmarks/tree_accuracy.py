@@ -4,6 +4,7 @@
     NUMBA_NUM_THREADS=1 python benchmarks/tree_accuracy.py leaf [WAKE.h5]
     NUMBA_NUM_THREADS=1 python benchmarks/tree_accuracy.py cost [N ...]
     NUMBA_NUM_THREADS=2 python benchmarks/tree_accuracy.py threads [N]
+    NUMBA_NUM_THREADS=1 python benchmarks/tree_accuracy.py acc [N ...]
     python benchmarks/tree_accuracy.py vxrms TREE.h5 [DIRECT.h5]
 
 Results are printed as markdown rows and merged into docs/performance/tree_accuracy.json.
@@ -20,6 +21,10 @@ Results are printed as markdown rows and merged into docs/performance/tree_accur
   about 20 minutes per evaluation), medians of a few evaluations; and the exponent of the
   tree's cost in N above 1e4.
 - threads: the tree's speed-up from 1 to the configured threads.
+- acc: the acceleration-only walk (SEI's kick, ``gravity_tree_acc``) against the walk with the
+  jerk, timed interleaved in one process (medians), its largest difference from the full
+  walk's acceleration, and both walks' errors against the direct sum (median, 99th percentile,
+  maximum; direct up to ACC_DIRECT_MAX_N), on the paper's initial conditions scaled to hold N.
 - vxrms: equilibrium vx_rms and vz_rms (analysis.equilibrium) of a tree run and a direct run of
   the same configuration over the same window of time, [T_MIN_ORBITS, the tree run's end], and
   each with MSER-5's own relaxation time inside that window (default DIRECT.h5: the Table 1
@@ -32,6 +37,7 @@ import json
 import math
 import sys
 import time
+from functools import partial
 from pathlib import Path
 
 import numba
@@ -42,7 +48,13 @@ from ringbox.core.box import ShearingBox
 from ringbox.core.config import RingConfig
 from ringbox.core.initial import initial_conditions
 from ringbox.core.kernels.gravity import gravity_direct
-from ringbox.core.kernels.tree import TREE_LEAF_SIZE, TREE_THETA, gravity_tree, tree_stats
+from ringbox.core.kernels.tree import (
+    TREE_LEAF_SIZE,
+    TREE_THETA,
+    gravity_tree,
+    gravity_tree_acc,
+    tree_stats,
+)
 from ringbox.core.runfile import open_run
 from ringbox.tools.bench import median_time
 
@@ -54,6 +66,8 @@ THETAS = (0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 1.0)
 LEAVES = (4, 8, 16, 32, 64, 128)
 COST_NS = (1600, 5052, 21290, 42780, 100000, 1000000)
 DIRECT_MAX_N = 100000
+ACC_NS = (5052, 21290, 42780, 100000)
+ACC_DIRECT_MAX_N = 50000  # the acc section's direct reference: about a minute at 42780
 GM = units.G * units.MASS
 
 
@@ -166,6 +180,40 @@ def cost_rows(ns, repeats=3):
     return rows
 
 
+def acc_rows(ns, repeats=7):
+    rows = []
+    print("| N | acc + jerk s | acc s | ratio | max diff / max a | err median | err p99 | "
+          "err max |")
+    print("|---|---|---|---|---|---|---|---|")
+    for n in ns:
+        pos, vel, lx, ly, off = paper_state(n)
+        full, jerk, only = np.empty_like(pos), np.empty_like(pos), np.empty_like(pos)
+        gravity_tree(pos, vel, lx, ly, off, GM, full, jerk)
+        gravity_tree_acc(pos, vel, lx, ly, off, GM, only)
+        with_jerk = partial(gravity_tree, pos, vel, lx, ly, off, GM, full, jerk)
+        acc_only = partial(gravity_tree_acc, pos, vel, lx, ly, off, GM, only)
+        tf, ta = [], []
+        for _ in range(repeats):  # interleaved: a burst of load hits both alike
+            tf.append(median_time(with_jerk, 1))
+            ta.append(median_time(acc_only, 1))
+        row = dict(n=n, full_s=float(np.median(tf)), acc_s=float(np.median(ta)),
+                   max_diff=float(np.abs(only - full).max() / np.abs(full).max()))
+        row["ratio"] = row["full_s"] / row["acc_s"]
+        errs = ["", "", ""]
+        if n <= ACC_DIRECT_MAX_N:
+            ref = np.empty_like(pos)
+            gravity_direct(pos, vel, lx, ly, off, GM, ref, np.empty_like(pos))
+            e = np.linalg.norm(only - ref, axis=1) / np.linalg.norm(ref, axis=1)
+            row.update(err_median=float(np.median(e)), err_p99=float(np.percentile(e, 99)),
+                       err_max=float(e.max()))
+            errs = [f"{row['err_median']:.2e}", f"{row['err_p99']:.2e}",
+                    f"{row['err_max']:.2e}"]
+        rows.append(row)
+        print(f"| {n} | {row['full_s']:.4g} | {row['acc_s']:.4g} | {row['ratio']:.2f} | "
+              f"{row['max_diff']:.1e} | {' | '.join(errs)} |", flush=True)
+    return rows
+
+
 def threads_rows(n):
     state = paper_state(n)
     threads = numba.get_num_threads()
@@ -229,11 +277,13 @@ def main(argv):
         rows = cost_rows([int(a) for a in argv[1:]] or COST_NS)
     elif section == "vxrms":
         rows = vxrms_rows(argv[1], argv[2] if len(argv) > 2 else TABLE1_DIRECT)
+    elif section == "acc":
+        rows = acc_rows([int(a) for a in argv[1:]] or ACC_NS)
     elif section == "threads":
         rows = threads_rows(int(argv[1]) if len(argv) > 1 else 100000)
     else:
-        raise SystemExit(f"unknown section {section!r}: accuracy, leaf, cost, threads or "
-                         "vxrms")
+        raise SystemExit(f"unknown section {section!r}: accuracy, leaf, cost, threads, acc "
+                         "or vxrms")
     save(section, rows)
 
 

@@ -7,6 +7,8 @@ The direct kernel is itself checked against explicit image enumeration (test_gra
   it took, whole nodes, split nodes and single ones, is N for every row);
 - at the default theta the error stays within what docs/performance/tree_accuracy.md states,
   and a wrong image shift (offset 0) is far outside it, so the comparison has teeth;
+- the acceleration-only walk (SEI's) is the full walk's acceleration to rounding, with equal and
+  unequal masses, at theta 0 and at the default;
 - the result does not depend on the thread count; a Simulation with gravity="tree" runs and
   resumes bit for bit.
 States: random with many particles near faces and corners, and clumped (tilted sinusoidal
@@ -23,7 +25,7 @@ from ringbox import RingConfig, Simulation, open_run
 from ringbox.core.box import ShearingBox
 from ringbox.core.config import DEFAULT_TREE_THETA
 from ringbox.core.kernels.gravity import gravity_direct
-from ringbox.core.kernels.tree import TREE_THETA, gravity_tree, tree_stats
+from ringbox.core.kernels.tree import TREE_THETA, gravity_tree, gravity_tree_acc, tree_stats
 
 SHEAR = 1.5
 GM = 1.5
@@ -132,6 +134,27 @@ def test_error_falls_with_theta():
     acc, _ = direct(pos, vel)
     med = [np.median(errors(tree(pos, vel, th)[0], acc)) for th in (1.0, 0.5, 0.25)]
     assert med[0] > 2 * med[1] > 4 * med[2]
+
+
+@pytest.mark.parametrize("theta", [0.0, TREE_THETA, 1.0])
+@pytest.mark.parametrize("kind", STATES)
+def test_acceleration_only_walk_is_the_full_walks_acceleration(kind, theta):
+    pos, vel = STATES[kind](2500, seed=8)
+    masses = np.random.default_rng(8).lognormal(0.0, 0.5, len(pos))
+    for m in (None, masses):
+        acc, jerk = np.empty_like(pos), np.empty_like(pos)
+        gravity_tree(pos, vel, LX, LY, OFFSET, GM, acc, jerk, theta, 16, masses=m)
+        acc_only = np.full_like(pos, np.nan)
+        gravity_tree_acc(pos, vel, LX, LY, OFFSET, GM, acc_only, theta, 16, masses=m)
+        # the same terms summed in the same order; only fastmath's freedom differs
+        assert np.max(errors(acc_only, acc)) < 1e-13
+        if theta == 0.0:
+            ref = np.empty_like(pos)
+            if m is None:
+                gravity_direct(pos, vel, LX, LY, OFFSET, GM, ref, np.empty_like(pos))
+            else:
+                gravity_direct(pos, vel, LX, LY, OFFSET, GM, ref, np.empty_like(pos), m)
+            assert np.max(errors(acc_only, ref)) < 1e-12
 
 
 def test_thread_count_independent():

@@ -49,6 +49,16 @@ class TreeGravity(GravitySolver):
                            masses=self.masses)
         return g, jg
 
+    def acc(self, pos, vel, t):
+        # the walk without the jerk's terms: 1.1-1.3x faster at N 5052-1e5, the same
+        # approximation to 3e-16 (docs/performance/tree_accuracy.md, "Acceleration only")
+        from ..kernels.tree import gravity_tree_acc
+
+        g = np.zeros_like(pos)
+        gravity_tree_acc(pos, vel, *self.box.kernel_args(t), self.gm, g, self.theta,
+                         masses=self.masses)
+        return g
+
     def stress(self, pos, vel, t):
         """The tree's W at the solver's theta (kernels/tree.py, ``stress_tree``): one walk,
         its error that of the field (docs/validation/gravity_stress.md)."""

@@ -63,7 +63,7 @@ from .tree_build import TREE_LEAF_SIZE, TREE_THETA, build_tree, split_levels
 from .tree_walk import EDGE_MARGIN, _walk
 
 __all__ = ["EDGE_MARGIN", "TREE_LEAF_SIZE", "TREE_THETA", "build_tree", "gravity_tree",
-           "split_levels", "stress_tree", "tree_stats"]
+           "gravity_tree_acc", "split_levels", "stress_tree", "tree_stats"]
 
 
 def gravity_tree(pos, vel, lx, ly, offset, gm, acc, jerk, theta=TREE_THETA,
@@ -81,14 +81,26 @@ def gravity_tree(pos, vel, lx, ly, offset, gm, acc, jerk, theta=TREE_THETA,
     _walk(tree, theta, lx, ly, offset, gm, acc, jerk, _NO_STATS, stress)
 
 
+def gravity_tree_acc(pos, vel, lx, ly, offset, gm, acc, theta=TREE_THETA,
+                     leaf_size=TREE_LEAF_SIZE, masses=None):
+    """acc[i] = gravity_tree's acceleration (overwrites), by the walk without the jerk's
+    terms (its own compiled specialisation: the same nodes, lists and cuts, so the same
+    approximation, to rounding). vel still builds the tree (the nodes' mean velocities, unused
+    here: the build is the same one)."""
+    tree = build_tree(pos, vel, lx, ly, theta, leaf_size, masses)
+    _walk(tree, theta, lx, ly, offset, gm, acc, None, _NO_STATS, None)
+
+
 def stress_tree(pos, vel, lx, ly, offset, gm2, theta=TREE_THETA, leaf_size=TREE_LEAF_SIZE,
                 masses=None):
     """The tree's [W_xx, W_xy, W_yy] = -(1/2) gm2 sum_i m_i S_i (gravity_tree's stress rows):
     its approximation of ``stress.stress_direct``, same gm2 and masses convention (gm2 = G m^2
-    with masses None, else G). One walk, the field computed alongside and dropped."""
-    acc, jerk = np.empty_like(pos), np.empty_like(pos)
+    with masses None, else G). One walk, the acceleration computed alongside and dropped
+    (the jerk not at all)."""
+    acc = np.empty_like(pos)
     rows = np.empty((pos.shape[0], 3))
-    gravity_tree(pos, vel, lx, ly, offset, 1.0, acc, jerk, theta, leaf_size, masses, rows)
+    tree = build_tree(pos, vel, lx, ly, theta, leaf_size, masses)
+    _walk(tree, theta, lx, ly, offset, 1.0, acc, None, _NO_STATS, rows)  # no jerk: unused
     if masses is not None:
         rows *= np.asarray(masses, dtype=np.float64).reshape(-1, 1)
     return -0.5 * gm2 * sum_rows(rows)

@@ -25,6 +25,11 @@ constant, a no-op), so the None specialisation compiles to the walk without stre
 machine code for _walk_group, checked; docs/validation/gravity_stress.md); the field's sums are
 never touched, only extra sums beside them.
 
+Acceleration alone (jerk None, SEI's kick: kernels/tree.py, ``gravity_tree_acc``): the jerk's
+sums are only stored or added through _store_jerk and _add_jerk, which for None are nothing,
+so the compiler drops the jerk's terms and the velocity loads they need, as it does for the
+stress; the walk with the jerk compiles to the code it was.
+
 That case analysis stays inline in _walk_group's loop: a helper returning a case code for the
 loop to dispatch on made the walk 10% slower (measured at N 20000), the branches no longer
 falling through as they do here.
@@ -72,6 +77,40 @@ _MASKED = 8  # masked list rows: x, y, z, vx, vy, vz, image k, m (and the mass, 
 _MASKED_M = 8  # the masked list's mass row, with masses
 _EDGE_COLS = 9  # _edge_sums' columns: six sums, mass taken, tested one by one, nodes taken
 _EDGE_ST = 9  # with stress, its three sums (xx, xy, yy) in columns 9..11
+
+
+def _add_jerk(out, r, qx, qy, qz, jerk):
+    """out[r, 3:6] += (qx, qy, qz) (an edge sum's jerk columns), nothing when jerk is None."""
+
+
+@overload(_add_jerk, inline="always")
+def _ov_add_jerk(out, r, qx, qy, qz, jerk):
+    if _uniform(jerk):
+        return lambda out, r, qx, qy, qz, jerk: None
+
+    def add(out, r, qx, qy, qz, jerk):
+        out[r, 3] += qx
+        out[r, 4] += qy
+        out[r, 5] += qz
+
+    return add
+
+
+def _store_jerk(jerk, i, gm, jx, jy, jz):
+    """jerk[i] = gm (jx, jy, jz), nothing when jerk is None."""
+
+
+@overload(_store_jerk, inline="always")
+def _ov_store_jerk(jerk, i, gm, jx, jy, jz):
+    if _uniform(jerk):
+        return lambda jerk, i, gm, jx, jy, jz: None
+
+    def store(jerk, i, gm, jx, jy, jz):
+        jerk[i, 0] = gm * jx
+        jerk[i, 1] = gm * jy
+        jerk[i, 2] = gm * jz
+
+    return store
 
 
 def _masked_weight(lst, j, ws):
@@ -316,7 +355,7 @@ def _lower_bound_branchless(keys, a, b, value):
 
 
 @nb.njit(inline="always", fastmath=True)
-def _edge_sums(edge, n_edge, gs, ge, s, split, box, marg, ws, st):
+def _edge_sums(edge, n_edge, gs, ge, s, split, box, marg, ws, st, jerk):
     """Each member's share of the nodes cut by a window edge (the edge list of _put_edge:
     axis, level, node range a..b, band q0..q1, whether the inside lies above the band, image
     k, m): the particles on the inside of the member's own window edge, as one node from the
@@ -370,9 +409,7 @@ def _edge_sums(edge, n_edge, gs, ge, s, split, box, marg, ws, st):
                 out[r, 0] += w * px
                 out[r, 1] += w * py
                 out[r, 2] += w * pz
-                out[r, 3] += w * qx
-                out[r, 4] += w * qy
-                out[r, 5] += w * qz
+                _add_jerk(out, r, w * qx, w * qy, w * qz, jerk)
                 out[r, 6] += w
                 out[r, 8] += 1.0
                 _edge_stress(out, r, dxc, dyc, dzc, w, st)
@@ -389,9 +426,7 @@ def _edge_sums(edge, n_edge, gs, ge, s, split, box, marg, ws, st):
                     out[r, 0] += _w_mul(wq, px)
                     out[r, 1] += _w_mul(wq, py)
                     out[r, 2] += _w_mul(wq, pz)
-                    out[r, 3] += _w_mul(wq, qx)
-                    out[r, 4] += _w_mul(wq, qy)
-                    out[r, 5] += _w_mul(wq, qz)
+                    _add_jerk(out, r, _w_mul(wq, qx), _w_mul(wq, qy), _w_mul(wq, qz), jerk)
                     out[r, 6] += _w_val(wq)
                     _edge_stress(out, r, dx, dy, s[2, pj] - zi, _w_val(wq), st)
             out[r, 7] += j1 - j0
@@ -511,9 +546,7 @@ def _member_sums(gs, ge, s, order, lists, edge_out, counts, box, gm, out, ws, st
         acc[i, 0] = gm * (ax + bx)
         acc[i, 1] = gm * (ay + by)
         acc[i, 2] = gm * (az + bz)
-        jerk[i, 0] = gm * (jx + kx)
-        jerk[i, 1] = gm * (jy + ky)
-        jerk[i, 2] = gm * (jz + kz)
+        _store_jerk(jerk, i, gm, jx + kx, jy + ky, jz + kz)
 
 
 @nb.njit(fastmath=True, cache=True)
@@ -598,7 +631,7 @@ def _walk_group(g, bufs, tree, inv_theta, box, gm, acc, jerk, stats, ws, st):
                     stack[top] = c
                     top += 1
     gs, ge = node_i[g, _START], node_i[g, _END]
-    edge_out = _edge_sums(edge, n_edge, gs, ge, s, split, box, marg, ws, st)
+    edge_out = _edge_sums(edge, n_edge, gs, ge, s, split, box, marg, ws, st, jerk)
     _member_sums(gs, ge, s, order, (lst, n_list, msk, n_msk), edge_out, (g_mono, g_open), box,
                  gm, (acc, jerk, stats), ws, st)
     return lst, msk, edge
