@@ -9,7 +9,7 @@ nothing in the physics does.
 
 from __future__ import annotations
 
-import time
+from time import perf_counter
 
 # the categories the simulation charges (a new one needs no registration: any name works)
 CATEGORIES = ("integrator", "gravity", "gravity_update", "boundaries", "collisions", "io",
@@ -23,14 +23,21 @@ class Timers:
         self.seconds: dict[str, float] = dict.fromkeys(CATEGORIES, 0.0)
         self._stack: list[str] = []
         self._mark = 0.0
+        # one block per category, reused: a step enters about 16, and a block holds no state
+        # of its own (the stack does), so none is allocated per use (0.5 us of about 2 each)
+        self._blocks: dict[str, _Block] = {}
 
     def reset(self) -> None:
         self.seconds = dict.fromkeys(CATEGORIES, 0.0)
 
     def __call__(self, category: str) -> _Block:
-        return _Block(self, category)
+        block = self._blocks.get(category)
+        if block is None:
+            block = self._blocks[category] = _Block(self, category)
+        return block
 
     def _switch(self, now: float) -> None:
+        """Charge the time since the last switch to the category on top of the stack."""
         if self._stack:
             name = self._stack[-1]
             self.seconds[name] = self.seconds.get(name, 0.0) + (now - self._mark)
@@ -46,11 +53,11 @@ class _Block:
 
     def __enter__(self):
         t = self._timers
-        t._switch(time.perf_counter())
+        t._switch(perf_counter())
         t._stack.append(self._category)
 
     def __exit__(self, *exc):
         t = self._timers
-        t._switch(time.perf_counter())
+        t._switch(perf_counter())
         t._stack.pop()
         return False

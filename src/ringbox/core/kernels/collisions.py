@@ -260,16 +260,22 @@ PAIRS_PER_PARTICLE = 16
 
 
 @nb.njit(inline="always")
-def _scan_particle(i, pos, lx, ly, offset, size, ncx, ncy, cell, start, order, pairs, dist,
-                   m, cap):
+def _scan_particle(i, pos, box, size, ncx, ncy, cell, start, order, pairs, dist, m, cap):
     """Append the pairs (i, j > i) closer than their contact distance (``contact(size, i, j)``)
     to pairs/dist from row m; rows at or past cap are counted but not written. Returns the new
-    m."""
+    m. box = (lx, ly, 1 / lx, 1 / ly, offset).
+
+    The cells are visited column by column, bottom to top; a column's three cells, unless one
+    wraps in y, are consecutive in the cell order, so they are scanned as one run of ``order``
+    (the same candidates in the same order: 1.8x faster at N 1600-5052 than cell by cell, with
+    the divisions and the modulo taken out, docs/performance/profile_run.md)."""
+    lx, ly, inv_lx, inv_ly, offset = box
     hy = 0.5 * ly
     cx = cell[i] // ncy
+    xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
     for ddx in range(-1, 2):
         qx = cx + ddx
-        yq = pos[i, 1]
+        yq = yi
         if qx < 0:
             qx += ncx
             yq -= offset
@@ -278,17 +284,26 @@ def _scan_particle(i, pos, lx, ly, offset, size, ncx, ncy, cell, start, order, p
             yq += offset
         yq -= ly * math.floor((yq + hy) / ly)
         cy = min(max(int(math.floor((yq / ly + 0.5) * ncy)), 0), ncy - 1)
+        c0 = qx * ncy
         for ddy in range(-1, 2):
-            qy = (cy + ddy) % ncy
-            c = qx * ncy + qy
-            for s in range(start[c], start[c + 1]):
+            if 1 <= cy <= ncy - 2:  # cells cy - 1 .. cy + 1 of the column: one run
+                if ddy != -1:
+                    break
+                s0, s1 = start[c0 + cy - 1], start[c0 + cy + 2]
+            else:
+                qy = cy + ddy
+                if qy < 0:
+                    qy += ncy
+                elif qy >= ncy:
+                    qy -= ncy
+                s0, s1 = start[c0 + qy], start[c0 + qy + 1]
+            for s in range(s0, s1):
                 j = order[s]
                 if j <= i:
                     continue
-                dx, dy, _dvy, _k = nearest_image(pos[j, 0] - pos[i, 0],
-                                                 pos[j, 1] - pos[i, 1], 0.0, lx, ly,
-                                                 1.0 / lx, 1.0 / ly, offset)
-                dz = pos[j, 2] - pos[i, 2]
+                dx, dy, _dvy, _k = nearest_image(pos[j, 0] - xi, pos[j, 1] - yi, 0.0, lx, ly,
+                                                 inv_lx, inv_ly, offset)
+                dz = pos[j, 2] - zi
                 r2 = dx * dx + dy * dy + dz * dz
                 reach = contact(size, i, j)
                 if r2 < reach * reach:
@@ -334,6 +349,7 @@ def _find_pairs(pos, lx, ly, offset, cell_min, size):
     """The pairs (i < j) closer than contact(size, i, j), from cells no narrower than cell_min
     (which must be at least every contact distance)."""
     ncx, ncy, cell, start, order = _cell_grid(pos, lx, ly, cell_min)
+    box = (lx, ly, 1.0 / lx, 1.0 / ly, offset)
     n = pos.shape[0]
     n_chunks = max(1, min(FIND_CHUNKS, n))
     per = PAIRS_PER_PARTICLE
@@ -348,8 +364,8 @@ def _find_pairs(pos, lx, ly, offset, cell_min, size):
             base = c * cap
             m = 0
             for i in range(i0, i1):
-                m = _scan_particle(i, pos, lx, ly, offset, size, ncx, ncy, cell, start,
-                                   order, pairs[base:], dist[base:], m, cap)
+                m = _scan_particle(i, pos, box, size, ncx, ncy, cell, start, order,
+                                   pairs[base:], dist[base:], m, cap)
             counts[c] = m
         if counts.max() <= cap:
             break
