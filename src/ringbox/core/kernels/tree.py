@@ -95,12 +95,10 @@ def stress_tree(pos, vel, lx, ly, offset, gm2, theta=TREE_THETA, leaf_size=TREE_
                 masses=None):
     """The tree's [W_xx, W_xy, W_yy] = -(1/2) gm2 sum_i m_i S_i (gravity_tree's stress rows):
     its approximation of ``stress.stress_direct``, same gm2 and masses convention (gm2 = G m^2
-    with masses None, else G). One walk, the acceleration computed alongside and dropped
-    (the jerk not at all)."""
-    acc = np.empty_like(pos)
+    with masses None, else G). One walk, compiled without the acceleration and the jerk."""
     rows = np.empty((pos.shape[0], 3))
     tree = build_tree(pos, vel, lx, ly, theta, leaf_size, masses)
-    _walk(tree, theta, lx, ly, offset, 1.0, acc, None, _NO_STATS, rows)  # no jerk: unused
+    _walk(tree, theta, lx, ly, offset, 1.0, None, None, _NO_STATS, rows)  # the stress alone
     if masses is not None:
         rows *= np.asarray(masses, dtype=np.float64).reshape(-1, 1)
     return -0.5 * gm2 * sum_rows(rows)

@@ -25,10 +25,11 @@ constant, a no-op), so the None specialisation compiles to the walk without stre
 machine code for _walk_group, checked; docs/validation/gravity_stress.md); the field's sums are
 never touched, only extra sums beside them.
 
-Acceleration alone (jerk None, SEI's kick: kernels/tree.py, ``gravity_tree_acc``): the jerk's
-sums are only stored or added through _store_jerk and _add_jerk, which for None are nothing,
-so the compiler drops the jerk's terms and the velocity loads they need, as it does for the
-stress; the walk with the jerk compiles to the code it was.
+Fields left out (None): the acceleration's and the jerk's sums are only stored or added
+through _store3 and _add3, which for a None field are nothing, so the compiler drops that
+field's terms and the loads they need. SEI's kick walks with the jerk None
+(kernels/tree.py, ``gravity_tree_acc``), the stress walk with both None (``stress_tree``); the
+walk with both compiles to the code it was.
 
 That case analysis stays inline in _walk_group's loop: a helper returning a case code for the
 loop to dispatch on made the walk 10% slower (measured at N 20000), the branches no longer
@@ -79,36 +80,37 @@ _EDGE_COLS = 9  # _edge_sums' columns: six sums, mass taken, tested one by one, 
 _EDGE_ST = 9  # with stress, its three sums (xx, xy, yy) in columns 9..11
 
 
-def _add_jerk(out, r, qx, qy, qz, jerk):
-    """out[r, 3:6] += (qx, qy, qz) (an edge sum's jerk columns), nothing when jerk is None."""
+def _add3(out, r, c, a, b, d, target):
+    """out[r, c:c + 3] += (a, b, d): a field's part of an edge sum (the acceleration's columns
+    0..2, the jerk's 3..5), nothing when that field (target) is None."""
 
 
-@overload(_add_jerk, inline="always")
-def _ov_add_jerk(out, r, qx, qy, qz, jerk):
-    if _uniform(jerk):
-        return lambda out, r, qx, qy, qz, jerk: None
+@overload(_add3, inline="always")
+def _ov_add3(out, r, c, a, b, d, target):
+    if _uniform(target):
+        return lambda out, r, c, a, b, d, target: None
 
-    def add(out, r, qx, qy, qz, jerk):
-        out[r, 3] += qx
-        out[r, 4] += qy
-        out[r, 5] += qz
+    def add(out, r, c, a, b, d, target):
+        out[r, c] += a
+        out[r, c + 1] += b
+        out[r, c + 2] += d
 
     return add
 
 
-def _store_jerk(jerk, i, gm, jx, jy, jz):
-    """jerk[i] = gm (jx, jy, jz), nothing when jerk is None."""
+def _store3(field, i, gm, a, b, d):
+    """field[i] = gm (a, b, d), nothing when field is None (a walk without it)."""
 
 
-@overload(_store_jerk, inline="always")
-def _ov_store_jerk(jerk, i, gm, jx, jy, jz):
-    if _uniform(jerk):
-        return lambda jerk, i, gm, jx, jy, jz: None
+@overload(_store3, inline="always")
+def _ov_store3(field, i, gm, a, b, d):
+    if _uniform(field):
+        return lambda field, i, gm, a, b, d: None
 
-    def store(jerk, i, gm, jx, jy, jz):
-        jerk[i, 0] = gm * jx
-        jerk[i, 1] = gm * jy
-        jerk[i, 2] = gm * jz
+    def store(field, i, gm, a, b, d):
+        field[i, 0] = gm * a
+        field[i, 1] = gm * b
+        field[i, 2] = gm * d
 
     return store
 
@@ -355,7 +357,7 @@ def _lower_bound_branchless(keys, a, b, value):
 
 
 @nb.njit(inline="always", fastmath=True)
-def _edge_sums(edge, n_edge, gs, ge, s, split, box, marg, ws, st, jerk):
+def _edge_sums(edge, n_edge, gs, ge, s, split, box, marg, ws, st, acc, jerk):
     """Each member's share of the nodes cut by a window edge (the edge list of _put_edge:
     axis, level, node range a..b, band q0..q1, whether the inside lies above the band, image
     k, m): the particles on the inside of the member's own window edge, as one node from the
@@ -363,7 +365,8 @@ def _edge_sums(edge, n_edge, gs, ge, s, split, box, marg, ws, st, jerk):
     (almost always none). Rows of the result, for members gs..ge-1: the six sums, the count
     taken (the mass, with masses ws: the running sums are then of m x, ..., and m), how many
     were tested one by one, how many nodes were taken; with stress (st not None), the three
-    stress sums (_edge_stress). Edge entries outside,
+    stress sums (_edge_stress); acc or jerk None: their columns are left zero (_add3). Edge
+    entries outside,
     members inside: each entry's data is read once. The split data is read flattened over
     (axis, level), n particles per level."""
     lx, ly, offset = box
@@ -406,10 +409,8 @@ def _edge_sums(edge, n_edge, gs, ge, s, split, box, marg, ws, st, jerk):
                     _part_sum(pre, lo, hi, base + a, 3) * inv - vxi,
                     _part_sum(pre, lo, hi, base + a, 4) * inv + svy - vyi,
                     _part_sum(pre, lo, hi, base + a, 5) * inv - vzi)
-                out[r, 0] += w * px
-                out[r, 1] += w * py
-                out[r, 2] += w * pz
-                _add_jerk(out, r, w * qx, w * qy, w * qz, jerk)
+                _add3(out, r, 0, w * px, w * py, w * pz, acc)
+                _add3(out, r, 3, w * qx, w * qy, w * qz, jerk)
                 out[r, 6] += w
                 out[r, 8] += 1.0
                 _edge_stress(out, r, dxc, dyc, dzc, w, st)
@@ -423,10 +424,8 @@ def _edge_sums(edge, n_edge, gs, ge, s, split, box, marg, ws, st, jerk):
                     px, py, pz, qx, qy, qz = _pair_term(dx, dy, s[2, pj] - zi, s[3, pj] - vxi,
                                                         dvy, s[5, pj] - vzi)
                     wq = _w_at(ws, pj)
-                    out[r, 0] += _w_mul(wq, px)
-                    out[r, 1] += _w_mul(wq, py)
-                    out[r, 2] += _w_mul(wq, pz)
-                    _add_jerk(out, r, _w_mul(wq, qx), _w_mul(wq, qy), _w_mul(wq, qz), jerk)
+                    _add3(out, r, 0, _w_mul(wq, px), _w_mul(wq, py), _w_mul(wq, pz), acc)
+                    _add3(out, r, 3, _w_mul(wq, qx), _w_mul(wq, qy), _w_mul(wq, qz), jerk)
                     out[r, 6] += _w_val(wq)
                     _edge_stress(out, r, dx, dy, s[2, pj] - zi, _w_val(wq), st)
             out[r, 7] += j1 - j0
@@ -543,10 +542,8 @@ def _member_sums(gs, ge, s, order, lists, edge_out, counts, box, gm, out, ws, st
             stats[i, 2] = n_list - g_mono + n_msk + n_amb
             stats[i, 3] = g_open
             stats[i, 4] = int(seen0 + cw + 0.5)
-        acc[i, 0] = gm * (ax + bx)
-        acc[i, 1] = gm * (ay + by)
-        acc[i, 2] = gm * (az + bz)
-        _store_jerk(jerk, i, gm, jx + kx, jy + ky, jz + kz)
+        _store3(acc, i, gm, ax + bx, ay + by, az + bz)
+        _store3(jerk, i, gm, jx + kx, jy + ky, jz + kz)
 
 
 @nb.njit(fastmath=True, cache=True)
@@ -631,7 +628,7 @@ def _walk_group(g, bufs, tree, inv_theta, box, gm, acc, jerk, stats, ws, st):
                     stack[top] = c
                     top += 1
     gs, ge = node_i[g, _START], node_i[g, _END]
-    edge_out = _edge_sums(edge, n_edge, gs, ge, s, split, box, marg, ws, st, jerk)
+    edge_out = _edge_sums(edge, n_edge, gs, ge, s, split, box, marg, ws, st, acc, jerk)
     _member_sums(gs, ge, s, order, (lst, n_list, msk, n_msk), edge_out, (g_mono, g_open), box,
                  gm, (acc, jerk, stats), ws, st)
     return lst, msk, edge
