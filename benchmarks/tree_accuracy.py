@@ -22,9 +22,11 @@ Results are printed as markdown rows and merged into docs/performance/tree_accur
   tree's cost in N above 1e4.
 - threads: the tree's speed-up from 1 to the configured threads.
 - acc: the acceleration-only walk (SEI's kick, ``gravity_tree_acc``) against the walk with the
-  jerk, timed interleaved in one process (medians), its largest difference from the full
-  walk's acceleration, and both walks' errors against the direct sum (median, 99th percentile,
-  maximum; direct up to ACC_DIRECT_MAX_N), on the paper's initial conditions scaled to hold N.
+  jerk, the same with float32 lists (``gravity_tree_acc32``) and the stress walk
+  (``stress_tree``), timed interleaved in one process (medians); the
+  acceleration-only walk's largest difference from the full walk's acceleration, and its
+  errors against the direct sum (median, 99th percentile, maximum; direct up to
+  ACC_DIRECT_MAX_N), on the paper's initial conditions scaled to hold N.
 - vxrms: equilibrium vx_rms and vz_rms (analysis.equilibrium) of a tree run and a direct run of
   the same configuration over the same window of time, [T_MIN_ORBITS, the tree run's end], and
   each with MSER-5's own relaxation time inside that window (default DIRECT.h5: the Table 1
@@ -53,6 +55,8 @@ from ringbox.core.kernels.tree import (
     TREE_THETA,
     gravity_tree,
     gravity_tree_acc,
+    gravity_tree_acc32,
+    stress_tree,
     tree_stats,
 )
 from ringbox.core.runfile import open_run
@@ -182,22 +186,33 @@ def cost_rows(ns, repeats=3):
 
 def acc_rows(ns, repeats=7):
     rows = []
-    print("| N | acc + jerk s | acc s | ratio | max diff / max a | err median | err p99 | "
-          "err max |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| N | acc + jerk s | acc s | ratio | acc float32 lists s | ratio to acc | "
+          "float32 - float64 median / max | stress s | max diff / max a | err median | "
+          "err p99 | err max |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for n in ns:
         pos, vel, lx, ly, off = paper_state(n)
         full, jerk, only = np.empty_like(pos), np.empty_like(pos), np.empty_like(pos)
+        only32 = np.empty_like(pos)
         gravity_tree(pos, vel, lx, ly, off, GM, full, jerk)
         gravity_tree_acc(pos, vel, lx, ly, off, GM, only)
+        gravity_tree_acc32(pos, vel, lx, ly, off, GM, only32)
         with_jerk = partial(gravity_tree, pos, vel, lx, ly, off, GM, full, jerk)
         acc_only = partial(gravity_tree_acc, pos, vel, lx, ly, off, GM, only)
-        tf, ta = [], []
-        for _ in range(repeats):  # interleaved: a burst of load hits both alike
+        acc32 = partial(gravity_tree_acc32, pos, vel, lx, ly, off, GM, only32)
+        stress = partial(stress_tree, pos, vel, lx, ly, off, GM)
+        stress()
+        tf, ta, t32, ts = [], [], [], []
+        for _ in range(repeats):  # interleaved: a burst of load hits all alike
             tf.append(median_time(with_jerk, 1))
             ta.append(median_time(acc_only, 1))
+            t32.append(median_time(acc32, 1))
+            ts.append(median_time(stress, 1))
+        e32 = np.linalg.norm(only32 - only, axis=1) / np.linalg.norm(only, axis=1)
         row = dict(n=n, full_s=float(np.median(tf)), acc_s=float(np.median(ta)),
-                   max_diff=float(np.abs(only - full).max() / np.abs(full).max()))
+                   acc32_s=float(np.median(t32)), stress_s=float(np.median(ts)),
+                   max_diff=float(np.abs(only - full).max() / np.abs(full).max()),
+                   f32_median=float(np.median(e32)), f32_max=float(e32.max()))
         row["ratio"] = row["full_s"] / row["acc_s"]
         errs = ["", "", ""]
         if n <= ACC_DIRECT_MAX_N:
@@ -210,6 +225,8 @@ def acc_rows(ns, repeats=7):
                     f"{row['err_max']:.2e}"]
         rows.append(row)
         print(f"| {n} | {row['full_s']:.4g} | {row['acc_s']:.4g} | {row['ratio']:.2f} | "
+              f"{row['acc32_s']:.4g} | {row['acc_s'] / row['acc32_s']:.2f} | "
+              f"{row['f32_median']:.1e} / {row['f32_max']:.1e} | {row['stress_s']:.4g} | "
               f"{row['max_diff']:.1e} | {' | '.join(errs)} |", flush=True)
     return rows
 

@@ -26,8 +26,8 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "ringbox"
 # each solver's documented force accuracy against the float64 direct sum (median relative
 # error; docs/validation/accuracy.md, docs/performance/tree_accuracy.md): a new solver adds
 # its own line here
-SOLVER_MEDIAN_ERROR = {"direct": 1e-12, "direct32": 1e-5, "tree": 1e-2, "none": None,
-                       "gpu": 1e-12, "gpu32": 1e-5}
+SOLVER_MEDIAN_ERROR = {"direct": 1e-12, "direct32": 1e-5, "tree": 1e-2, "tree32": 1e-2,
+                       "none": None, "gpu": 1e-12, "gpu32": 1e-5}
 
 
 def _state(n=400, seed=5, lx=30.0, ly=34.0):

@@ -269,16 +269,18 @@ def test_round_trips_for_any_derivation(rh_ratio, lx, aspect, tau, which):
     assert cfg.replace() == cfg
 
 
-@pytest.mark.parametrize("method", [dict(gravity="tree", integrator="sei"),
-                                    dict(gravity="direct", integrator="hermite")])
-def test_float32_gravity_only_with_direct_sei(method):
-    """float32 pair maths exists for the SEI kick's direct kernel only; elsewhere it is an
-    error naming the combination, not a silent float64 run."""
+@pytest.mark.parametrize("method", [dict(gravity="tree", integrator="hermite"),
+                                    dict(gravity="direct", integrator="hermite"),
+                                    dict(gravity="none", integrator="sei")])
+def test_float32_gravity_only_with_sei_and_a_float32_solver(method):
+    """float32 pair maths exists for the SEI kick's direct and tree kernels only; elsewhere it
+    is an error naming the combination, not a silent float64 run."""
     with pytest.raises(ConfigError, match="gravity_precision = float32") as e:
         RingConfig(gravity_precision="float32", **method)
     assert method["gravity"] in str(e.value) and method["integrator"] in str(e.value)
-    assert RingConfig(gravity_precision="float32", gravity="direct",
-                      integrator="sei").gravity_precision == "float32"
+    for gravity in ("direct", "tree"):
+        assert RingConfig(gravity_precision="float32", gravity=gravity,
+                          integrator="sei").gravity_precision == "float32"
 
 
 # --- bounds: every value a user can type (issue 11; docs/validation/input_bounds.md) ----------

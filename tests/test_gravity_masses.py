@@ -585,6 +585,6 @@ def test_memory_with_masses():
     for cls in GRAVITY_SOLVERS.values():
         extra = cls.memory_bytes(cfg, masses=True) - cls.memory_bytes(cfg)
         want = n * MASS_BYTES + (n * (TREE_MASS_BYTES + TREE_MASS_LEVEL_BYTES * levels)
-                                 if cls.name == "tree" else 0)
+                                 if cls.gravity == "tree" else 0)
         want += n * 4 if cls.name == "direct32" else 0
         assert extra == want, cls.name

@@ -8,7 +8,8 @@ The direct kernel is itself checked against explicit image enumeration (test_gra
 - at the default theta the error stays within what docs/performance/tree_accuracy.md states,
   and a wrong image shift (offset 0) is far outside it, so the comparison has teeth;
 - the acceleration-only walk (SEI's) is the full walk's acceleration to rounding, with equal and
-  unequal masses, at theta 0 and at the default;
+  unequal masses, at theta 0 and at the default; with its lists in float32 (tree32), within
+  float32's rounding of it, and of the direct sum at theta 0;
 - the result does not depend on the thread count; a Simulation with gravity="tree" runs and
   resumes bit for bit.
 States: random with many particles near faces and corners, and clumped (tilted sinusoidal
@@ -25,7 +26,13 @@ from ringbox import RingConfig, Simulation, open_run
 from ringbox.core.box import ShearingBox
 from ringbox.core.config import DEFAULT_TREE_THETA
 from ringbox.core.kernels.gravity import gravity_direct
-from ringbox.core.kernels.tree import TREE_THETA, gravity_tree, gravity_tree_acc, tree_stats
+from ringbox.core.kernels.tree import (
+    TREE_THETA,
+    gravity_tree,
+    gravity_tree_acc,
+    gravity_tree_acc32,
+    tree_stats,
+)
 
 SHEAR = 1.5
 GM = 1.5
@@ -155,6 +162,22 @@ def test_acceleration_only_walk_is_the_full_walks_acceleration(kind, theta):
             else:
                 gravity_direct(pos, vel, LX, LY, OFFSET, GM, ref, np.empty_like(pos), m)
             assert np.max(errors(acc_only, ref)) < 1e-12
+
+
+@pytest.mark.parametrize("theta", [0.0, TREE_THETA])
+@pytest.mark.parametrize("kind", STATES)
+def test_float32_lists_are_the_float64_walk_to_float32_rounding(kind, theta):
+    pos, vel = STATES[kind](2500, seed=9)
+    masses = np.random.default_rng(9).lognormal(0.0, 0.5, len(pos))
+    for m in (None, masses):
+        a64, a32 = np.empty_like(pos), np.full_like(pos, np.nan)
+        gravity_tree_acc(pos, vel, LX, LY, OFFSET, GM, a64, theta, 16, masses=m)
+        gravity_tree_acc32(pos, vel, LX, LY, OFFSET, GM, a32, theta, 16, masses=m)
+        e = errors(a32, a64)
+        # float32's 6e-8 per operation over a list of about a thousand terms (measured: median
+        # 1.5e-7, max 1e-5 at N 5052-21290), far below the tree's own error (ACC_MEDIAN)
+        assert np.median(e) < 1e-6 and e.max() < 1e-3
+        assert np.median(e) > 1e-9  # it is float32: not the float64 walk itself
 
 
 def test_thread_count_independent():

@@ -79,7 +79,10 @@ DEFAULT_TREE_THETA = 0.5  # kernels.tree.TREE_THETA; docs/performance/tree_accur
 # the tree's at theta 0.5, and over 3-4 seeds it moves the mean vx_rms of whole runs by
 # -0.04 +- 0.06 (Table 1 tau 0.4) and +0.05 +- 0.31 (tau 1.2, N 2460), overlaps unchanged
 # (validation/accuracy.py). The default stays float64: the exact reference, and what every
-# committed run used.
+# committed run used. With gravity="tree", float32 sums the walk's interaction lists (the bulk
+# of its pair terms) in float32: 1.5e-7 of |a| median beside the tree's 2e-3
+# (docs/performance/tree_accuracy.md); its effect on vx_rms over seeds is not measured yet, so
+# --fastest keeps the float64 tree.
 DEFAULT_GRAVITY_PRECISION = "float64"
 DEFAULT_SLAB_THICKNESS = 20.0
 DEFAULT_MAX_FILLING = 0.25
@@ -332,7 +335,7 @@ class RingConfig:
     # gravitational part costs one stress evaluation of the solver per sample
     record_viscosity: bool = True
     tree_theta: float = DEFAULT_TREE_THETA  # opening angle of gravity="tree" (0: exact)
-    gravity_precision: str = DEFAULT_GRAVITY_PRECISION  # float32: direct + sei only
+    gravity_precision: str = DEFAULT_GRAVITY_PRECISION  # float32: sei only (direct, tree)
     restitution: str = DEFAULT_RESTITUTION  # the collision law (collision_laws.py): epsilon
     restitution_vc: float = DEFAULT_RESTITUTION_VC  # bridges, power: v_c, r_h Omega (0: none)
     restitution_exponent: float = DEFAULT_RESTITUTION_EXPONENT  # power: eps = (v/v_c)^-this

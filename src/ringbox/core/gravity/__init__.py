@@ -13,11 +13,12 @@ from .base import GravitySolver
 from .direct import DirectGravity, DirectGravity32
 from .gpu import GpuGravity, GpuGravity32
 from .none import NoGravity
-from .tree import TreeGravity
+from .tree import TreeGravity, TreeGravity32
 
 GRAVITY_SOLVERS: dict[str, type[GravitySolver]] = {
     cls.name: cls
-    for cls in (DirectGravity, DirectGravity32, TreeGravity, NoGravity, GpuGravity, GpuGravity32)
+    for cls in (DirectGravity, DirectGravity32, TreeGravity, TreeGravity32, NoGravity,
+                GpuGravity, GpuGravity32)
 }
 
 

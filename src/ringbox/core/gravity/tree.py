@@ -71,3 +71,22 @@ class TreeGravity(GravitySolver):
         # the update costs about 3 N k pair terms; a fresh tree about N times a per-particle
         # cost that grows only like log N: a number of changed particles, not a fraction
         return super().update_is_cheaper(k, n) and k <= TREE_DELTA_MAX_CHANGED
+
+
+class TreeGravity32(TreeGravity):
+    """``acc`` with the interaction lists summed in float32 (kernels/tree.py,
+    ``gravity_tree_acc32``); as for direct32, only the acceleration: acc_jerk, the stress and
+    the update stay float64, so only SEI takes it."""
+
+    name = "tree32"
+    precision = "float32"
+    jerk_in_precision = False
+
+    def acc(self, pos, vel, t):
+        from ..kernels.tree import gravity_tree_acc32
+
+        g = np.zeros_like(pos)
+        gravity_tree_acc32(pos, vel, *self.box.kernel_args(t), self.gm, g, self.theta,
+                           masses=self.masses)
+        return g
+

@@ -291,7 +291,13 @@ _TINY32 = np.float32(1e-30)  # the float32 self-pair guard (r2 of a real pair is
 def _pair_acc32(xi, yi, zi, xj, yj, zj, lx, ly, inv_lx, inv_ly, offset):
     """``_pair_acc`` with every operand float32 (the one nearest-image rule, in float32)."""
     dx, dy, _k = nearest_image_xy(xj - xi, yj - yi, lx, ly, inv_lx, inv_ly, offset)
-    dz = zj - zi
+    return _pair_acc_term32(dx, dy, zj - zi)
+
+
+@nb.njit(inline="always", fastmath=True)
+def _pair_acc_term32(dx, dy, dz):
+    """r / r^3 for a float32 separation already at its image (the tree's float32 list sums,
+    kernels/tree_walk.py, take it too), zero for r = 0."""
     r2 = max(dx * dx + dy * dy + dz * dz, _TINY32)
     rinv = _F32(1.0) / np.sqrt(r2)
     if r2 == _TINY32:

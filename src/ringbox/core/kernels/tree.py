@@ -63,7 +63,8 @@ from .tree_build import TREE_LEAF_SIZE, TREE_THETA, build_tree, split_levels
 from .tree_walk import EDGE_MARGIN, _walk
 
 __all__ = ["EDGE_MARGIN", "TREE_LEAF_SIZE", "TREE_THETA", "build_tree", "gravity_tree",
-           "gravity_tree_acc", "split_levels", "stress_tree", "tree_stats"]
+           "gravity_tree_acc", "gravity_tree_acc32", "split_levels", "stress_tree",
+           "tree_stats"]
 
 
 def gravity_tree(pos, vel, lx, ly, offset, gm, acc, jerk, theta=TREE_THETA,
@@ -78,7 +79,7 @@ def gravity_tree(pos, vel, lx, ly, offset, gm, acc, jerk, theta=TREE_THETA,
     r_i, w the source's count or mass (not times gm): ``stress_tree`` turns it into W.
     """
     tree = build_tree(pos, vel, lx, ly, theta, leaf_size, masses)
-    _walk(tree, theta, lx, ly, offset, gm, acc, jerk, _NO_STATS, stress)
+    _walk(tree, theta, lx, ly, offset, gm, acc, jerk, _NO_STATS, stress, None)
 
 
 def gravity_tree_acc(pos, vel, lx, ly, offset, gm, acc, theta=TREE_THETA,
@@ -88,7 +89,18 @@ def gravity_tree_acc(pos, vel, lx, ly, offset, gm, acc, theta=TREE_THETA,
     approximation, to rounding). vel still builds the tree (the nodes' mean velocities, unused
     here: the build is the same one)."""
     tree = build_tree(pos, vel, lx, ly, theta, leaf_size, masses)
-    _walk(tree, theta, lx, ly, offset, gm, acc, None, _NO_STATS, None)
+    _walk(tree, theta, lx, ly, offset, gm, acc, None, _NO_STATS, None, None)
+
+
+def gravity_tree_acc32(pos, vel, lx, ly, offset, gm, acc, theta=TREE_THETA,
+                       leaf_size=TREE_LEAF_SIZE, masses=None):
+    """gravity_tree_acc with each group's interaction list summed in float32 pair arithmetic
+    (positions relative to the group's first member, rounded to float32; the masked list and
+    the edge cuts, a few percent of the terms, stay float64): the same approximation, plus
+    float32's rounding, about 1e-6 of |a|, a thousand times below the tree's own error (tests:
+    tests/test_tree.py; cost: docs/performance/tree_accuracy.md)."""
+    tree = build_tree(pos, vel, lx, ly, theta, leaf_size, masses)
+    _walk(tree, theta, lx, ly, offset, gm, acc, None, _NO_STATS, None, _F32_LISTS)
 
 
 def stress_tree(pos, vel, lx, ly, offset, gm2, theta=TREE_THETA, leaf_size=TREE_LEAF_SIZE,
@@ -98,13 +110,14 @@ def stress_tree(pos, vel, lx, ly, offset, gm2, theta=TREE_THETA, leaf_size=TREE_
     with masses None, else G). One walk, compiled without the acceleration and the jerk."""
     rows = np.empty((pos.shape[0], 3))
     tree = build_tree(pos, vel, lx, ly, theta, leaf_size, masses)
-    _walk(tree, theta, lx, ly, offset, 1.0, None, None, _NO_STATS, rows)  # the stress alone
+    _walk(tree, theta, lx, ly, offset, 1.0, None, None, _NO_STATS, rows, None)  # stress alone
     if masses is not None:
         rows *= np.asarray(masses, dtype=np.float64).reshape(-1, 1)
     return -0.5 * gm2 * sum_rows(rows)
 
 
 _NO_STATS = np.zeros((1, 5), dtype=np.int64)
+_F32_LISTS = np.zeros(1, dtype=np.float32)  # _walk's f32 flag: an array, the float32 lists
 
 
 def tree_stats(pos, vel, lx, ly, offset, theta=TREE_THETA, leaf_size=TREE_LEAF_SIZE,
@@ -118,5 +131,5 @@ def tree_stats(pos, vel, lx, ly, offset, theta=TREE_THETA, leaf_size=TREE_LEAF_S
     acc, jerk = np.empty_like(pos), np.empty_like(pos)
     stats = np.zeros((len(pos), 5), dtype=np.int64)
     tree = build_tree(pos, vel, lx, ly, theta, leaf_size, masses)
-    _walk(tree, theta, lx, ly, offset, 1.0, acc, jerk, stats, None)
+    _walk(tree, theta, lx, ly, offset, 1.0, acc, jerk, stats, None, None)
     return stats

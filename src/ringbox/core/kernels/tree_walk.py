@@ -40,7 +40,7 @@ import numba as nb
 import numpy as np
 from numba.extending import overload
 
-from .gravity import _count, _pair_term, _uniform, _w_at, _w_mul, _w_val
+from .gravity import _F32, _count, _pair_acc_term32, _pair_term, _uniform, _w_at, _w_mul, _w_val
 from .images import SHEAR, nearest_image
 from .stress import _stress_term
 from .tree_build import (
@@ -113,6 +113,63 @@ def _ov_store3(field, i, gm, a, b, d):
         field[i, 2] = gm * d
 
     return store
+
+
+@nb.njit(fastmath=True, cache=True, boundscheck=False)
+def _sum_list32(xi, yi, zi, l32, n):
+    """The acceleration part of _sum_list in float32: l32 the list's positions relative to the
+    group's first member and its weights (rows x, y, z, w), (xi, yi, zi) the member relative
+    to the same point. A function of its own (called once a member): the loop vectorises at
+    twice the float64 width."""
+    ax = ay = az = _F32(0.0)
+    for j in range(n):
+        px, py, pz = _pair_acc_term32(l32[0, j] - xi, l32[1, j] - yi, l32[2, j] - zi)
+        w = l32[3, j]
+        ax += w * px
+        ay += w * py
+        az += w * pz
+    return ax, ay, az
+
+
+def _lists32(lst, n, s, p, f32):
+    """With f32 not None, the interaction list's first n entries as float32 rows x, y, z
+    (relative to member p's position) and weight, for _sum_list32; else None."""
+
+
+@overload(_lists32, inline="always")
+def _ov_lists32(lst, n, s, p, f32):
+    if _uniform(f32):
+        return lambda lst, n, s, p, f32: None
+
+    def impl(lst, n, s, p, f32):
+        out = np.empty((4, n), dtype=np.float32)
+        cx, cy, cz = s[0, p], s[1, p], s[2, p]
+        for j in range(n):
+            out[0, j] = lst[0, j] - cx
+            out[1, j] = lst[1, j] - cy
+            out[2, j] = lst[2, j] - cz
+            out[3, j] = lst[6, j]
+        return out
+
+    return impl
+
+
+def _list_sums(me, lst, n, l32, s, p):
+    """_sum_list's six sums on member me, or with the float32 list l32 (_lists32, relative to
+    member p) its acceleration in float32 and three zeros (the jerk is not asked for then)."""
+
+
+@overload(_list_sums, inline="always")
+def _ov_list_sums(me, lst, n, l32, s, p):
+    if _uniform(l32):
+        return lambda me, lst, n, l32, s, p: _sum_list(me, lst, n)
+
+    def impl(me, lst, n, l32, s, p):
+        ax, ay, az = _sum_list32(_F32(me[0] - s[0, p]), _F32(me[1] - s[1, p]),
+                                 _F32(me[2] - s[2, p]), l32, n)
+        return float(ax), float(ay), float(az), 0.0, 0.0, 0.0
+
+    return impl
 
 
 def _masked_weight(lst, j, ws):
@@ -511,12 +568,13 @@ def _put_edge(edge, n, coord, cut, a, b, ks, ms):
 
 
 @nb.njit(inline="always")
-def _member_sums(gs, ge, s, order, lists, edge_out, counts, box, gm, out, ws, st):
+def _member_sums(gs, ge, s, order, lists, edge_out, counts, box, gm, out, ws, st, f32):
     """Each member's field (rows gs..ge-1 of s, rows order[p] of out = (acc, jerk, stats)):
     the interaction list, the masked list (lists = (lst, n_list, msk, n_msk)) and its share of
     the cut nodes (edge_out of _edge_sums); stats when it has N rows, from the group's
     counts = (nodes taken whole, nodes opened); its stress sums in row order[p] of st (not
-    times gm) when st is not None."""
+    times gm) when st is not None; with f32 not None, the interaction list summed in float32
+    (acceleration only)."""
     lst, n_list, msk, n_msk = lists
     g_mono, g_open = counts
     acc, jerk, stats = out
@@ -525,9 +583,10 @@ def _member_sums(gs, ge, s, order, lists, edge_out, counts, box, gm, out, ws, st
     if count:
         for j in range(n_list):
             seen0 += lst[6, j]
+    l32 = _lists32(lst, n_list, s, gs, f32)
     for p in range(gs, ge):
         me = (s[0, p], s[1, p], s[2, p], s[3, p], s[4, p], s[5, p])
-        ax, ay, az, jx, jy, jz = _sum_list(me, lst, n_list)
+        ax, ay, az, jx, jy, jz = _list_sums(me, lst, n_list, l32, s, gs)
         bx, by, bz, kx, ky, kz, cw = _sum_masked(me, msk, n_msk, box, ws)
         er = edge_out[p - gs]
         ax, ay, az = ax + er[0], ay + er[1], az + er[2]
@@ -547,7 +606,7 @@ def _member_sums(gs, ge, s, order, lists, edge_out, counts, box, gm, out, ws, st
 
 
 @nb.njit(fastmath=True, cache=True)
-def _walk_group(g, bufs, tree, inv_theta, box, gm, acc, jerk, stats, ws, st):
+def _walk_group(g, bufs, tree, inv_theta, box, gm, acc, jerk, stats, ws, st, f32):
     """Rows of the particles of leaf g (the group); bufs = (stack, list, masked list, edge
     list); ws the tree's weights (masses in the tree's order, or None); st the stress rows,
     or None (the module's docstring). The tree is walked
@@ -630,14 +689,15 @@ def _walk_group(g, bufs, tree, inv_theta, box, gm, acc, jerk, stats, ws, st):
     gs, ge = node_i[g, _START], node_i[g, _END]
     edge_out = _edge_sums(edge, n_edge, gs, ge, s, split, box, marg, ws, st, acc, jerk)
     _member_sums(gs, ge, s, order, (lst, n_list, msk, n_msk), edge_out, (g_mono, g_open), box,
-                 gm, (acc, jerk, stats), ws, st)
+                 gm, (acc, jerk, stats), ws, st, f32)
     return lst, msk, edge
 
 
 @nb.njit(parallel=True, cache=True)
-def _walk(tree, theta, lx, ly, offset, gm, acc, jerk, stats, st):
+def _walk(tree, theta, lx, ly, offset, gm, acc, jerk, stats, st, f32):
     """acc, jerk (and stats, when it has N rows; the stress sums, when st is an (N, 3) array
-    and not None) of every particle: a prange over the groups (the tree's leaves); tree:
+    and not None; the interaction lists in float32 when f32 is not None, acc alone) of every
+    particle: a prange over the groups (the tree's leaves); tree:
     build_tree's tuple (its weights ws last). A prange body takes
     no tuple from outside: the tree's arrays and the box go in one by one and are packed again
     inside."""
@@ -657,4 +717,4 @@ def _walk(tree, theta, lx, ly, offset, gm, acc, jerk, stats, st):
                     np.empty((_count(ws, _MASKED, 1), _LIST0)),
                     np.empty((9, _EDGE0), dtype=np.int64))
             _walk_group(leaves[grp], bufs, (order, s, node_i, node_f, (perm, coord, pre)),
-                        inv_theta, (lx, ly, offset), gm, acc, jerk, stats, ws, st)
+                        inv_theta, (lx, ly, offset), gm, acc, jerk, stats, ws, st, f32)
