@@ -31,6 +31,10 @@ field's terms and the loads they need. SEI's kick walks with the jerk None
 (kernels/tree.py, ``gravity_tree_acc``), the stress walk with both None (``stress_tree``); the
 walk with both compiles to the code it was.
 
+Float32 lists (f32 not None: tree32's kick, ``gravity_tree_acc32``, jerk None): each group's
+interaction list is copied once to float32 relative to its first member (_lists32) and each
+member sums it in float32 (_sum_list32); the masked list and the edge cuts stay float64.
+
 That case analysis stays inline in _walk_group's loop: a helper returning a case code for the
 loop to dispatch on made the walk 10% slower (measured at N 20000), the branches no longer
 falling through as they do here.
