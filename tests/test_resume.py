@@ -58,10 +58,11 @@ def _assert_same_checkpoint(run, ref):
 # --- 1. a clean stop at a checkpoint time ---------------------------------------------------
 
 
-# the integrators, SEI's float32 gravity (its own kernel, so its own resume check) and SEI's
-# collision checks within a step (a candidate list built each step)
+# the integrators, SEI's float32 gravity, direct and tree (their own kernels, so their own
+# resume checks) and SEI's collision checks within a step (a candidate list built each step)
 METHODS = {"hermite": dict(integrator="hermite"), "sei": dict(integrator="sei"),
            "sei-float32": dict(integrator="sei", gravity_precision="float32"),
+           "sei-tree32": dict(integrator="sei", gravity="tree", gravity_precision="float32"),
            "sei-checks": dict(integrator="sei", collision_checks=4),
            "hermite-aarseth": dict(integrator="hermite", hermite_step="aarseth")}
 
@@ -74,14 +75,14 @@ def integrator(request):
 @pytest.fixture(scope="module")
 def uninterrupted(tmp_path_factory, integrator):
     path = tmp_path_factory.mktemp("reference") / "full.h5"
-    Simulation(RingConfig(**SMALL, **integrator, orbits=0.2)).run(output=path)
+    Simulation(RingConfig(**(SMALL | integrator), orbits=0.2)).run(output=path)
     return open_run(path)
 
 
 @pytest.mark.parametrize("stops", [[0.1], [0.05, 0.15]], ids=["once", "twice"])
 def test_stop_and_resume_is_bit_for_bit(tmp_path, uninterrupted, integrator, stops):
     path = tmp_path / "part.h5"
-    Simulation(RingConfig(**SMALL, **integrator, orbits=stops[0])).run(output=path)
+    Simulation(RingConfig(**(SMALL | integrator), orbits=stops[0])).run(output=path)
     for t_prev, t_stop in zip(stops, [*stops[1:], 0.2], strict=True):
         assert open_run(path).checkpoint["t"] == t_prev * TWO_PI
         Simulation.resume(path).run(orbits=t_stop)
@@ -324,7 +325,7 @@ def test_resume_cli_continues_a_finished_run_bit_for_bit(tmp_path, uninterrupted
     from ringbox.cli import cli
 
     path = tmp_path / "short.h5"
-    Simulation(RingConfig(**SMALL, **integrator, orbits=0.1)).run(output=path)
+    Simulation(RingConfig(**(SMALL | integrator), orbits=0.1)).run(output=path)
     result = CliRunner().invoke(cli, ["resume", str(path), "--orbits", "0.2"])
     assert result.exit_code == 0, result.output
     assert Path(path.with_suffix(".png")).exists()
