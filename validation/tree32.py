@@ -59,7 +59,8 @@ def summarise(task: Task) -> dict:
 
 
 def report() -> str:
-    rows = [summarise(t) for t in tasks() if t.path.exists()]
+    rows = [r for r in (summarise(t) for t in tasks() if t.path.exists())
+            if r["orbits"] >= CASE["orbits"] * (1 - 1e-9)]  # finished runs only
     by = {p: [r for r in rows if r["precision"] == p] for p in PRECISIONS}
     lines = ["# Float32 tree lists (`tree32`) in whole runs (validation/tree32.py)", "",
              "Table 1's tau 0.4 case (N 1600, 68.3 x 68.3 r_h, epsilon 0.5, r_h/2r_p 0.82), "
