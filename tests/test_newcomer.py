@@ -69,6 +69,7 @@ def test_method_flags_keep_the_rest_of_the_default_run(flags, method):
 
 def test_hermite_with_float32_asked_for_is_refused_and_physics_flags_leave_the_default_run():
     with pytest.raises(ConfigError, match="float32 is implemented for gravity = direct with "
+                                          "integrator = sei or gravity = tree with "
                                           "integrator = sei or gravity = gpu with "
                                           "integrator = sei only"):
         RingConfig(**_run_inputs(None, _no_physics(integrator="hermite",

@@ -271,5 +271,5 @@ def test_every_solver_has_a_stress(name):
         return
     ref = solver("direct", len(pos), 30.0, 34.0).stress(pos, vel, 2.3)
     # the tree's error at its default theta; the float64 sum for the others
-    tol = 1e-2 if name == "tree" else 1e-12
+    tol = 1e-2 if GRAVITY_SOLVERS[name].gravity == "tree" else 1e-12
     assert np.all(np.abs(w - ref) <= tol * np.max(np.abs(ref)))
