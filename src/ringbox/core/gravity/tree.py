@@ -49,14 +49,16 @@ class TreeGravity(GravitySolver):
                            masses=self.masses)
         return g, jg
 
+    # the walk without the jerk's terms: 1.1-1.3x faster at N 5052-1e5, the same
+    # approximation to 3e-16 (docs/performance/tree_accuracy.md, "Acceleration only")
+    ACC_KERNEL = "gravity_tree_acc"  # kernels/tree.py's function for ``acc``
+
     def acc(self, pos, vel, t):
-        # the walk without the jerk's terms: 1.1-1.3x faster at N 5052-1e5, the same
-        # approximation to 3e-16 (docs/performance/tree_accuracy.md, "Acceleration only")
-        from ..kernels.tree import gravity_tree_acc
+        from ..kernels import tree as kernels
 
         g = np.zeros_like(pos)
-        gravity_tree_acc(pos, vel, *self.box.kernel_args(t), self.gm, g, self.theta,
-                         masses=self.masses)
+        getattr(kernels, self.ACC_KERNEL)(pos, vel, *self.box.kernel_args(t), self.gm, g,
+                                          self.theta, masses=self.masses)
         return g
 
     def stress(self, pos, vel, t):
@@ -81,12 +83,4 @@ class TreeGravity32(TreeGravity):
     name = "tree32"
     precision = "float32"
     jerk_in_precision = False
-
-    def acc(self, pos, vel, t):
-        from ..kernels.tree import gravity_tree_acc32
-
-        g = np.zeros_like(pos)
-        gravity_tree_acc32(pos, vel, *self.box.kernel_args(t), self.gm, g, self.theta,
-                           masses=self.masses)
-        return g
-
+    ACC_KERNEL = "gravity_tree_acc32"
