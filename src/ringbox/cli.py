@@ -1166,7 +1166,7 @@ def observe_cmd(run_file, elevations, azimuth_step, n_rays, t_min, max_snapshots
 @click.option("--quick", is_flag=True, help="A shorter version of the default table (fewer "
               "repeats and steps).")
 @click.option("--full", is_flag=True, help="The whole table: N 1600, 5052, 21290, 42780, 1e5 "
-              "and the tree step alone at 1e6 (tens of minutes).")
+              "and a full SEI step (tree, tree32) at 1e6 (tens of minutes).")
 @click.option("--json", "json_path", type=click.Path(dir_okay=False),
               help="Also write the results here (JSON).")
 @click.option("--plot", "plot_path", type=click.Path(dir_okay=False),

@@ -39,11 +39,9 @@ import numba
 import numpy as np
 
 from ..core import units
-from ..core.box import ShearingBox
 from ..core.config import RingConfig
 from ..core.initial import initial_conditions
 from ..core.kernels.gravity import gravity_direct
-from ..core.kernels.tree import gravity_tree
 from ..core.simulation import Simulation
 
 # The paper's parameters for that N: (label, RingConfig inputs).
@@ -57,7 +55,8 @@ CASES = {
 SCALED_TAU = 1.2  # any other N: tau 1.2 (Fig. 4's physics) in a square box scaled to hold N
 QUICK_NS = (1600, 5052)
 FULL_NS = (1600, 5052, 21290, 42780, 100_000)
-TREE_ALONE_N = 1_000_000  # --full: the tree gravity evaluation alone at this N
+LARGE_N = 1_000_000  # --full: one full SEI step at this N (no REBOUND, no rounds)
+LARGE_COMBOS = (("sei", "tree"), ("sei", "tree32"))
 # One direct evaluation above this many pair terms takes more than ~60 s here (1.2e9 pairs/s
 # on 2 threads, README; 68 s at N 1e5 on one thread, docs/performance/tree_accuracy.md):
 # the direct rows are skipped above it.
@@ -71,10 +70,12 @@ FIT_MIN_N = 10_000  # the cost-per-orbit exponent is fitted above this N
 HARNESS = Path(__file__).resolve().parents[3] / "benchmarks" / "rebound_sheet.py"
 # (integrator, gravity method); "direct32" is direct gravity in float32 pair arithmetic
 # (RingConfig.gravity_precision, validation/accuracy.py), which exists for SEI only, and
-# "gpu32" its GPU sum (docs/guide/gpu.md). A method whose solver cannot be built in this
+# "gpu32" its GPU sum (docs/guide/gpu.md); "tree32" the tree with float32 interaction lists
+# (SEI only, docs/validation/tree32.md). A method whose solver cannot be built in this
 # process (GravitySolver.available(): gpu, gpu32 without a CUDA GPU) is left out with a note.
 COMBOS = (("hermite", "direct"), ("hermite", "tree"), ("hermite", "gpu"), ("sei", "direct"),
-          ("sei", "direct32"), ("sei", "tree"), ("sei", "gpu"), ("sei", "gpu32"))
+          ("sei", "direct32"), ("sei", "tree"), ("sei", "tree32"), ("sei", "gpu"),
+          ("sei", "gpu32"))
 FLOAT32_SUFFIX = "32"
 
 
@@ -249,25 +250,19 @@ def time_ringbox(cfg: RingConfig, steps: int, warmup: int, pos=None, vel=None) -
             "particle_steps_per_s": cfg.n * steps / wall, "profile_s_per_step": parts}
 
 
-def time_tree_alone(n: int) -> dict:
-    """One tree gravity evaluation (acc + jerk) at n, the paper's tau 1.2 initial state; its
-    s/orbit is that of SEI's 1 / dt evaluations (gravity only: no drift, no collisions).
-    Call after a smaller tree evaluation has compiled the kernels."""
-    _, cfg = case_config(n, gravity="tree", integrator="sei")
+def time_large(n: int, combos=LARGE_COMBOS, log=None) -> list[dict]:
+    """One full SEI step (gravity, drift, collisions) at n for each of ``combos``, timed after
+    the Simulation's start-up evaluation (no untimed step: at 1e6 one takes seconds). Call
+    after smaller runs have loaded the kernels."""
+    label, cfg = case_config(n)
     pos, vel, _, _ = initial_conditions(cfg)
-    box = ShearingBox(cfg.lx, cfg.ly)  # no Simulation: its start-up evaluation would double it
-    acc = np.zeros_like(pos)
-    jerk = np.zeros_like(pos)
-    t0, c0 = time.perf_counter(), time.process_time()
-    gravity_tree(pos, vel, box.lx, box.ly, box.offset(0.0), units.G * units.MASS, acc, jerk,
-                 cfg.tree_theta)
-    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-    steps_per_orbit = units.T_ORBIT / cfg.dt_sei
-    return {"code": "ringbox", "integrator": "tree step alone", "gravity": "tree", "n": n,
-            "steps": 1, "wall_s": wall, "cpu_s": cpu, "threads": numba.get_num_threads(),
-            "steps_per_orbit": steps_per_orbit, "s_per_step": wall,
-            "s_per_orbit": wall * steps_per_orbit, "cpu_s_per_orbit": cpu * steps_per_orbit,
-            "particle_steps_per_s": n / wall}
+    rows = []
+    for c in combos:
+        rows.append(time_ringbox(cfg.replace(**method_inputs(*c)), 1, 0, pos, vel)
+                    | {"case": label, "lx": cfg.lx, "ly": cfg.ly})
+        if log:
+            log(rows[-1])
+    return rows
 
 
 # --- the cost of the viscosity's accumulation ------------------------------------------------
@@ -403,7 +398,7 @@ def _median_run(runs: list[dict]) -> dict:
 
 
 def scaling_table(ns, steps=None, warmup: int = WARMUP_STEPS, with_rebound: bool = True,
-                  tree_alone: int | None = None, combos=None, log=None,
+                  large: int | None = None, combos=None, log=None,
                   repeats: int = 1) -> dict:
     """Time every code for each n; returns {"rows": [...], "notes": [...]}. ``steps``: timed
     steps per n (default FULL_STEPS, else 3); ``repeats``: rounds over all the codes of one n,
@@ -443,15 +438,13 @@ def scaling_table(ns, steps=None, warmup: int = WARMUP_STEPS, with_rebound: bool
                     if log:
                         log(runs[c][-1])
             rows.extend(_median_run(runs[c]) for c in todo)
-    if tree_alone:
-        rows.append(time_tree_alone(tree_alone) | {"case": f"tau {SCALED_TAU}, box scaled"})
-        notes.append(f"N {tree_alone}: the tree gravity evaluation alone (acc + jerk), s/orbit "
-                     "= its time x SEI's 1000 steps an orbit (no drift, no collisions)")
-        if log:
-            log(rows[-1])
+    if large:
+        rows.extend(time_large(large, log=log))
+        notes.append(f"N {large}: one full SEI step each (gravity, drift, collisions), after "
+                     "the start-up evaluation; no REBOUND row")
     if repeats > 1:
         notes.append(f"each row: the median of {repeats} interleaved rounds (s_per_orbit_runs "
-                     "in the JSON); the tree step alone: one evaluation")
+                     f"in the JSON){f'; N {large}: one step' if large else ''}")
     return {"rows": rows, "notes": notes}
 
 
@@ -465,25 +458,23 @@ def _ratios(rows, r):
             peer["cpu_s_per_orbit"] / r["cpu_s_per_orbit"])
 
 
-def fit_exponent(rows, integrator="sei", gravity="tree", min_n=FIT_MIN_N, extra=(),
-                 key="s_per_orbit"):
+def fit_exponent(rows, integrator="sei", gravity="tree", min_n=FIT_MIN_N, key="s_per_orbit"):
     """Least-squares slope of log ``key`` (s_per_orbit: wall; cpu_s_per_orbit: CPU) against
-    log N over ringbox rows with n >= min_n (plus rows whose integrator is in ``extra``); None
-    below two points."""
+    log N over ringbox rows of that method with n >= min_n; None below two points."""
     pts = sorted((r["n"], r[key]) for r in rows
                  if r["code"] == "ringbox" and r["gravity"] == gravity and r["n"] >= min_n
-                 and r["integrator"] in (integrator, *extra))
+                 and r["integrator"] == integrator)
     if len(pts) < 2:
         return None
     n, s = np.log(np.array(pts, float)).T
     return float(np.polyfit(n, s, 1)[0])
 
 
-def nlogn_exponent(rows, extra=()) -> float:
+def nlogn_exponent(rows, gravity="tree") -> float:
     """The slope of log(N log N) against log N over the same N as fit_exponent: what "no faster
     than N log N" allows."""
-    ns = sorted({r["n"] for r in rows if r["code"] == "ringbox" and r["gravity"] == "tree"
-                 and r["n"] >= FIT_MIN_N and r["integrator"] in ("sei", *extra)})
+    ns = sorted({r["n"] for r in rows if r["code"] == "ringbox" and r["gravity"] == gravity
+                 and r["n"] >= FIT_MIN_N and r["integrator"] == "sei"})
     x = np.log(np.array(ns, float))
     return float(np.polyfit(x, x + np.log(x), 1)[0])
 
@@ -507,14 +498,13 @@ def format_scaling(result) -> str:
     lines.append("RB/rb: REBOUND's seconds per orbit over ringbox's (> 1: ringbox is faster); "
                  "wall from wall clocks, cpu from process CPU seconds (ringbox's summed over "
                  "its threads).")
-    for extra in ((), ("tree step alone",)):
-        p = fit_exponent(rows, extra=extra)
-        q = fit_exponent(rows, extra=extra, key="cpu_s_per_orbit")
+    for gravity in ("tree", "tree32"):
+        p = fit_exponent(rows, gravity=gravity)
+        q = fit_exponent(rows, gravity=gravity, key="cpu_s_per_orbit")
         if p is not None:
-            lines.append(f"Fit s/orbit ~ N^p, ringbox sei tree, N >= {FIT_MIN_N}"
-                         f"{' and the tree step alone' if extra else ''}: p = {p:.2f} (wall), "
-                         f"{q:.2f} (CPU); N log N's local exponent there: "
-                         f"{nlogn_exponent(rows, extra):.2f}")
+            lines.append(f"Fit s/orbit ~ N^p, ringbox sei {gravity}, N >= {FIT_MIN_N}: "
+                         f"p = {p:.2f} (wall), {q:.2f} (CPU); N log N's local exponent there: "
+                         f"{nlogn_exponent(rows, gravity):.2f}")
     lines.extend(f"Note: {note}" for note in result["notes"])
     return "\n".join(lines)
 
@@ -573,9 +563,7 @@ def plot_scaling(result, path) -> None:
         pts = sorted((r["n"], r["s_per_orbit"]) for r in rows
                      if (r["code"], r["integrator"], r["gravity"]) == key)
         n, s = np.array(pts).T
-        label = ("ringbox tree gravity alone x 1000 steps" if key[1] == "tree step alone"
-                 else " ".join(key))
-        ax.loglog(n, s, "o-" if key[0] == "ringbox" else "s--", label=label)
+        ax.loglog(n, s, "o-" if key[0] == "ringbox" else "s--", label=" ".join(key))
     tree = sorted((r["n"], r["s_per_orbit"]) for r in rows if r["code"] == "ringbox"
                   and r["gravity"] == "tree" and r["integrator"] != "hermite"
                   and r["n"] >= FIT_MIN_N)
@@ -583,8 +571,8 @@ def plot_scaling(result, path) -> None:
         n0, s0 = tree[0]
         n = np.geomspace(n0, max(r["n"] for r in rows), 20)
         ax.loglog(n, s0 * n * np.log(n) / (n0 * math.log(n0)), "k:", label="N log N guide")
-    p = fit_exponent(result["rows"], extra=("tree step alone",))
-    q = fit_exponent(result["rows"], extra=("tree step alone",), key="cpu_s_per_orbit")
+    p = fit_exponent(result["rows"])
+    q = fit_exponent(result["rows"], key="cpu_s_per_orbit")
     title = "cost per simulated orbit"
     if p is not None:
         title += f"\nringbox SEI tree above N 1e4: N^{p:.2f} (wall), N^{q:.2f} (CPU)"
@@ -607,7 +595,7 @@ def machine_line() -> str:
 def main(quick: bool = False, full: bool = False, ns=None, steps=None, rebound: bool = True,
          json_path=None, plot_path=None, echo=print, repeats=None) -> dict:
     """``ringbox bench``: the kernel table and the scaling table (quick: N 1600 and 5052, a few
-    steps; full: every N, and the tree step alone at 1e6); ns / steps override the sizes.
+    steps; full: every N, and a full SEI step at 1e6); ns / steps override the sizes.
 
     ``json_path`` and ``plot_path`` are checked before any work (ConfigError if either cannot
     be written): the tables take minutes to tens of minutes."""
@@ -650,7 +638,7 @@ def main(quick: bool = False, full: bool = False, ns=None, steps=None, rebound: 
          f"{steps if steps else 'FULL_STEPS'} timed; s/orbit = s/step x steps per orbit "
          "(SEI: 1/dt; Hermite: its own criterion over the timed steps)")
     result = scaling_table(ns, steps, with_rebound=rebound,
-                           tree_alone=TREE_ALONE_N if full else None, log=log,
+                           large=LARGE_N if full else None, log=log,
                            repeats=repeats if repeats is not None else
                            (FULL_REPEATS if full else 1))
     result["kernel"] = kernel_rows
