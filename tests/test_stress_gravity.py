@@ -15,6 +15,8 @@ i. Checked against what does not share the kernels' code:
   outside that bound;
 - the thread count changes no bit; the tree's acc and jerk are the same with and without the
   stress asked for.
+direct32's W is the same sum in float32 (stress_direct32): each check holds for it to float32's
+rounding (``STRESS_TOL``), and it is not the float64 sum's bits.
 """
 
 import math
@@ -27,11 +29,14 @@ from ringbox import RingConfig
 from ringbox.core import units
 from ringbox.core.box import ShearingBox
 from ringbox.core.gravity import GRAVITY_SOLVERS
-from ringbox.core.kernels.stress import stress_direct
+from ringbox.core.kernels.stress import stress_direct, stress_direct32
 from ringbox.core.kernels.tree import TREE_THETA, gravity_tree, stress_tree
 
 G = units.G
 SHEAR = units.SHEAR
+# each check's relative tolerance by the solver's precision: the float64 sums' rounding, and
+# float32's (positions rounded to 2^-24 of the box: measured below 4e-7 in these tests)
+STRESS_TOL = {"float64": 1e-12, "float32": 5e-6}
 
 
 def solver(name, n, lx, ly, masses=None, theta=None):
@@ -116,7 +121,7 @@ def test_direct_stress_is_the_image_sum(name, masses):
     ref, scale = brute_stress(pos, LX, LY, offset, np.full(N, units.MASS) if m is None else m)
     # W_xy is not a cancellation residue in this state: a relative test holds for all three
     assert np.all(np.abs(ref) > 0.05 * scale)
-    assert np.all(np.abs(w - ref) <= 1e-12 * np.abs(ref)), (w, ref)
+    assert np.all(np.abs(w - ref) <= STRESS_TOL[s.precision] * np.abs(ref)), (w, ref)
     # teeth: without the shear offset the images differ, and W far outside that tolerance
     ref0, _ = brute_stress(pos, LX, LY, 0.0, np.full(N, units.MASS) if m is None else m)
     assert np.max(np.abs(ref0 - ref) / np.abs(ref)) > 1e-3
@@ -131,15 +136,17 @@ def test_a_pair_by_hand(name):
     # straight: d = (3, 4, 0), |d| = 5
     pos = np.array([[1.0, -2.0, 0.0], [4.0, 2.0, 0.0]])
     vel = np.zeros((2, 3))
+    rtol = 1e-14 if s.precision == "float64" else STRESS_TOL["float32"]
     np.testing.assert_allclose(s.stress(pos, vel, t), -gmm * np.array([9, 12, 16]) / 125.0,
-                               rtol=1e-14)
+                               rtol=rtol)
     # across the radial boundary: j's image from i is at x_j - lx (k = -1), y_j + offset - ly:
     # d = (-1, 2, 0.5), |d| = sqrt(5.25)
     yi = -5.0
     yj = yi + 2.0 - offset + ly
     pos = np.array([[-lx / 2 + 0.5, yi, 0.0], [lx / 2 - 0.5, yj, 0.5]])
     np.testing.assert_allclose(s.stress(pos, vel, t),
-                               -gmm * np.array([1.0, -2.0, 4.0]) / 5.25**1.5, rtol=1e-13)
+                               -gmm * np.array([1.0, -2.0, 4.0]) / 5.25**1.5,
+                               rtol=max(rtol, 1e-13))
 
 
 def cluster(n, seed):
@@ -177,8 +184,24 @@ def test_direct_stress_is_thread_count_independent(masses):
     pos, _ = state(1501, 61.0, 47.0, seed=5, tilt=0.3)  # odd N: the middle row alone
     m = None if masses == "equal" else np.random.default_rng(6).uniform(0.5, 2.0, len(pos))
     gm2 = G * units.MASS**2 if m is None else G
-    one, two = on_one_and_two_threads(lambda: stress_direct(pos, 61.0, 47.0, 15.95, gm2, m))
-    assert np.array_equal(one, two)
+    for kernel in (stress_direct, stress_direct32):
+        one, two = on_one_and_two_threads(lambda: kernel(pos, 61.0, 47.0, 15.95, gm2, m))
+        assert np.array_equal(one, two), kernel.__name__
+
+
+@pytest.mark.parametrize("masses", ["equal", "unequal"])
+def test_float32_stress_is_the_float64_sum_to_float32_rounding(masses):
+    """stress_direct32 on a wake-like state of N 1501: within float32's rounding of the exact
+    sum (measured 2e-8-1e-7 of the largest component), and not its bits."""
+    lx, ly, offset = 61.0, 47.0, 15.95
+    pos, _ = state(1501, lx, ly, seed=7, tilt=0.3)
+    m = None if masses == "equal" else np.random.default_rng(8).uniform(0.5, 2.0, len(pos))
+    gm2 = G * units.MASS**2 if m is None else G
+    exact = stress_direct(pos, lx, ly, offset, gm2, m)
+    w32 = stress_direct32(pos, lx, ly, offset, gm2, m)
+    err = np.abs(w32 - exact) / np.max(np.abs(exact))
+    assert np.all(err <= 1e-6), err
+    assert not np.array_equal(w32, exact)
 
 
 # the tree against the direct sum: a wake-like state (tilted crests) in a box whose offset
@@ -270,6 +293,7 @@ def test_every_solver_has_a_stress(name):
         assert not np.any(w)
         return
     ref = solver("direct", len(pos), 30.0, 34.0).stress(pos, vel, 2.3)
-    # the tree's error at its default theta; the float64 sum for the others
-    tol = 1e-2 if GRAVITY_SOLVERS[name].gravity == "tree" else 1e-12
+    # the tree's error at its default theta; the float64 or float32 sum for the others
+    tol = (1e-2 if GRAVITY_SOLVERS[name].gravity == "tree"
+           else STRESS_TOL[GRAVITY_SOLVERS[name].precision])
     assert np.all(np.abs(w - ref) <= tol * np.max(np.abs(ref)))

@@ -36,7 +36,7 @@ class DirectGravity(GravitySolver):
         return g
 
     def stress(self, pos, vel, t):
-        # the exact float64 pair sum, for direct32 too: the virial is a diagnostic, not a kick
+        # the exact float64 pair sum
         from ..kernels.stress import stress_direct
 
         return stress_direct(pos, *self.box.kernel_args(t), self.gm2, *self.mass_args)
@@ -62,6 +62,14 @@ class DirectGravity32(DirectGravity):
         return (super().memory_bytes(config, masses) + float(n * cls.MASS32_BYTES * masses)
                 + float(n * cls.RANGE_BYTES
                         * max(1, min(ACC32_MAX_RANGES, n // ACC32_PARTICLES_PER_RANGE))))
+
+    def stress(self, pos, vel, t):
+        # the same pair sum in float32: 2.9-3.3x faster (at N 21290 the float64 one was 11% of
+        # a whole run), its error 1e-7-1e-6 of W, that of the rounded positions
+        # (docs/validation/gravity_stress.md)
+        from ..kernels.stress import stress_direct32
+
+        return stress_direct32(pos, *self.box.kernel_args(t), self.gm2, *self.mass_args)
 
     def acc(self, pos, vel, t):
         g = np.empty_like(pos)

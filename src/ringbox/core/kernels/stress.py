@@ -7,8 +7,10 @@ with d = r_j* - r_i, r_j* the image of j nearest to i by the force kernels' own 
 (xx, xy, yy) are returned, in that order; the pressure tensor's gravitational part is W / (lx ly),
 which the caller forms. W is even in d, so every pair's term is the same seen from either side.
 
-``stress_direct`` is the exact float64 sum, each pair once; ``_stress_term`` is the one pair
-formula, which the tree walk also uses for its monopoles and particles (kernels/tree_walk.py).
+``stress_direct`` is the exact float64 sum, each pair once; ``stress_direct32`` the same sum in
+float32 pair arithmetic (the direct32 solver's, beside its float32 kick); ``_stress_term`` is
+the one pair formula, which the tree walk also uses for its monopoles and particles
+(kernels/tree_walk.py).
 
 Masses follow kernels/gravity.py: an optional last argument ``masses`` (N,), each pair
 weighted by m_i m_j, with gm2 = G; without it (None) the weights are 1 and gm2 = G m^2 carries
@@ -20,8 +22,8 @@ import math
 import numba as nb
 import numpy as np
 
-from .gravity import _TINY, _columns, _w_at, _w_mul, _w_tail
-from .images import nearest_image
+from .gravity import _F32, _TINY, _TINY32, _columns, _w_at, _w_float32, _w_mul, _w_tail
+from .images import nearest_image, nearest_image_xy
 
 
 @nb.njit(inline="always", fastmath=True)
@@ -86,6 +88,70 @@ def stress_direct(pos, lx, ly, offset, gm2, masses=None):
         _put_row(t, x, y, z, lx, ly, inv_lx, inv_ly, offset, masses, rows)
         if n - 1 - t != t:
             _put_row(n - 1 - t, x, y, z, lx, ly, inv_lx, inv_ly, offset, masses, rows)
+    return -gm2 * sum_rows(rows)
+
+
+@nb.njit(inline="always", fastmath=True)
+def _stress_term32(dx, dy, dz):
+    """``_stress_term`` in float32 (the float32 force term's guard, kernels/gravity.py)."""
+    r2 = max(dx * dx + dy * dy + dz * dz, _TINY32)
+    rinv = _F32(1.0) / np.sqrt(r2)
+    if r2 == _TINY32:
+        rinv = _F32(0.0)
+    rinv3 = rinv * rinv * rinv
+    return dx * dx * rinv3, dx * dy * rinv3, dy * dy * rinv3
+
+
+@nb.njit(fastmath=True, cache=True, boundscheck=False)
+def _stress_row32(xi, yi, zi, x, y, z, lx, ly, inv_lx, inv_ly, offset, w):
+    """``_stress_row`` with every operand and the sums float32: the loop vectorises 8 wide."""
+    sxx = sxy = syy = _F32(0.0)
+    for j in range(x.shape[0]):
+        dx, dy, _k = nearest_image_xy(x[j] - xi, y[j] - yi, lx, ly, inv_lx, inv_ly, offset)
+        txx, txy, tyy = _stress_term32(dx, dy, z[j] - zi)
+        wj = _w_at(w, j)
+        sxx += _w_mul(wj, txx)
+        sxy += _w_mul(wj, txy)
+        syy += _w_mul(wj, tyy)
+    return sxx, sxy, syy
+
+
+@nb.njit(cache=True)
+def _put_row32(i, x, y, z, lx, ly, inv_lx, inv_ly, offset, w, rows):
+    """rows[i] = ``_put_row``'s sum in float32 (w: the float32 masses or None), stored in
+    float64."""
+    sxx, sxy, syy = _stress_row32(x[i], y[i], z[i], x[i + 1:], y[i + 1:], z[i + 1:], lx, ly,
+                                  inv_lx, inv_ly, offset, _w_tail(w, i))
+    wi = _w_at(w, i)
+    rows[i, 0] = np.float64(_w_mul(wi, sxx))
+    rows[i, 1] = np.float64(_w_mul(wi, sxy))
+    rows[i, 2] = np.float64(_w_mul(wi, syy))
+
+
+@nb.njit(parallel=True, fastmath=True, cache=True)
+def stress_direct32(pos, lx, ly, offset, gm2, masses=None):
+    """``stress_direct`` in float32 pair arithmetic, as gravity_direct_acc32 is the float32
+    acceleration: positions, box, offset and masses rounded to float32, each row summed in
+    float32, the rows added in float64 in index order (so no dependence on the thread count).
+    2.9-3.3x faster than stress_direct (N 5054-21290, 2 threads); its error, about 1e-7 of
+    W_xx and W_yy and 1e-6 of W_xy on Table 3's wakes, is that of the positions' rounding
+    (float64 row sums give the same): docs/validation/gravity_stress.md."""
+    n = pos.shape[0]
+    x = np.empty(n, dtype=np.float32)
+    y = np.empty(n, dtype=np.float32)
+    z = np.empty(n, dtype=np.float32)
+    for i in range(n):
+        x[i] = pos[i, 0]
+        y[i] = pos[i, 1]
+        z[i] = pos[i, 2]
+    w32 = _w_float32(masses)
+    lx32, ly32, off32 = _F32(lx), _F32(ly), _F32(offset)
+    inv_lx, inv_ly = _F32(1.0 / lx), _F32(1.0 / ly)
+    rows = np.zeros((n, 3))
+    for t in nb.prange((n + 1) // 2):
+        _put_row32(t, x, y, z, lx32, ly32, inv_lx, inv_ly, off32, w32, rows)
+        if n - 1 - t != t:
+            _put_row32(n - 1 - t, x, y, z, lx32, ly32, inv_lx, inv_ly, off32, w32, rows)
     return -gm2 * sum_rows(rows)
 
 
