@@ -165,3 +165,17 @@ def test_cli_bench_viscosity_times_runs_with_and_without_it(tmp_path, monkeypatc
     assert row["ratio"] == pytest.approx(row["s_per_orbit_on"] / row["s_per_orbit_off"])
     assert calls == [True, False] * 3  # an untimed round, then two timed ones, interleaved
     assert 0 <= row["transport_share"] < 1
+
+
+def test_large_rows_are_full_sei_steps_of_each_method():
+    """--full's N 1e6 rows (time_large): one full SEI step per method at the case's
+    parameters, with the step's parts (collisions among them), in the fit with the other N."""
+    rows = bench.time_large(300, combos=(("sei", "tree"), ("sei", "tree32")))
+    assert [(r["integrator"], r["gravity"], r["n"], r["steps"]) for r in rows] == \
+        [("sei", "tree", 300, 1), ("sei", "tree32", 300, 1)]
+    for r in rows:
+        assert r["s_per_step"] > 0 and r["profile_s_per_step"]["gravity"] > 0
+        assert "collisions" in r["profile_s_per_step"]
+    fit_rows = [_row("ringbox", "sei", "tree", n, 1e-6 * n, 1000) for n in (2e4, 1e5)]
+    fit_rows.append(_row("ringbox", "sei", "tree", 1e6, 1e-6 * 1e6 * 4, 1000))
+    assert bench.fit_exponent(fit_rows) > 1.1  # the 1e6 point counts
