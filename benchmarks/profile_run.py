@@ -8,13 +8,18 @@ above), at the default cadences (samples every 0.016 t_K, snapshots every 1, che
   (``bench.time_run``: set-up, compilation and the file's creation cancel), as a user pays it;
 - the steps alone: the same number of steps by ``bench.time_ringbox`` (no samples, no files);
 and their ratio (the issue's goal: at most 1.2), the run's timer categories, and a cProfile of
-one more run (the top functions by own time) to name what lies outside the step.
+one more run (the top functions by own time) to name what lies outside the step. With
+``--rebound``, also REBOUND's steps on the same initial state (``bench.time_rebound``: the
+harness in its own process, the same number of steps, interleaved with the others), and the
+whole-run ratio REBOUND / ringbox: REBOUND's harness writes nothing while it steps, so its
+steps alone are what its whole run costs at least, and the ratio is at most what a user sees.
 
     NUMBA_NUM_THREADS=2 python benchmarks/profile_run.py 1600 5052 --orbits 0.2
     NUMBA_NUM_THREADS=1 python benchmarks/profile_run.py 1600 \
         --json docs/performance/profile_run.json
     NUMBA_NUM_THREADS=1 python benchmarks/profile_run.py 42780 --orbits 0.03 --repeats 1 \
         --json docs/performance/profile_run.json
+    python benchmarks/profile_run.py 1600 5052 --rebound      # whole runs against REBOUND
 
 Expected cost: about 3 x (run + steps) per N, 1-2 min at N 1600 with 0.2 t_K.
 """
@@ -34,6 +39,7 @@ import numba
 import numpy as np
 
 from ringbox.core import units
+from ringbox.core.initial import initial_conditions
 from ringbox.paper.experiments import fastest_method
 from ringbox.tools import bench
 
@@ -58,28 +64,46 @@ def top_functions(cfg, path: Path, limit: int = 15) -> str:
     return out.getvalue()
 
 
-def measure(n: int, orbits: float, repeats: int, with_profile: bool) -> dict:
+def measure(n: int, orbits: float, repeats: int, with_profile: bool,
+            rebound: bool = False) -> dict:
     cfg = config_for(n, orbits)
     steps = max(1, round(orbits * units.T_ORBIT / cfg.dt_sei))
-    runs, alone, cats = [], [], []
+    runs, alone, cats, peer = [], [], [], []
+    if rebound and bench.rebound_available():
+        print(f"  {bench.rebound_available()}", file=sys.stderr)
+        rebound = False
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "run.h5"
+        npz = Path(tmp) / "start.npz"
+        if rebound:
+            pos, vel, _, _ = initial_conditions(cfg)
+            np.savez(npz, pos=pos, vel=vel)
         bench.time_run(cfg, path)  # compile and warm the file system once
         for _ in range(repeats):
             per_orbit, seconds = bench.time_run(cfg, path)
             runs.append(per_orbit)
             cats.append(seconds)
             alone.append(bench.time_ringbox(cfg, steps, bench.WARMUP_STEPS)["s_per_orbit"])
-            print(f"  N {n}: run {per_orbit:.3g} s/orbit, steps alone {alone[-1]:.3g}",
-                  file=sys.stderr, flush=True)
+            line = f"  N {n}: run {per_orbit:.3g} s/orbit, steps alone {alone[-1]:.3g}"
+            if rebound:
+                r = bench.time_rebound(npz, cfg, steps, bench.WARMUP_STEPS)
+                if "error" in r:
+                    raise SystemExit(f"REBOUND failed at N {n}: {r['error']}")
+                peer.append(r["s_per_orbit"])
+                line += f", REBOUND {peer[-1]:.3g}"
+            print(line, file=sys.stderr, flush=True)
         text = top_functions(cfg, path) if with_profile else ""
     run, step = float(np.median(runs)), float(np.median(alone))
     categories = {k: float(np.median([c.get(k, 0.0) for c in cats])) for k in cats[0]}
-    return {"n": n, "method": fastest_method(n), "orbits": orbits, "steps": steps,
-            "repeats": repeats, "threads": numba.get_num_threads(),
-            "run_s_per_orbit": run, "steps_s_per_orbit": step, "run_over_steps": run / step,
-            "runs": runs, "steps_alone": alone, "categories_s_per_orbit": categories,
-            "profile": text}
+    out = {"n": n, "method": fastest_method(n), "orbits": orbits, "steps": steps,
+           "repeats": repeats, "threads": numba.get_num_threads(),
+           "run_s_per_orbit": run, "steps_s_per_orbit": step, "run_over_steps": run / step,
+           "runs": runs, "steps_alone": alone, "categories_s_per_orbit": categories,
+           "profile": text}
+    if peer:
+        out |= {"rebound_s_per_orbit": float(np.median(peer)), "rebound_runs": peer,
+                "rebound_over_run": float(np.median(peer)) / run}
+    return out
 
 
 def main(argv=None) -> None:
@@ -88,14 +112,19 @@ def main(argv=None) -> None:
     ap.add_argument("--orbits", type=float, default=0.2)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--no-profile", action="store_true")
+    ap.add_argument("--rebound", action="store_true",
+                    help="also REBOUND's steps on the same start, and the whole-run ratio")
     ap.add_argument("--json", type=Path)
     args = ap.parse_args(argv)
-    rows = [measure(n, args.orbits, args.repeats, not args.no_profile) for n in args.ns]
+    rows = [measure(n, args.orbits, args.repeats, not args.no_profile, args.rebound)
+            for n in args.ns]
     for r in rows:
         print(f"N {r['n']} ({r['method']['integrator']} {r['method']['gravity']}"
               f"{'32' if r['method'].get('gravity_precision') == 'float32' else ''}, "
               f"{r['threads']} threads): run {r['run_s_per_orbit']:.3g} s/orbit, steps alone "
-              f"{r['steps_s_per_orbit']:.3g}, run / steps {r['run_over_steps']:.2f}")
+              f"{r['steps_s_per_orbit']:.3g}, run / steps {r['run_over_steps']:.2f}"
+              + (f"; REBOUND {r['rebound_s_per_orbit']:.3g} s/orbit, REBOUND / run "
+                 f"{r['rebound_over_run']:.2f}" if "rebound_over_run" in r else ""))
         print("  categories (s/orbit): " + ", ".join(
             f"{k} {v:.3g}" for k, v in r["categories_s_per_orbit"].items() if v))
         if r["profile"]:
