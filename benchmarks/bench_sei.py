@@ -2,7 +2,8 @@
 
     NUMBA_NUM_THREADS=1 python benchmarks/bench_sei.py [--quick]
 
-Per case (ringbox.tools.bench.CASES: the paper's initial conditions, a few steps in): median times of
+Per case (ringbox.tools.bench.CASES: the paper's initial conditions, a few steps in), the
+median times of
 - ``gravity_direct`` (acc + jerk, what Hermite needs) and ``gravity_direct_acc`` (acc only, the
   SEI kick), and their ratio;
 - one full Hermite step (Eq. 10 step, predictor, corrector, boundaries, collisions, the gravity

@@ -185,7 +185,8 @@ def test_direct_stress_is_thread_count_independent(masses):
     m = None if masses == "equal" else np.random.default_rng(6).uniform(0.5, 2.0, len(pos))
     gm2 = G * units.MASS**2 if m is None else G
     for kernel in (stress_direct, stress_direct32):
-        one, two = on_one_and_two_threads(lambda: kernel(pos, 61.0, 47.0, 15.95, gm2, m))
+        one, two = on_one_and_two_threads(
+            lambda k=kernel: k(pos, 61.0, 47.0, 15.95, gm2, m))
         assert np.array_equal(one, two), kernel.__name__
 
 

@@ -187,6 +187,20 @@ def _columns(a):
     return a[:, 0].copy(), a[:, 1].copy(), a[:, 2].copy()
 
 
+@nb.njit(cache=True)
+def _columns32(a):
+    """The columns of a (N, 3) as contiguous float32 arrays (each value rounded to nearest)."""
+    n = a.shape[0]
+    x = np.empty(n, dtype=np.float32)
+    y = np.empty(n, dtype=np.float32)
+    z = np.empty(n, dtype=np.float32)
+    for i in range(n):
+        x[i] = a[i, 0]
+        y[i] = a[i, 1]
+        z[i] = a[i, 2]
+    return x, y, z
+
+
 @nb.njit(parallel=True, fastmath=True, cache=True)
 def gravity_direct(pos, vel, lx, ly, offset, gm, acc, jerk, masses=None):
     """acc[i], jerk[i] = sum over j != i of gm m_j r_ij / r^3 and its time derivative
@@ -355,13 +369,7 @@ def gravity_direct_acc32(pos, lx, ly, offset, gm, acc, masses=None):
     2^-24 of the box) is measured in validation/accuracy.py. With masses (rounded to float32
     too), the pair adds m_j times its term to i and subtracts m_i times it from j."""
     n = pos.shape[0]
-    x = np.empty(n, dtype=np.float32)
-    y = np.empty(n, dtype=np.float32)
-    z = np.empty(n, dtype=np.float32)
-    for i in range(n):
-        x[i] = pos[i, 0]
-        y[i] = pos[i, 1]
-        z[i] = pos[i, 2]
+    x, y, z = _columns32(pos)
     w32 = _w_float32(masses)
     lx32, ly32, off32 = _F32(lx), _F32(ly), _F32(offset)
     inv_lx, inv_ly = _F32(1.0 / lx), _F32(1.0 / ly)

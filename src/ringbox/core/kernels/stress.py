@@ -21,9 +21,11 @@ import math
 
 import numba as nb
 import numpy as np
+from numba import types
+from numba.extending import overload
 
-from .gravity import _F32, _TINY, _TINY32, _columns, _w_at, _w_float32, _w_mul, _w_tail
-from .images import nearest_image, nearest_image_xy
+from .gravity import _F32, _TINY, _TINY32, _columns, _columns32, _w_at, _w_float32, _w_mul, _w_tail
+from .images import nearest_image_xy
 
 
 @nb.njit(inline="always", fastmath=True)
@@ -39,58 +41,6 @@ def _stress_term(dx, dy, dz):
     return dx * dx * rinv3, dx * dy * rinv3, dy * dy * rinv3
 
 
-@nb.njit(fastmath=True, cache=True, boundscheck=False)
-def _stress_row(xi, yi, zi, x, y, z, lx, ly, inv_lx, inv_ly, offset, w):
-    """Sum of w_j d d / |d|^3 over the particles (x, y, z) (w None: weights 1) seen from
-    (xi, yi, zi). Contiguous slices in a function of its own: the loop vectorises (measured
-    at N 5000, one thread: 1.1e9 pairs/s, as gravity_direct_acc; an inlined loop from i + 1
-    over the whole arrays ran at 4.7e8)."""
-    sxx = sxy = syy = 0.0
-    for j in range(x.shape[0]):
-        dx, dy, _dvy, _k = nearest_image(x[j] - xi, y[j] - yi, 0.0, lx, ly, inv_lx, inv_ly,
-                                         offset)
-        txx, txy, tyy = _stress_term(dx, dy, z[j] - zi)
-        wj = _w_at(w, j)
-        sxx += _w_mul(wj, txx)
-        sxy += _w_mul(wj, txy)
-        syy += _w_mul(wj, tyy)
-    return sxx, sxy, syy
-
-
-@nb.njit(cache=True)
-def _put_row(i, x, y, z, lx, ly, inv_lx, inv_ly, offset, masses, rows):
-    """rows[i] = w_i sum over j > i of w_j d d / |d|^3 (masses None: weights 1). Not inlined
-    into the prange: inlined there, the masses' tail slice (_w_tail) overwrites the loop
-    index, which numba's parfor pass refuses."""
-    sxx, sxy, syy = _stress_row(x[i], y[i], z[i], x[i + 1:], y[i + 1:], z[i + 1:], lx, ly,
-                                inv_lx, inv_ly, offset, _w_tail(masses, i))
-    wi = _w_at(masses, i)
-    rows[i, 0] = _w_mul(wi, sxx)
-    rows[i, 1] = _w_mul(wi, sxy)
-    rows[i, 2] = _w_mul(wi, syy)
-
-
-@nb.njit(parallel=True, fastmath=True, cache=True)
-def stress_direct(pos, lx, ly, offset, gm2, masses=None):
-    """[W_xx, W_xy, W_yy] = - gm2 sum_{i<j} m_i m_j d_a d_b / |d|^3 over nearest images,
-    exactly (float64, no approximation); m = masses (then gm2 = G), or 1 without masses (then
-    gm2 = G m^2). Positions as for gravity_direct (within half a box of the box).
-
-    Each pair once, from the lower index (the rule is odd in the separation, the term even, so
-    nothing is lost). Row i's partial sum goes to its own slot, the rows are then added in
-    index order: the result does not depend on the thread count. Rows i and n - 1 - i make one
-    task, so that every task holds about n pairs (the triangle would load the first thread)."""
-    n = pos.shape[0]
-    x, y, z = _columns(pos)
-    inv_lx, inv_ly = 1.0 / lx, 1.0 / ly
-    rows = np.zeros((n, 3))
-    for t in nb.prange((n + 1) // 2):
-        _put_row(t, x, y, z, lx, ly, inv_lx, inv_ly, offset, masses, rows)
-        if n - 1 - t != t:
-            _put_row(n - 1 - t, x, y, z, lx, ly, inv_lx, inv_ly, offset, masses, rows)
-    return -gm2 * sum_rows(rows)
-
-
 @nb.njit(inline="always", fastmath=True)
 def _stress_term32(dx, dy, dz):
     """``_stress_term`` in float32 (the float32 force term's guard, kernels/gravity.py)."""
@@ -102,13 +52,28 @@ def _stress_term32(dx, dy, dz):
     return dx * dx * rinv3, dx * dy * rinv3, dy * dy * rinv3
 
 
+def _term(dx, dy, dz):
+    """_stress_term or _stress_term32, by the precision of the separation."""
+
+
+@overload(_term, inline="always")
+def _ov_term(dx, dy, dz):
+    if isinstance(dx, types.Float) and dx.bitwidth == 32:
+        return lambda dx, dy, dz: _stress_term32(dx, dy, dz)
+    return lambda dx, dy, dz: _stress_term(dx, dy, dz)
+
+
 @nb.njit(fastmath=True, cache=True, boundscheck=False)
-def _stress_row32(xi, yi, zi, x, y, z, lx, ly, inv_lx, inv_ly, offset, w):
-    """``_stress_row`` with every operand and the sums float32: the loop vectorises 8 wide."""
-    sxx = sxy = syy = _F32(0.0)
+def _stress_row(xi, yi, zi, x, y, z, lx, ly, inv_lx, inv_ly, offset, w, zero):
+    """Sum of w_j d d / |d|^3 over the particles (x, y, z) (w None: weights 1) seen from
+    (xi, yi, zi), in the precision of its arguments (zero: 0 in it). Contiguous slices in a
+    function of its own: the loop vectorises (measured at N 5000, one thread, float64: 1.1e9
+    pairs/s, as gravity_direct_acc; an inlined loop from i + 1 over the whole arrays ran at
+    4.7e8)."""
+    sxx = sxy = syy = zero
     for j in range(x.shape[0]):
         dx, dy, _k = nearest_image_xy(x[j] - xi, y[j] - yi, lx, ly, inv_lx, inv_ly, offset)
-        txx, txy, tyy = _stress_term32(dx, dy, z[j] - zi)
+        txx, txy, tyy = _term(dx, dy, z[j] - zi)
         wj = _w_at(w, j)
         sxx += _w_mul(wj, txx)
         sxy += _w_mul(wj, txy)
@@ -117,42 +82,56 @@ def _stress_row32(xi, yi, zi, x, y, z, lx, ly, inv_lx, inv_ly, offset, w):
 
 
 @nb.njit(cache=True)
-def _put_row32(i, x, y, z, lx, ly, inv_lx, inv_ly, offset, w, rows):
-    """rows[i] = ``_put_row``'s sum in float32 (w: the float32 masses or None), stored in
-    float64."""
-    sxx, sxy, syy = _stress_row32(x[i], y[i], z[i], x[i + 1:], y[i + 1:], z[i + 1:], lx, ly,
-                                  inv_lx, inv_ly, offset, _w_tail(w, i))
+def _put_row(i, x, y, z, lx, ly, inv_lx, inv_ly, offset, w, rows, zero):
+    """rows[i] = w_i sum over j > i of w_j d d / |d|^3 (w None: weights 1), stored in float64.
+    Not inlined into the prange: inlined there, the masses' tail slice (_w_tail) overwrites the
+    loop index, which numba's parfor pass refuses."""
+    sxx, sxy, syy = _stress_row(x[i], y[i], z[i], x[i + 1:], y[i + 1:], z[i + 1:], lx, ly,
+                                inv_lx, inv_ly, offset, _w_tail(w, i), zero)
     wi = _w_at(w, i)
     rows[i, 0] = np.float64(_w_mul(wi, sxx))
     rows[i, 1] = np.float64(_w_mul(wi, sxy))
     rows[i, 2] = np.float64(_w_mul(wi, syy))
 
 
-@nb.njit(parallel=True, fastmath=True, cache=True)
+@nb.njit(parallel=True, cache=True)
+def _stress_sum(x, y, z, lx, ly, inv_lx, inv_ly, offset, w, zero):
+    """sum_{i<j} w_i w_j d d / |d|^3 over nearest images, each pair once from the lower index,
+    each row in the precision of x, y, z (zero: 0 in it), the rows added in float64 in index
+    order: the result does not depend on the thread count. Rows i and n - 1 - i make one
+    task, so that every task holds about n pairs (the triangle would load the first thread)."""
+    n = x.shape[0]
+    rows = np.zeros((n, 3))
+    for t in nb.prange((n + 1) // 2):
+        _put_row(t, x, y, z, lx, ly, inv_lx, inv_ly, offset, w, rows, zero)
+        if n - 1 - t != t:
+            _put_row(n - 1 - t, x, y, z, lx, ly, inv_lx, inv_ly, offset, w, rows, zero)
+    return sum_rows(rows)
+
+
+@nb.njit(cache=True)
+def stress_direct(pos, lx, ly, offset, gm2, masses=None):
+    """[W_xx, W_xy, W_yy] = - gm2 sum_{i<j} m_i m_j d_a d_b / |d|^3 over nearest images,
+    exactly (float64, no approximation); m = masses (then gm2 = G), or 1 without masses (then
+    gm2 = G m^2). Positions as for gravity_direct (within half a box of the box).
+
+    Each pair once, from the lower index (the rule is odd in the separation, the term even, so
+    nothing is lost); the same bits on any thread count (``_stress_sum``)."""
+    x, y, z = _columns(pos)
+    return -gm2 * _stress_sum(x, y, z, lx, ly, 1.0 / lx, 1.0 / ly, offset, masses, 0.0)
+
+
+@nb.njit(cache=True)
 def stress_direct32(pos, lx, ly, offset, gm2, masses=None):
     """``stress_direct`` in float32 pair arithmetic, as gravity_direct_acc32 is the float32
     acceleration: positions, box, offset and masses rounded to float32, each row summed in
     float32, the rows added in float64 in index order (so no dependence on the thread count).
-    2.9-3.3x faster than stress_direct (N 5054-21290, 2 threads); its error, about 1e-7 of
-    W_xx and W_yy and 1e-6 of W_xy on Table 3's wakes, is that of the positions' rounding
-    (float64 row sums give the same): docs/validation/gravity_stress.md."""
-    n = pos.shape[0]
-    x = np.empty(n, dtype=np.float32)
-    y = np.empty(n, dtype=np.float32)
-    z = np.empty(n, dtype=np.float32)
-    for i in range(n):
-        x[i] = pos[i, 0]
-        y[i] = pos[i, 1]
-        z[i] = pos[i, 2]
-    w32 = _w_float32(masses)
-    lx32, ly32, off32 = _F32(lx), _F32(ly), _F32(offset)
-    inv_lx, inv_ly = _F32(1.0 / lx), _F32(1.0 / ly)
-    rows = np.zeros((n, 3))
-    for t in nb.prange((n + 1) // 2):
-        _put_row32(t, x, y, z, lx32, ly32, inv_lx, inv_ly, off32, w32, rows)
-        if n - 1 - t != t:
-            _put_row32(n - 1 - t, x, y, z, lx32, ly32, inv_lx, inv_ly, off32, w32, rows)
-    return -gm2 * sum_rows(rows)
+    2.7-2.8x faster than stress_direct (N 2460-21290, 2 threads); its error, at most 4e-7 of
+    the largest component of W on Table 3's wakes, is that of the positions' rounding (float64
+    row sums give the same): docs/validation/gravity_stress.md."""
+    x, y, z = _columns32(pos)
+    return -gm2 * _stress_sum(x, y, z, _F32(lx), _F32(ly), _F32(1.0 / lx), _F32(1.0 / ly),
+                              _F32(offset), _w_float32(masses), _F32(0.0))
 
 
 @nb.njit(cache=True)
