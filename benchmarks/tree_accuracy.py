@@ -5,6 +5,7 @@
     NUMBA_NUM_THREADS=1 python benchmarks/tree_accuracy.py cost [N ...]
     NUMBA_NUM_THREADS=2 python benchmarks/tree_accuracy.py threads [N]
     NUMBA_NUM_THREADS=1 python benchmarks/tree_accuracy.py acc [N ...]
+    NUMBA_NUM_THREADS=2 python benchmarks/tree_accuracy.py work [N ...]
     python benchmarks/tree_accuracy.py vxrms TREE.h5 [DIRECT.h5]
 
 Results are printed as markdown rows and merged into docs/performance/tree_accuracy.json.
@@ -27,6 +28,9 @@ Results are printed as markdown rows and merged into docs/performance/tree_accur
   acceleration-only walk's largest difference from the full walk's acceleration, and its
   errors against the direct sum (median, 99th percentile, maximum; direct up to
   ACC_DIRECT_MAX_N), on the paper's initial conditions scaled to hold N.
+- work: the walk's work per particle (``tree_stats``: nodes taken whole, nodes cut at the window
+  edges, pair terms of opened leaves, nodes opened) on the bench's initial states at the
+  paper's tau 1.2 (``bench.case_config``: Table 3's boxes, a square box scaled to hold other N).
 - vxrms: equilibrium vx_rms and vz_rms (analysis.equilibrium) of a tree run and a direct run of
   the same configuration over the same window of time, [T_MIN_ORBITS, the tree run's end], and
   each with MSER-5's own relaxation time inside that window (default DIRECT.h5: the Table 1
@@ -279,6 +283,29 @@ def save(section, rows):
     OUT.write_text(json.dumps(data, indent=1))
 
 
+WORK_NS = (12500, 100000, 1000000)
+
+
+def work_rows(ns):
+    from ringbox.tools.bench import case_config
+
+    rows = []
+    print("| N | box | nodes whole | nodes cut | pair terms | nodes opened |")
+    print("|---|---|---|---|---|---|")
+    for n in ns:
+        _, cfg = case_config(n)
+        pos, vel, _, _ = initial_conditions(cfg)
+        stats = tree_stats(pos, vel, cfg.lx, cfg.ly, 0.0, cfg.tree_theta)
+        m = stats.mean(axis=0)
+        assert np.all(stats[:, 4] == n)  # every particle counted once by every member
+        row = dict(n=n, lx=cfg.lx, ly=cfg.ly, whole=float(m[0]), cut=float(m[1]),
+                   pair_terms=float(m[2]), opened=float(m[3]))
+        rows.append(row)
+        print(f"| {n} | {cfg.lx:.0f} x {cfg.ly:.0f} | {m[0]:.0f} | {m[1]:.1f} | {m[2]:.0f} | "
+              f"{m[3]:.0f} |", flush=True)
+    return rows
+
+
 def main(argv):
     section = argv[0] if argv else "accuracy"
     if section in ("accuracy", "leaf"):
@@ -296,11 +323,13 @@ def main(argv):
         rows = vxrms_rows(argv[1], argv[2] if len(argv) > 2 else TABLE1_DIRECT)
     elif section == "acc":
         rows = acc_rows([int(a) for a in argv[1:]] or ACC_NS)
+    elif section == "work":
+        rows = work_rows([int(a) for a in argv[1:]] or WORK_NS)
     elif section == "threads":
         rows = threads_rows(int(argv[1]) if len(argv) > 1 else 100000)
     else:
-        raise SystemExit(f"unknown section {section!r}: accuracy, leaf, cost, threads, acc "
-                         "or vxrms")
+        raise SystemExit(f"unknown section {section!r}: accuracy, leaf, cost, threads, acc, "
+                         "work or vxrms")
     save(section, rows)
 
 
