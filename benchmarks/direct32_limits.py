@@ -79,6 +79,18 @@ def _row32x2(x0, y0, z0, x1, y1, z1, x, y, z, bx, by, bz, lx, ly, inv_lx, inv_ly
     return a0x, a0y, a0z, a1x, a1y, a1z
 
 
+@nb.njit(inline="always", fastmath=True)
+def _one_pair(a, b, x, y, z, bx, by, bz, lx, ly, inv_lx, inv_ly, off):
+    """The pair (a, b) added to a's sums and taken from b's."""
+    px, py, pz = _pair_acc32(x[a], y[a], z[a], x[b], y[b], z[b], lx, ly, inv_lx, inv_ly, off)
+    bx[a] += px
+    by[a] += py
+    bz[a] += pz
+    bx[b] -= px
+    by[b] -= py
+    bz[b] -= pz
+
+
 @nb.njit(fastmath=True, cache=True)
 def range4(i0, i1, x, y, z, bx, by, bz, lx, ly, inv_lx, inv_ly, off):
     i = i0
@@ -86,15 +98,7 @@ def range4(i0, i1, x, y, z, bx, by, bz, lx, ly, inv_lx, inv_ly, off):
         # pairs inside the block
         for a in range(i, i + 4):
             for b in range(a + 1, i + 4):
-                px, py, pz = _pair_acc32(
-                    x[a], y[a], z[a], x[b], y[b], z[b], lx, ly, inv_lx, inv_ly, off
-                )
-                bx[a] += px
-                by[a] += py
-                bz[a] += pz
-                bx[b] -= px
-                by[b] -= py
-                bz[b] -= pz
+                _one_pair(a, b, x, y, z, bx, by, bz, lx, ly, inv_lx, inv_ly, off)
         s = i + 4
         r = _row32x4(
             x[i],
@@ -126,33 +130,16 @@ def range4(i0, i1, x, y, z, bx, by, bz, lx, ly, inv_lx, inv_ly, off):
             by[i + q] += r[3 * q + 1]
             bz[i + q] += r[3 * q + 2]
         i += 4
-    while i < i1:
-        for b in range(i + 1, x.shape[0]):
-            px, py, pz = _pair_acc32(
-                x[i], y[i], z[i], x[b], y[b], z[b], lx, ly, inv_lx, inv_ly, off
-            )
-            bx[i] += px
-            by[i] += py
-            bz[i] += pz
-            bx[b] -= px
-            by[b] -= py
-            bz[b] -= pz
-        i += 1
+    for a in range(i, i1):  # the rows left over, one by one
+        for b in range(a + 1, x.shape[0]):
+            _one_pair(a, b, x, y, z, bx, by, bz, lx, ly, inv_lx, inv_ly, off)
 
 
 @nb.njit(fastmath=True, cache=True)
 def range2(i0, i1, x, y, z, bx, by, bz, lx, ly, inv_lx, inv_ly, off):
     i = i0
     while i + 2 <= i1:
-        px, py, pz = _pair_acc32(
-            x[i], y[i], z[i], x[i + 1], y[i + 1], z[i + 1], lx, ly, inv_lx, inv_ly, off
-        )
-        bx[i] += px
-        by[i] += py
-        bz[i] += pz
-        bx[i + 1] -= px
-        by[i + 1] -= py
-        bz[i + 1] -= pz
+        _one_pair(i, i + 1, x, y, z, bx, by, bz, lx, ly, inv_lx, inv_ly, off)
         s = i + 2
         r = _row32x2(
             x[i],
@@ -178,18 +165,9 @@ def range2(i0, i1, x, y, z, bx, by, bz, lx, ly, inv_lx, inv_ly, off):
             by[i + q] += r[3 * q + 1]
             bz[i + q] += r[3 * q + 2]
         i += 2
-    while i < i1:
-        for b in range(i + 1, x.shape[0]):
-            px, py, pz = _pair_acc32(
-                x[i], y[i], z[i], x[b], y[b], z[b], lx, ly, inv_lx, inv_ly, off
-            )
-            bx[i] += px
-            by[i] += py
-            bz[i] += pz
-            bx[b] -= px
-            by[b] -= py
-            bz[b] -= pz
-        i += 1
+    for a in range(i, i1):  # the rows left over, one by one
+        for b in range(a + 1, x.shape[0]):
+            _one_pair(a, b, x, y, z, bx, by, bz, lx, ly, inv_lx, inv_ly, off)
 
 
 def blocking(n: int = 5052) -> None:

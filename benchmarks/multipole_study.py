@@ -100,6 +100,20 @@ def build(pos, leaf=LEAF):
     return nd, sp, size, mass, com, quad
 
 
+@nb.njit(inline="always", fastmath=True)
+def _pull(x, y, z, p):
+    """The field at (x, y, z) of a unit mass at p (nothing from itself)."""
+    ex = x - p[0]
+    ey = y - p[1]
+    ez = z - p[2]
+    e2 = ex * ex + ey * ey + ez * ez
+    if e2 == 0.0:
+        return 0.0, 0.0, 0.0
+    einv = 1.0 / np.sqrt(e2)
+    einv3 = einv * einv * einv
+    return -ex * einv3, -ey * einv3, -ez * einv3
+
+
 @nb.njit(cache=True, fastmath=True)
 def _walk(targets, nd, sp, size, mass, com, quad, theta, use_quad, acc, counts):
     stack = np.empty(4096, dtype=np.int64)
@@ -138,16 +152,10 @@ def _walk(targets, nd, sp, size, mass, com, quad, theta, use_quad, acc, counts):
                 n_node += 1
             elif leaf:
                 for s in range(nd[k, 0], nd[k, 0] + nd[k, 1]):
-                    ex = x - sp[s, 0]
-                    ey = y - sp[s, 1]
-                    ez = z - sp[s, 2]
-                    e2 = ex * ex + ey * ey + ez * ez
-                    if e2 > 0.0:
-                        einv = 1.0 / np.sqrt(e2)
-                        einv3 = einv * einv * einv
-                        ax -= ex * einv3
-                        ay -= ey * einv3
-                        az -= ez * einv3
+                    px, py, pz = _pull(x, y, z, sp[s])
+                    ax += px
+                    ay += py
+                    az += pz
                     n_part += 1
             else:
                 for c in range(4):
@@ -168,16 +176,10 @@ def _direct(targets, sp, acc):
         x, y, z = targets[t, 0], targets[t, 1], targets[t, 2]
         ax = ay = az = 0.0
         for s in range(sp.shape[0]):
-            ex = x - sp[s, 0]
-            ey = y - sp[s, 1]
-            ez = z - sp[s, 2]
-            e2 = ex * ex + ey * ey + ez * ez
-            if e2 > 0.0:
-                einv = 1.0 / np.sqrt(e2)
-                einv3 = einv * einv * einv
-                ax -= ex * einv3
-                ay -= ey * einv3
-                az -= ez * einv3
+            px, py, pz = _pull(x, y, z, sp[s])
+            ax += px
+            ay += py
+            az += pz
         acc[t, 0] = ax
         acc[t, 1] = ay
         acc[t, 2] = az
