@@ -7,13 +7,13 @@
 Whole runs with the tree at theta 0.5 under SEI, float64 lists (``gravity_precision =
 "float64"``) against float32 lists (``"float32"``), the same seeds, everything else as
 docs/validation/accuracy.md's Table 1 case: N 1600 in 68.3 x 68.3 r_h (tau 0.4), epsilon
-0.5, r_h/2r_p 0.82, 20 t_K, seeds 1-3. For each run: vx_rms after the MSER relaxation time
+0.5, r_h/2r_p 0.82, 20 t_K, seeds 1-6. For each run: vx_rms after the MSER relaxation time
 (analysis.equilibrium, as Table 1), its error of the mean and fluctuation, and the deepest
 overlap. The runs are chaotic, so the two precisions' runs from one start part within an
 orbit: "nothing measurable" means the difference of the seed means lies within its standard
 error from the seed-to-seed spreads. Results: docs/validation/tree32.json and tree32.md.
 
-Expected cost: 6 runs of about 5 minutes on a free core (ringbox.tools.sweep, one worker per
+Expected cost: 12 runs of about 5 minutes on a free core (ringbox.tools.sweep, one worker per
 core).
 """
 
@@ -36,7 +36,7 @@ OUT = ROOT / "runs" / "tree32"
 DOCS = ROOT / "docs" / "validation"
 CASE = dict(n=1600, lx=68.3, ly=68.3, epsilon=0.5, rh_ratio=0.82, orbits=20.0,
             integrator="sei", gravity="tree", snapshot_every=1.0, checkpoint_every=0.5)
-SEEDS = (1, 2, 3)
+SEEDS = (1, 2, 3, 4, 5, 6)
 PRECISIONS = ("float64", "float32")
 
 
