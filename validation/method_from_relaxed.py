@@ -3,15 +3,17 @@ fastest one from the same relaxed state? (issue 13: Table 4's tau 0.3 row is 2.7
 paper with SEI, 1.674 +- 0.001 over 4 seeds against 1.72.)
 
     NUMBA_NUM_THREADS=1 python validation/method_from_relaxed.py [RUN.h5] [--orbits T] [--skip S]
+        [--methods own,hermite,sei2000,...] [--name NAME]
 
 From the checkpoint of RUN (default: the carried Table 4 tau 0.3 run, docs/carried/, relaxed at
-15 t_K), the ring is continued T orbits (default 4) twice: by RUN's own method and by Hermite
-with float64 direct gravity (everything else RUN's config). vx_rms and vz_rms are averaged over
-the last T - S orbits (S default 1: the first orbit after the switch is dropped), with the
-error of the mean from the autocorrelation (analysis.equilibrium). A Hermite run from a start-up
-state costs hours at this N (its first orbits take steps of the initial velocities); from a
-relaxed one it takes its equilibrium's steps. Results: docs/validation/method_from_relaxed.json
-and .md.
+15 t_K), the ring is continued T orbits (default 4) by each of ``--methods`` (default
+own,hermite): RUN's own method (``own``), Hermite with float64 direct gravity (``hermite``),
+and RUN's method with SEI's step t_K / K (``seiK``), everything else RUN's config. vx_rms and
+vz_rms are averaged over the last T - S orbits (S default 1: the first orbit after the switch
+is dropped), with the error of the mean from the autocorrelation (analysis.equilibrium). A
+Hermite run from a start-up state costs hours at this N (its first orbits take steps of the
+initial velocities); from a relaxed one it takes its equilibrium's steps (about 10000 an orbit
+here: Eq. 10). Results: docs/validation/NAME.json and .md (NAME default method_from_relaxed).
 
 Expected cost: about 2 minutes for SEI and 10-20 for Hermite on one core (N 5052, 4 t_K).
 """
@@ -39,6 +41,17 @@ PAPER = {"method": "Hermite, float64 direct", "integrator": "hermite", "gravity"
          "gravity_precision": "float64"}
 
 
+def method(key: str, cfg: RingConfig) -> tuple[str, dict]:
+    """(label, config changes) of a --methods entry."""
+    if key == "own":
+        return f"its own ({cfg.integrator}, t_K/{round(T_ORBIT / cfg.dt_sei)})", {}
+    if key == "hermite":
+        return PAPER["method"], {k: v for k, v in PAPER.items() if k != "method"}
+    if key.startswith("sei") and key[3:].isdigit():
+        return f"SEI at t_K/{key[3:]}", {"integrator": "sei", "dt_sei": T_ORBIT / int(key[3:])}
+    raise SystemExit(f"unknown method {key!r}: own, hermite or seiK (K steps an orbit)")
+
+
 def continued(cfg: RingConfig, state: State, orbits: float, skip: float, path: Path) -> dict:
     t0 = state.t
     sim = Simulation(cfg, pos=state.pos, vel=state.vel, t=t0)
@@ -63,6 +76,9 @@ def continued(cfg: RingConfig, state: State, orbits: float, skip: float, path: P
 def main(argv) -> None:
     orbits = float(argv[argv.index("--orbits") + 1]) if "--orbits" in argv else 4.0
     skip = float(argv[argv.index("--skip") + 1]) if "--skip" in argv else 1.0
+    methods = (argv[argv.index("--methods") + 1] if "--methods" in argv
+               else "own,hermite").split(",")
+    name = argv[argv.index("--name") + 1] if "--name" in argv else "method_from_relaxed"
     args = [a for i, a in enumerate(argv)
             if not a.startswith("--") and (i == 0 or not argv[i - 1].startswith("--"))]
     path = Path(args[0]) if args else DEFAULT_RUN
@@ -71,24 +87,24 @@ def main(argv) -> None:
     state = State.from_checkpoint(run.checkpoint, source=str(path))
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        for label, changes in (("its own", {}), (PAPER["method"], {
-                k: v for k, v in PAPER.items() if k != "method"})):
+        for label, changes in (method(m, cfg) for m in methods):
             row = continued(cfg.replace(**changes), state, orbits, skip, Path(tmp) / "c.h5")
             row["method"] = label
             rows.append(row)
             print(f"{label}: vx_rms {row['vx_rms']:.4f} +- {row['vx_rms_err']:.4f}, vz_rms "
                   f"{row['vz_rms']:.4f} +- {row['vz_rms_err']:.4f}, {row['steps_per_orbit']:.0f} "
                   f"steps/orbit, {row['wall_s']:.0f} s", flush=True)
-    a, b = rows
-    diff = b["vx_rms"] - a["vx_rms"]
-    err = math.hypot(a["vx_rms_err"], b["vx_rms_err"])
+    a = rows[0]
+    diffs = [(r["method"], r["vx_rms"] - a["vx_rms"], math.hypot(a["vx_rms_err"],
+                                                                 r["vx_rms_err"]))
+             for r in rows[1:]]
     result = {"run": str(path.relative_to(ROOT)) if path.is_relative_to(ROOT) else str(path),
               "config": {k: cfg.to_dict()[k] for k in ("n", "tau", "epsilon", "rh_ratio", "lx",
                                                        "ly", "integrator", "gravity",
                                                        "gravity_precision", "dt_sei",
                                                        "collision_checks")},
-              "rows": rows, "vx_difference": diff, "vx_difference_err": err}
-    (DOCS / "method_from_relaxed.json").write_text(json.dumps(result, indent=1) + "\n")
+              "rows": rows, "vx_differences": diffs}
+    (DOCS / f"{name}.json").write_text(json.dumps(result, indent=1) + "\n")
     lines = ["# The paper's method against the fastest, from one relaxed state "
              "(validation/method_from_relaxed.py)", "",
              f"From the checkpoint of `{result['run']}` at {a['from_orbits']:.2f} t_K "
@@ -103,9 +119,11 @@ def main(argv) -> None:
                      f"{r['vx_rms_err']:.4f} | {r['vz_rms']:.4f} ± {r['vz_rms_err']:.4f} | "
                      f"{r['vx_rms_fluct']:.4f} | {r['steps_per_orbit']:.0f} | "
                      f"{r['max_overlap']:.3f} | {r['wall_s']:.0f} |")
-    lines += ["", f"Hermite - its own: {diff:+.4f} ± {err:.4f} in vx_rms "
-              f"({'within' if abs(diff) <= 2 * err else 'OUTSIDE'} 2 combined errors)."]
-    (DOCS / "method_from_relaxed.md").write_text("\n".join(lines) + "\n")
+    lines.append("")
+    lines += [f"{label} - {a['method']}: {d:+.4f} ± {e:.4f} in vx_rms "
+              f"({'within' if abs(d) <= 2 * e else 'OUTSIDE'} 2 combined errors)."
+              for label, d, e in diffs]
+    (DOCS / f"{name}.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
 
