@@ -105,8 +105,10 @@ def main(argv) -> None:
                                                        "collision_checks")},
               "rows": rows, "vx_differences": diffs}
     (DOCS / f"{name}.json").write_text(json.dumps(result, indent=1) + "\n")
-    lines = ["# The paper's method against the fastest, from one relaxed state "
+    lines = ["# Methods continued from one relaxed state "
              "(validation/method_from_relaxed.py)", "",
+             f"Made by `NUMBA_NUM_THREADS=1 python validation/method_from_relaxed.py "
+             f"{' '.join(argv)}`.", "",
              f"From the checkpoint of `{result['run']}` at {a['from_orbits']:.2f} t_K "
              f"(N {cfg.n}, tau {cfg.tau:.4g}, epsilon {cfg.epsilon}, r_h/2r_p {cfg.rh_ratio}, "
              f"{cfg.lx:g} x {cfg.ly:g} r_h), {orbits:g} t_K each, averaged from "
