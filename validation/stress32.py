@@ -41,7 +41,6 @@ def compare(path: Path) -> dict:
     run = open_run(path)
     cfg = run.config
     box = ShearingBox(cfg["lx"], cfg["ly"])
-    masses = None
     worst_of_max, worst_own = np.zeros(3), np.zeros(3)
     for k in range(-min(SNAPSHOTS, run.n_snapshots), 0):
         snap = run.snapshot(k)

@@ -458,12 +458,16 @@ def _ratios(rows, r):
             peer["cpu_s_per_orbit"] / r["cpu_s_per_orbit"])
 
 
+def _fit_rows(rows, integrator, gravity, min_n):
+    """The ringbox rows of one method with n >= min_n: what the exponents are fitted over."""
+    return [r for r in rows if r["code"] == "ringbox" and r["gravity"] == gravity
+            and r["n"] >= min_n and r["integrator"] == integrator]
+
+
 def fit_exponent(rows, integrator="sei", gravity="tree", min_n=FIT_MIN_N, key="s_per_orbit"):
     """Least-squares slope of log ``key`` (s_per_orbit: wall; cpu_s_per_orbit: CPU) against
     log N over ringbox rows of that method with n >= min_n; None below two points."""
-    pts = sorted((r["n"], r[key]) for r in rows
-                 if r["code"] == "ringbox" and r["gravity"] == gravity and r["n"] >= min_n
-                 and r["integrator"] == integrator)
+    pts = sorted((r["n"], r[key]) for r in _fit_rows(rows, integrator, gravity, min_n))
     if len(pts) < 2:
         return None
     n, s = np.log(np.array(pts, float)).T
@@ -473,8 +477,7 @@ def fit_exponent(rows, integrator="sei", gravity="tree", min_n=FIT_MIN_N, key="s
 def nlogn_exponent(rows, gravity="tree") -> float:
     """The slope of log(N log N) against log N over the same N as fit_exponent: what "no faster
     than N log N" allows."""
-    ns = sorted({r["n"] for r in rows if r["code"] == "ringbox" and r["gravity"] == gravity
-                 and r["n"] >= FIT_MIN_N and r["integrator"] == "sei"})
+    ns = sorted({r["n"] for r in _fit_rows(rows, "sei", gravity, FIT_MIN_N)})
     x = np.log(np.array(ns, float))
     return float(np.polyfit(x, x + np.log(x), 1)[0])
 

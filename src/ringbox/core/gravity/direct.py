@@ -35,11 +35,13 @@ class DirectGravity(GravitySolver):
                                          *self.mass_args)
         return g
 
-    def stress(self, pos, vel, t):
-        # the exact float64 pair sum
-        from ..kernels.stress import stress_direct
+    STRESS_KERNEL = "stress_direct"  # kernels/stress.py's sum for ``stress``: exact, float64
 
-        return stress_direct(pos, *self.box.kernel_args(t), self.gm2, *self.mass_args)
+    def stress(self, pos, vel, t):
+        from ..kernels import stress as kernels
+
+        return getattr(kernels, self.STRESS_KERNEL)(pos, *self.box.kernel_args(t), self.gm2,
+                                                    *self.mass_args)
 
 
 class DirectGravity32(DirectGravity):
@@ -63,13 +65,10 @@ class DirectGravity32(DirectGravity):
                 + float(n * cls.RANGE_BYTES
                         * max(1, min(ACC32_MAX_RANGES, n // ACC32_PARTICLES_PER_RANGE))))
 
-    def stress(self, pos, vel, t):
-        # the same pair sum in float32: 2.9-3.3x faster (at N 21290 the float64 one was 11% of
-        # a whole run), its error 1e-7-1e-6 of W, that of the rounded positions
-        # (docs/validation/gravity_stress.md)
-        from ..kernels.stress import stress_direct32
-
-        return stress_direct32(pos, *self.box.kernel_args(t), self.gm2, *self.mass_args)
+    # the same pair sum in float32: 2.7-2.8x faster (at N 21290 the float64 one was 11% of a
+    # whole run), its error at most 4e-7 of max |W|, that of the rounded positions
+    # (docs/validation/gravity_stress.md)
+    STRESS_KERNEL = "stress_direct32"
 
     def acc(self, pos, vel, t):
         g = np.empty_like(pos)
