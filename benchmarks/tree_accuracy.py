@@ -6,6 +6,8 @@
     NUMBA_NUM_THREADS=2 python benchmarks/tree_accuracy.py threads [N]
     NUMBA_NUM_THREADS=1 python benchmarks/tree_accuracy.py acc [N ...]
     NUMBA_NUM_THREADS=2 python benchmarks/tree_accuracy.py work [N ...]
+    NUMBA_NUM_THREADS=2 python benchmarks/tree_accuracy.py multipole [WAKE.h5 ...]
+    NUMBA_NUM_THREADS=2 python benchmarks/tree_accuracy.py multipole_cost [N ...]
     python benchmarks/tree_accuracy.py vxrms TREE.h5 [DIRECT.h5]
 
 Results are printed as markdown rows and merged into docs/performance/tree_accuracy.json.
@@ -31,6 +33,16 @@ Results are printed as markdown rows and merged into docs/performance/tree_accur
 - work: the walk's work per particle (``tree_stats``: nodes taken whole, nodes cut at the window
   edges, pair terms of opened leaves, nodes opened) on the bench's initial states at the
   paper's tau 1.2 (``bench.case_config``: Table 3's boxes, a square box scaled to hold other N).
+- multipole: SEI's walk (``gravity_tree_acc32``, float32 lists, as tree32 runs it) with the
+  monopole and with quadrupoles (``multipole="quadrupole"``) against theta (MULTIPOLE_THETAS),
+  on the last snapshots of the carried Table 3 runs (tau 1.2 wakes, default N 5054, 21290 and
+  42780): errors against the direct sum (median, 99th percentile, maximum), the walk's work
+  per particle and its time (interleaved, medians), each relative to the monopole at the
+  default theta; the quadrupole's theta that matches the monopole's error is read off these
+  rows (docs/performance/tree_accuracy.md, "Quadrupoles in the walk").
+- multipole_cost: the same two walks' time at the bench's initial states at tau 1.2
+  (``bench.case_config``) for larger N, where no direct sum is affordable, at the monopole's
+  default theta and the quadrupole's MULTIPOLE_THETA.
 - vxrms: equilibrium vx_rms and vz_rms (analysis.equilibrium) of a tree run and a direct run of
   the same configuration over the same window of time, [T_MIN_ORBITS, the tree run's end], and
   each with MSER-5's own relaxation time inside that window (default DIRECT.h5: the Table 1
@@ -77,6 +89,11 @@ DIRECT_MAX_N = 100000
 ACC_NS = (5052, 21290, 42780, 100000)
 ACC_DIRECT_MAX_N = 50000  # the acc section's direct reference: about a minute at 42780
 GM = units.G * units.MASS
+CARRIED = Path(__file__).resolve().parents[1] / "docs" / "carried" / "reproduction" / "table3-fastest"
+MULTIPOLE_RUNS = tuple(str(CARRIED / f"n{n}.h5") for n in (5054, 21290, 42780))
+MULTIPOLE_THETAS = (0.5, 0.6, 0.7, 0.8, 0.9)
+MULTIPOLE_THETA = 0.7  # the quadrupole's theta for multipole_cost (read off the multipole rows)
+MULTIPOLE_COST_NS = (100000, 1000000)
 
 
 def paper_state(n):
@@ -306,6 +323,70 @@ def work_rows(ns):
     return rows
 
 
+def _acc32(state, theta, multipole):
+    pos, vel, lx, ly, off = state
+    out = np.empty_like(pos)
+    gravity_tree_acc32(pos, vel, lx, ly, off, GM, out, theta, multipole=multipole)
+    return out
+
+
+def multipole_rows(paths, repeats=5):
+    rows = []
+    print("| state | N | multipole | theta | err median | err p99 | err max | pair terms | "
+          "nodes whole | s | time / monopole at 0.5 |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    cases = [(m, th) for th in MULTIPOLE_THETAS for m in ("monopole", "quadrupole")]
+    for path in paths:
+        state = wake_state(path)
+        pos, vel, lx, ly, off = state
+        ref = np.empty_like(pos)
+        gravity_direct(pos, vel, lx, ly, off, GM, ref, np.empty_like(pos))
+        times = {c: [] for c in cases}
+        for c in cases:
+            _acc32(state, c[1], c[0])  # compile / warm
+        for _ in range(repeats):  # interleaved: a burst of load hits all alike
+            for c in cases:
+                times[c].append(median_time(partial(_acc32, state, c[1], c[0]), 1))
+        base = float(np.median(times[("monopole", TREE_THETA)]))
+        for m, th in cases:
+            e = np.linalg.norm(_acc32(state, th, m) - ref, axis=1) / np.linalg.norm(ref, axis=1)
+            st = tree_stats(pos, vel, lx, ly, off, th, multipole=m).mean(axis=0)
+            ts = float(np.median(times[(m, th)]))
+            row = dict(state=Path(path).stem, n=len(pos), multipole=m, theta=th,
+                       err_median=float(np.median(e)), err_p99=float(np.percentile(e, 99)),
+                       err_max=float(e.max()), pair_terms=float(st[2]), whole=float(st[0]),
+                       time_s=ts, time_ratio=ts / base)
+            rows.append(row)
+            print(f"| {row['state']} | {row['n']} | {m} | {th} | {row['err_median']:.2e} | "
+                  f"{row['err_p99']:.2e} | {row['err_max']:.2e} | {st[2]:.0f} | {st[0]:.0f} | "
+                  f"{ts:.4g} | {ts / base:.2f} |", flush=True)
+    return rows
+
+
+def multipole_cost_rows(ns, repeats=3):
+    from ringbox.tools.bench import case_config
+
+    rows = []
+    cases = (("monopole", TREE_THETA), ("quadrupole", MULTIPOLE_THETA))
+    print("| N | monopole theta 0.5 s | quadrupole theta " f"{MULTIPOLE_THETA} s | ratio |")
+    print("|---|---|---|---|")
+    for n in ns:
+        _, cfg = case_config(n)
+        pos, vel, _, _ = initial_conditions(cfg)
+        state = (pos, vel, cfg.lx, cfg.ly, 0.0)
+        times = {c: [] for c in cases}
+        for c in cases:
+            _acc32(state, c[1], c[0])
+        for _ in range(repeats):
+            for c in cases:
+                times[c].append(median_time(partial(_acc32, state, c[1], c[0]), 1))
+        tm, tq = (float(np.median(times[c])) for c in cases)
+        rows.append(dict(n=n, monopole_s=tm, quadrupole_s=tq, quadrupole_theta=MULTIPOLE_THETA,
+                         ratio=tm / tq))
+        print(f"| {n} | {tm:.4g} | {tq:.4g} | {tm / tq:.2f} |", flush=True)
+    return rows
+
+
 def main(argv):
     section = argv[0] if argv else "accuracy"
     if section in ("accuracy", "leaf"):
@@ -325,11 +406,15 @@ def main(argv):
         rows = acc_rows([int(a) for a in argv[1:]] or ACC_NS)
     elif section == "work":
         rows = work_rows([int(a) for a in argv[1:]] or WORK_NS)
+    elif section == "multipole":
+        rows = multipole_rows(argv[1:] or MULTIPOLE_RUNS)
+    elif section == "multipole_cost":
+        rows = multipole_cost_rows([int(a) for a in argv[1:]] or MULTIPOLE_COST_NS)
     elif section == "threads":
         rows = threads_rows(int(argv[1]) if len(argv) > 1 else 100000)
     else:
         raise SystemExit(f"unknown section {section!r}: accuracy, leaf, cost, threads, acc, "
-                         "work or vxrms")
+                         "work, multipole, multipole_cost or vxrms")
     save(section, rows)
 
 

@@ -72,6 +72,12 @@ DEFAULT_COLLISION_SWEEPS = 1
 # (docs/validation/collision_checks.md). Run files from before the key keep one (runfile.py).
 DEFAULT_COLLISION_CHECKS = 4
 DEFAULT_TREE_THETA = 0.5  # kernels.tree.TREE_THETA; docs/performance/tree_accuracy.md
+# The expansion of a tree node taken whole in SEI's acceleration walk (kernels.tree.MULTIPOLES):
+# "quadrupole" adds each node's traceless quadrupole (no jerk: SEI only), so a larger
+# tree_theta reaches the monopole's error (docs/performance/tree_accuracy.md, "Quadrupoles in
+# the walk"). The default stays the monopole: what every committed run used.
+TREE_MULTIPOLE_CHOICES = ("monopole", "quadrupole")
+DEFAULT_TREE_MULTIPOLE = "monopole"
 # Precision of the pair arithmetic of gravity="direct" under integrator="sei" (the kick's
 # acceleration-only kernel). float32 pair maths (positions rounded to float32, sums in float32,
 # each pair once) is 3.4-5x faster than float64 (kernel alone, docs/validation/accuracy.md); its
@@ -242,6 +248,7 @@ _RULES = {
                          lambda x: 1 <= x <= MAX_COLLISION_CHECKS),
     # above 1 a node could be taken whole by a particle inside it (kernels/tree.py)
     "tree_theta": (real_number, "in [0, 1]", lambda x: 0 <= x <= 1),
+    "tree_multipole": (_choice(TREE_MULTIPOLE_CHOICES), None, None),
     "slab_thickness": (real_number, "> 2 (particle radii)", lambda x: x > 2),
     "max_filling": (real_number, "in (0, 0.5)", lambda x: 0 < x < 0.5),
     "v_init": (real_number, f"in [0, {MAX_V_INIT:g}]", lambda x: 0 <= x <= MAX_V_INIT),
@@ -335,6 +342,7 @@ class RingConfig:
     # gravitational part costs one stress evaluation of the solver per sample
     record_viscosity: bool = True
     tree_theta: float = DEFAULT_TREE_THETA  # opening angle of gravity="tree" (0: exact)
+    tree_multipole: str = DEFAULT_TREE_MULTIPOLE  # gravity="tree": "quadrupole" (sei only)
     gravity_precision: str = DEFAULT_GRAVITY_PRECISION  # float32: sei only (direct, tree)
     restitution: str = DEFAULT_RESTITUTION  # the collision law (collision_laws.py): epsilon
     restitution_vc: float = DEFAULT_RESTITUTION_VC  # bridges, power: v_c, r_h Omega (0: none)
@@ -377,6 +385,13 @@ class RingConfig:
                 "give v_init > 0 or set q_init_min = 0."
             )
         _check_method(self.gravity, self.gravity_precision, self.integrator)
+        if (self.gravity == "tree" and self.tree_multipole != DEFAULT_TREE_MULTIPOLE
+                and INTEGRATORS[self.integrator].uses_jerk):
+            raise ConfigError(
+                f"tree_multipole = {self.tree_multipole} is implemented for the acceleration "
+                f"alone (integrator = sei), not for integrator = {self.integrator}, which "
+                "needs the jerk; use tree_multipole = monopole."
+            )
         COLLISION_LAWS[self.restitution].from_config(self)  # the law's keys it needs (ConfigError)
         diameter = 2.0 * self.r_p
         if min(self.lx, self.ly) < MIN_BOX_DIAMETERS * diameter:

@@ -20,6 +20,8 @@ TREE_BYTES = 96
 # level, and the masses in the tree's order, per particle (kernels/tree_build.py)
 TREE_MASS_LEVEL_BYTES = 16
 TREE_MASS_BYTES = 8
+# With quadrupoles: 6 float64 a node, about 0.09 nodes a particle (87381 at N 1e6, leaves of 32)
+TREE_QUAD_BYTES = 5
 
 
 class TreeGravity(GravitySolver):
@@ -40,6 +42,7 @@ class TreeGravity(GravitySolver):
         level = TREE_LEVEL_BYTES + TREE_MASS_LEVEL_BYTES * masses
         return super().memory_bytes(config, masses) + float(
             config.n * (TREE_BYTES + TREE_MASS_BYTES * masses
+                        + TREE_QUAD_BYTES * (config.tree_multipole == "quadrupole")
                         + level * split_levels(config.tree_theta)))
 
     def acc_jerk(self, pos, vel, t):
@@ -58,7 +61,8 @@ class TreeGravity(GravitySolver):
 
         g = np.zeros_like(pos)
         getattr(kernels, self.ACC_KERNEL)(pos, vel, *self.box.kernel_args(t), self.gm, g,
-                                          self.theta, masses=self.masses)
+                                          self.theta, masses=self.masses,
+                                          multipole=self.config.tree_multipole)
         return g
 
     def stress(self, pos, vel, t):

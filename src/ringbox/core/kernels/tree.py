@@ -10,7 +10,8 @@ sheet's thickness; z enters each node through its mass-weighted mean and its ext
 size in the opening test is the largest of its x, y and z extents). Built from 2-D Morton keys
 (21 bits per axis; keys and the gather in parallel, a stable numpy sort), the nodes breadth-first
 by binary searches on the sorted keys (serial: cheap), the leaves' moments in parallel and the
-internal nodes' from their children's, the split data in parallel over nodes. Nodes hold their
+internal nodes' from their children's, the split data (one sort per axis, then per level a
+partition of the parents' orders) in parallel over nodes. Nodes hold their
 particles' tight bounding box, count, centre of mass and mean velocity (equal masses); with
 per-particle masses, their mass instead of the count and the mass-weighted centre and velocity
 (the monopole of unequal masses), and every particle term is weighted by its mass.
@@ -59,10 +60,11 @@ kernels/tree_walk.py walks it (``_walk``, ``_walk_group``); this one is the publ
 import numpy as np
 
 from .stress import sum_rows
-from .tree_build import TREE_LEAF_SIZE, TREE_THETA, build_tree, split_levels
+from .tree_build import TREE_LEAF_SIZE, TREE_THETA, build_tree, node_quadrupoles, split_levels
 from .tree_walk import EDGE_MARGIN, _walk
 
-__all__ = ["EDGE_MARGIN", "TREE_LEAF_SIZE", "TREE_THETA", "build_tree", "gravity_tree",
+__all__ = ["EDGE_MARGIN", "MULTIPOLES", "TREE_LEAF_SIZE", "TREE_THETA", "build_tree",
+           "gravity_tree",
            "gravity_tree_acc", "gravity_tree_acc32", "split_levels", "stress_tree",
            "tree_stats"]
 
@@ -79,28 +81,45 @@ def gravity_tree(pos, vel, lx, ly, offset, gm, acc, jerk, theta=TREE_THETA,
     r_i, w the source's count or mass (not times gm): ``stress_tree`` turns it into W.
     """
     tree = build_tree(pos, vel, lx, ly, theta, leaf_size, masses)
-    _walk(tree, theta, lx, ly, offset, gm, acc, jerk, _NO_STATS, stress, None)
+    _walk(tree, theta, lx, ly, offset, gm, acc, jerk, _NO_STATS, stress, None, None)
+
+
+def _quadrupoles(tree, multipole):
+    """The walk's qd for ``multipole`` (MULTIPOLES): None for the monopole, else the nodes'
+    quadrupoles."""
+    if multipole == "monopole":
+        return None
+    if multipole != "quadrupole":
+        raise ValueError(f"multipole must be one of {MULTIPOLES}, not {multipole!r}")
+    _, s, node_i, node_f, _, ws = tree
+    return node_quadrupoles(s, node_i, node_f, ws)
 
 
 def gravity_tree_acc(pos, vel, lx, ly, offset, gm, acc, theta=TREE_THETA,
-                     leaf_size=TREE_LEAF_SIZE, masses=None):
+                     leaf_size=TREE_LEAF_SIZE, masses=None, multipole="monopole"):
     """acc[i] = gravity_tree's acceleration (overwrites), by the walk without the jerk's
     terms (its own compiled specialisation: the same nodes, lists and cuts, so the same
     approximation, to rounding). vel still builds the tree (the nodes' mean velocities, unused
-    here: the build is the same one)."""
+    here: the build is the same one). multipole "quadrupole": the nodes taken whole add their
+    quadrupole terms (kernels/tree_walk.py; the same nodes and lists otherwise), a smaller
+    error at the same theta, so the same error at a larger one
+    (docs/performance/tree_accuracy.md, "Quadrupoles in the walk")."""
     tree = build_tree(pos, vel, lx, ly, theta, leaf_size, masses)
-    _walk(tree, theta, lx, ly, offset, gm, acc, None, _NO_STATS, None, None)
+    _walk(tree, theta, lx, ly, offset, gm, acc, None, _NO_STATS, None, None,
+          _quadrupoles(tree, multipole))
 
 
 def gravity_tree_acc32(pos, vel, lx, ly, offset, gm, acc, theta=TREE_THETA,
-                       leaf_size=TREE_LEAF_SIZE, masses=None):
+                       leaf_size=TREE_LEAF_SIZE, masses=None, multipole="monopole"):
     """gravity_tree_acc with each group's interaction list summed in float32 pair arithmetic
     (positions relative to the group's first member, rounded to float32; the masked list and
     the edge cuts, a few percent of the terms, stay float64): the same approximation, plus
     float32's rounding, about 1e-6 of |a|, a thousand times below the tree's own error (tests:
-    tests/test_tree.py; cost: docs/performance/tree_accuracy.md)."""
+    tests/test_tree.py; cost: docs/performance/tree_accuracy.md). multipole: as for
+    gravity_tree_acc (the quadrupole list is summed in float64)."""
     tree = build_tree(pos, vel, lx, ly, theta, leaf_size, masses)
-    _walk(tree, theta, lx, ly, offset, gm, acc, None, _NO_STATS, None, _F32_LISTS)
+    _walk(tree, theta, lx, ly, offset, gm, acc, None, _NO_STATS, None, _F32_LISTS,
+          _quadrupoles(tree, multipole))
 
 
 def stress_tree(pos, vel, lx, ly, offset, gm2, theta=TREE_THETA, leaf_size=TREE_LEAF_SIZE,
@@ -110,26 +129,31 @@ def stress_tree(pos, vel, lx, ly, offset, gm2, theta=TREE_THETA, leaf_size=TREE_
     with masses None, else G). One walk, compiled without the acceleration and the jerk."""
     rows = np.empty((pos.shape[0], 3))
     tree = build_tree(pos, vel, lx, ly, theta, leaf_size, masses)
-    _walk(tree, theta, lx, ly, offset, 1.0, None, None, _NO_STATS, rows, None)  # stress alone
+    _walk(tree, theta, lx, ly, offset, 1.0, None, None, _NO_STATS, rows, None, None)  # stress
     if masses is not None:
         rows *= np.asarray(masses, dtype=np.float64).reshape(-1, 1)
     return -0.5 * gm2 * sum_rows(rows)
 
 
 _NO_STATS = np.zeros((1, 5), dtype=np.int64)
+# the expansion of a node taken whole: gravity_tree_acc's and gravity_tree_acc32's multipole
+MULTIPOLES = ("monopole", "quadrupole")
 _F32_LISTS = np.zeros(1, dtype=np.float32)  # _walk's f32 flag: an array, the float32 lists
 
 
 def tree_stats(pos, vel, lx, ly, offset, theta=TREE_THETA, leaf_size=TREE_LEAF_SIZE,
-               masses=None):
+               masses=None, multipole="monopole"):
     """Work per particle of one walk, (N, 5): nodes taken whole, nodes taken split, leaf
     particles visited (pair terms, counted or masked), nodes opened; and the number of
     particles the field counted (whole, split or one by one, itself included), which is N
     when each is counted exactly once. With masses, that last column is the mass the field
     counted, rounded to an integer: the total mass when each particle is counted exactly once
-    (exact for integer masses). For the benchmarks and the tests."""
-    acc, jerk = np.empty_like(pos), np.empty_like(pos)
+    (exact for integer masses). For the benchmarks and the tests. multipole "quadrupole":
+    the acceleration walk with quadrupoles (the same work but for the nodes' terms)."""
+    acc = np.empty_like(pos)
     stats = np.zeros((len(pos), 5), dtype=np.int64)
     tree = build_tree(pos, vel, lx, ly, theta, leaf_size, masses)
-    _walk(tree, theta, lx, ly, offset, 1.0, acc, jerk, stats, None, None)
+    qd = _quadrupoles(tree, multipole)
+    jerk = np.empty_like(pos) if qd is None else None
+    _walk(tree, theta, lx, ly, offset, 1.0, acc, jerk, stats, None, None, qd)
     return stats

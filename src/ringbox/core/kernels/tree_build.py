@@ -5,7 +5,9 @@ algorithm is described in kernels/tree.py, the walk is in kernels/tree_walk.py. 
 Morton keys (21 bits per axis; keys and the gather in parallel, a stable numpy sort), the nodes
 breadth-first by binary searches on the sorted keys (serial: cheap), the leaves' moments in
 parallel and the internal nodes' from their children's, the split data (the particles of the top
-levels' nodes sorted by x and by y, with running sums) in parallel over nodes.
+levels' nodes sorted by x and by y, with running sums) from one stable sort per axis, each
+level a stable partition of its parents' orders, in parallel over nodes; the nodes'
+quadrupoles (``node_quadrupoles``) only for a walk that takes them.
 
 Masses (``masses``, optional): a node's _CNT is then its mass (the sum of its particles'
 masses) instead of its count, its centre and velocity the mass-weighted means, and the split
@@ -240,6 +242,52 @@ def _moments(s, node_i, theta, ws):
     return node_f
 
 
+# node quadrupole columns (node_quadrupoles): xx, xy, xz, yy, yz, zz of the traceless tensor
+_NQ = 6
+
+
+@nb.njit(inline="always")
+def _add_quadrupole(q, nd, w, dx, dy, dz):
+    """q[nd] += w (3 d d - |d|^2 I) for d = (dx, dy, dz): a point mass w at d from the centre."""
+    d2 = dx * dx + dy * dy + dz * dz
+    q[nd, 0] += w * (3.0 * dx * dx - d2)
+    q[nd, 1] += w * (3.0 * dx * dy)
+    q[nd, 2] += w * (3.0 * dx * dz)
+    q[nd, 3] += w * (3.0 * dy * dy - d2)
+    q[nd, 4] += w * (3.0 * dy * dz)
+    q[nd, 5] += w * (3.0 * dz * dz - d2)
+
+
+@nb.njit(parallel=True, cache=True)
+def node_quadrupoles(s, node_i, node_f, ws):
+    """Each node's traceless quadrupole about its centre of mass, (n_nodes, _NQ):
+    Q_ab = sum_p w_p (3 d_a d_b - |d|^2 delta_ab), d = r_p - the centre, w_p 1 or the masses ws
+    (the tree's order). Leaves from their particles in parallel; internal nodes, children
+    before parents, from their children's by the parallel-axis rule Q = sum_c [Q_c + w_c (3 D D
+    - |D|^2 I)], D = the child's centre - the node's: exact, so every node's Q is its
+    particles' (tests/test_tree_quadrupole.py). Only the acceleration walk takes it
+    (kernels/tree.py, multipole "quadrupole")."""
+    n_nodes = node_i.shape[0]
+    q = np.zeros((n_nodes, _NQ))
+    for nd in nb.prange(n_nodes):
+        if node_i[nd, _CHILD] >= 0:
+            continue
+        cx, cy, cz = node_f[nd, _CX], node_f[nd, _CY], node_f[nd, _CZ]
+        for p in range(node_i[nd, _START], node_i[nd, _END]):
+            _add_quadrupole(q, nd, _w_val(_w_at(ws, p)), s[0, p] - cx, s[1, p] - cy,
+                            s[2, p] - cz)
+    for nd in range(n_nodes - 1, -1, -1):
+        c0 = node_i[nd, _CHILD]
+        if c0 < 0:
+            continue
+        for c in range(c0, c0 + node_i[nd, _NCHILD]):
+            for k in range(_NQ):
+                q[nd, k] += q[c, k]
+            _add_quadrupole(q, nd, node_f[c, _CNT], node_f[c, _CX] - node_f[nd, _CX],
+                            node_f[c, _CY] - node_f[nd, _CY], node_f[c, _CZ] - node_f[nd, _CZ])
+    return q
+
+
 def split_levels(theta):
     """Levels 1..L whose nodes can be cut by a window edge: a node straddling an edge is
     about half a box side from the group, so it is taken (cut) once its size is below about
@@ -252,35 +300,63 @@ def split_levels(theta):
     return max(1, math.ceil(math.log2(2.0 / theta)) + 2)
 
 
-@nb.njit(parallel=True, fastmath=True, cache=True)
+@nb.njit(parallel=True, cache=True)
 def _split_data(s, node_i, n_levels, ws):
     """For the nodes of levels 1..n_levels: their particles sorted by x (axis 0) and by y
     (axis 1), perm[axis, level - 1, q] (indices into s), that coordinate in that order,
     coord[axis, level - 1, q] (contiguous, for the binary searches), and the running sums of
     x, y, z, vx, vy, vz along each order within each node, pre[axis, level - 1, q, :]
     (inclusive); with weights ws (masses in the tree's order), of m x, ..., m vz and, in
-    column _PRE_M, of m."""
+    column _PRE_M, of m.
+
+    The orders come from one stable sort of all particles per axis, then level by level a
+    stable partition of each parent's order into its children (their particle ranges are
+    contiguous and partition the parent's): O(N) a level instead of a sort of every node
+    (0.92-0.99 s of a 1.30 s build at N 1e6 before; docs/performance/tree_accuracy.md). Ties
+    in a coordinate keep the tree's order at every level."""
     n = s.shape[1]
     perm = np.empty((2, n_levels, n), dtype=np.int64)
     coord = np.empty((2, n_levels, n))
     pre = np.empty((2, n_levels, n, _count(ws, _PRE, 1)))
-    nodes = np.nonzero((node_i[:, _LEVEL] >= 1) & (node_i[:, _LEVEL] <= n_levels))[0]
-    for t in nb.prange(2 * nodes.shape[0]):
-        axis = t % 2
-        nd = nodes[t // 2]
-        lev = node_i[nd, _LEVEL] - 1
-        a, b = node_i[nd, _START], node_i[nd, _END]
-        idx = np.argsort(s[axis, a:b])
-        run = np.zeros(_count(ws, _PRE, 1))
-        for q in range(b - a):
-            p = a + idx[q]
-            perm[axis, lev, a + q] = p
-            coord[axis, lev, a + q] = s[axis, p]
-            wp = _w_at(ws, p)
-            for d in range(6):
-                run[d] += _w_mul(wp, s[d, p])
-                pre[axis, lev, a + q, d] = run[d]
-            _pre_mass(pre, axis, lev, a + q, run, wp)
+    if n_levels == 0:
+        return perm, coord, pre
+    root = np.empty((2, n), dtype=np.int64)
+    for axis in nb.prange(2):
+        root[axis] = np.argsort(s[axis], kind="mergesort")
+    rows = np.empty((n, 6))  # each particle's six values in one cache line for the sums
+    for p in nb.prange(n):
+        for d in range(6):
+            rows[p, d] = s[d, p]
+    for lev in range(1, n_levels + 1):
+        parents = np.nonzero((node_i[:, _LEVEL] == lev - 1) & (node_i[:, _CHILD] >= 0))[0]
+        for t in nb.prange(2 * parents.shape[0]):
+            axis = t % 2
+            nd = parents[t // 2]
+            a, b = node_i[nd, _START], node_i[nd, _END]
+            c0, nc = node_i[nd, _CHILD], node_i[nd, _NCHILD]
+            cursor = np.empty(nc, dtype=np.int64)
+            for c in range(nc):
+                cursor[c] = node_i[c0 + c, _START]
+            for q in range(a, b):
+                p = root[axis, q] if lev == 1 else perm[axis, lev - 2, q]
+                c = 0
+                while p >= node_i[c0 + c, _END]:
+                    c += 1
+                perm[axis, lev - 1, cursor[c]] = p
+                cursor[c] += 1
+        nodes = np.nonzero(node_i[:, _LEVEL] == lev)[0]
+        for t in nb.prange(2 * nodes.shape[0]):
+            axis = t % 2
+            nd = nodes[t // 2]
+            run = np.zeros(_count(ws, _PRE, 1))
+            for q in range(node_i[nd, _START], node_i[nd, _END]):
+                p = perm[axis, lev - 1, q]
+                coord[axis, lev - 1, q] = rows[p, axis]
+                wp = _w_at(ws, p)
+                for d in range(6):
+                    run[d] += _w_mul(wp, rows[p, d])
+                    pre[axis, lev - 1, q, d] = run[d]
+                _pre_mass(pre, axis, lev - 1, q, run, wp)
     return perm, coord, pre
 
 

@@ -35,6 +35,12 @@ Float32 lists (f32 not None: tree32's kick, ``gravity_tree_acc32``, jerk None): 
 interaction list is copied once to float32 relative to its first member (_lists32) and each
 member sums it in float32 (_sum_list32); the masked list and the edge cuts stay float64.
 
+Quadrupoles (qd not None: node_quadrupoles' moments, jerk None): a node taken whole goes on a
+quadrupole list of its own instead of the interaction list (_put_whole), and each member sums
+its monopole and quadrupole terms there (_sum_quad, float64 also with f32 lists); the
+particles, the masked list and the edge cuts are as without (the cut nodes' parts stay
+monopoles: their opening test is the stricter one of _edge_cut).
+
 That case analysis stays inline in _walk_group's loop: a helper returning a case code for the
 loop to dispatch on made the walk 10% slower (measured at N 20000), the branches no longer
 falling through as they do here.
@@ -82,6 +88,7 @@ _MASKED = 8  # masked list rows: x, y, z, vx, vy, vz, image k, m (and the mass, 
 _MASKED_M = 8  # the masked list's mass row, with masses
 _EDGE_COLS = 9  # _edge_sums' columns: six sums, mass taken, tested one by one, nodes taken
 _EDGE_ST = 9  # with stress, its three sums (xx, xy, yy) in columns 9..11
+_QUAD = 9  # quadrupole list rows: centre x, y, z, mass, Q xx, xy, xz, yy, yz
 
 
 def _add3(out, r, c, a, b, d, target):
@@ -132,6 +139,78 @@ def _sum_list32(xi, yi, zi, l32, n):
         ax += w * px
         ay += w * py
         az += w * pz
+    return ax, ay, az
+
+
+def _quad_buf(qd):
+    """The group's quadrupole list (_QUAD rows, _LIST0 long; it grows), or a placeholder of
+    one column when the walk has no quadrupoles (qd None)."""
+
+
+@overload(_quad_buf, inline="always")
+def _ov_quad_buf(qd):
+    if _uniform(qd):
+        return lambda qd: np.empty((_QUAD, 1))
+    return lambda qd: np.empty((_QUAD, _LIST0))
+
+
+def _put_whole(lst, n_list, qls, n_q, node_f, nd, sx, sy, svy, qd):
+    """Node nd taken whole at shift (sx, sy, svy): without quadrupoles (qd None) a monopole
+    entry on the interaction list, as a particle is; with them (qd: node_quadrupoles), an
+    entry on the quadrupole list (centre, mass, Q's xx, xy, xz, yy, yz: a shift moves the
+    centre, not Q). Returns (lst, n_list, qls, n_q)."""
+
+
+@overload(_put_whole, inline="always")
+def _ov_put_whole(lst, n_list, qls, n_q, node_f, nd, sx, sy, svy, qd):
+    if _uniform(qd):
+        def mono(lst, n_list, qls, n_q, node_f, nd, sx, sy, svy, qd):
+            lst = _put(lst, n_list, node_f[nd, _CX] + sx, node_f[nd, _CY] + sy,
+                       node_f[nd, _CZ], node_f[nd, _VX], node_f[nd, _VY] + svy,
+                       node_f[nd, _VZ], node_f[nd, _CNT])
+            return lst, n_list + 1, qls, n_q
+
+        return mono
+
+    def quad(lst, n_list, qls, n_q, node_f, nd, sx, sy, svy, qd):
+        qls = _grown(qls, n_q)
+        qls[0, n_q] = node_f[nd, _CX] + sx
+        qls[1, n_q] = node_f[nd, _CY] + sy
+        qls[2, n_q] = node_f[nd, _CZ]
+        qls[3, n_q] = node_f[nd, _CNT]
+        for k in range(5):  # zz = -(xx + yy): traceless
+            qls[4 + k, n_q] = qd[nd, k]
+        return lst, n_list, qls, n_q + 1
+
+    return quad
+
+
+@nb.njit(fastmath=True, cache=True, boundscheck=False)
+def _sum_quad(xi, yi, zi, qls, n):
+    """The acceleration of the first n entries of a quadrupole list on a member at (xi, yi,
+    zi): per node, with d its centre minus the member (G = 1),
+        M d / r^3 - Q d / r^5 + (5/2) (d.Q.d) d / r^7,
+    the monopole and the traceless quadrupole Q = sum m (3 x x - |x|^2 I) about the centre
+    (the field of -grad of -(M / r + x.Q.x / (2 r^5)) at x = -d). A node taken whole never
+    holds the member, so r > 0."""
+    ax = ay = az = 0.0
+    for j in range(n):
+        dx = qls[0, j] - xi
+        dy = qls[1, j] - yi
+        dz = qls[2, j] - zi
+        rinv = 1.0 / np.sqrt(dx * dx + dy * dy + dz * dz)
+        rinv2 = rinv * rinv
+        rinv3 = rinv * rinv2
+        rinv5 = rinv3 * rinv2
+        qxx, qxy, qxz, qyy, qyz = qls[4, j], qls[5, j], qls[6, j], qls[7, j], qls[8, j]
+        qzz = -(qxx + qyy)
+        qdx = qxx * dx + qxy * dy + qxz * dz
+        qdy = qxy * dx + qyy * dy + qyz * dz
+        qdz = qxz * dx + qyz * dy + qzz * dz
+        f = qls[3, j] * rinv3 + 2.5 * (dx * qdx + dy * qdy + dz * qdz) * rinv5 * rinv2
+        ax += f * dx - qdx * rinv5
+        ay += f * dy - qdy * rinv5
+        az += f * dz - qdz * rinv5
     return ax, ay, az
 
 
@@ -572,14 +651,17 @@ def _put_edge(edge, n, coord, cut, a, b, ks, ms):
 
 
 @nb.njit(inline="always")
-def _member_sums(gs, ge, s, order, lists, edge_out, counts, box, gm, out, ws, st, f32):
+def _member_sums(gs, ge, s, order, lists, edge_out, counts, box, gm, out, ws, st, f32,
+                 quads):
     """Each member's field (rows gs..ge-1 of s, rows order[p] of out = (acc, jerk, stats)):
     the interaction list, the masked list (lists = (lst, n_list, msk, n_msk)) and its share of
     the cut nodes (edge_out of _edge_sums); stats when it has N rows, from the group's
     counts = (nodes taken whole, nodes opened); its stress sums in row order[p] of st (not
     times gm) when st is not None; with f32 not None, the interaction list summed in float32
-    (acceleration only)."""
+    (acceleration only); quads = (quadrupole list, its length): the nodes taken whole when
+    the walk has quadrupoles (acceleration only; length 0 without)."""
     lst, n_list, msk, n_msk = lists
+    qls, n_q = quads
     g_mono, g_open = counts
     acc, jerk, stats = out
     count = stats.shape[0] > 1
@@ -587,10 +669,15 @@ def _member_sums(gs, ge, s, order, lists, edge_out, counts, box, gm, out, ws, st
     if count:
         for j in range(n_list):
             seen0 += lst[6, j]
+        for j in range(n_q):
+            seen0 += qls[3, j]
     l32 = _lists32(lst, n_list, s, gs, f32)
     for p in range(gs, ge):
         me = (s[0, p], s[1, p], s[2, p], s[3, p], s[4, p], s[5, p])
         ax, ay, az, jx, jy, jz = _list_sums(me, lst, n_list, l32, s, gs)
+        if n_q > 0:
+            cx, cy, cz = _sum_quad(me[0], me[1], me[2], qls, n_q)
+            ax, ay, az = ax + cx, ay + cy, az + cz
         bx, by, bz, kx, ky, kz, cw = _sum_masked(me, msk, n_msk, box, ws)
         er = edge_out[p - gs]
         ax, ay, az = ax + er[0], ay + er[1], az + er[2]
@@ -602,7 +689,7 @@ def _member_sums(gs, ge, s, order, lists, edge_out, counts, box, gm, out, ws, st
         if count:
             stats[i, 0] = g_mono
             stats[i, 1] = n_split_taken
-            stats[i, 2] = n_list - g_mono + n_msk + n_amb
+            stats[i, 2] = n_list - (g_mono - n_q) + n_msk + n_amb  # the lists' particles
             stats[i, 3] = g_open
             stats[i, 4] = int(seen0 + cw + 0.5)
         _store3(acc, i, gm, ax + bx, ay + by, az + bz)
@@ -610,10 +697,11 @@ def _member_sums(gs, ge, s, order, lists, edge_out, counts, box, gm, out, ws, st
 
 
 @nb.njit(fastmath=True, cache=True)
-def _walk_group(g, bufs, tree, inv_theta, box, gm, acc, jerk, stats, ws, st, f32):
+def _walk_group(g, bufs, tree, inv_theta, box, gm, acc, jerk, stats, ws, st, f32, qd):
     """Rows of the particles of leaf g (the group); bufs = (stack, list, masked list, edge
-    list); ws the tree's weights (masses in the tree's order, or None); st the stress rows,
-    or None (the module's docstring). The tree is walked
+    list, quadrupole list); ws the tree's weights (masses in the tree's order, or None); st
+    the stress rows, or None; qd the nodes' quadrupoles, or None (the module's docstring).
+    The tree is walked
     once per image shift for the whole group, against the group's tight box; with W the
     members' windows (shifted into the node's frame):
     - a node outside the union of W is skipped: it is outside every member's window;
@@ -634,14 +722,14 @@ def _walk_group(g, bufs, tree, inv_theta, box, gm, acc, jerk, stats, ws, st, f32
     At each shift those cases partition the tree, so every particle is counted once, at its
     nearest image, for every member. Each member then sums both lists in branch-free,
     vectorised loops. Returns the (possibly grown) buffers."""
-    stack, lst, msk, edge = bufs
+    stack, lst, msk, edge, qls = bufs
     order, s, node_i, node_f, split = tree
     n_split = split[0].shape[1]
     lx, ly, offset = box
     marg = EDGE_MARGIN * (lx + ly)
     gbox, win = _group_windows(node_f, g, box, marg)
     ix0, ix1, iy0, iy1, ux0, ux1, uy0, uy1 = win
-    n_list = n_msk = n_edge = g_mono = g_open = 0
+    n_list = n_msk = n_edge = n_q = g_mono = g_open = 0
     for ks in range(-1, 2):
         sx = ks * lx
         svy = -ks * SHEAR * lx
@@ -663,11 +751,9 @@ def _walk_group(g, bufs, tree, inv_theta, box, gm, acc, jerk, stats, ws, st, f32
                 x_in = x0 > ix0 and x1 < ix1
                 y_in = y0 > iy0 and y1 < iy1
                 if x_in and y_in:  # inside the intersection of W
-                    if _whole(node_f, nd, sx, sy, gbox):  # a monopole
-                        lst = _put(lst, n_list, node_f[nd, _CX] + sx, node_f[nd, _CY] + sy,
-                                   node_f[nd, _CZ], node_f[nd, _VX], node_f[nd, _VY] + svy,
-                                   node_f[nd, _VZ], node_f[nd, _CNT])
-                        n_list += 1
+                    if _whole(node_f, nd, sx, sy, gbox):  # taken whole
+                        lst, n_list, qls, n_q = _put_whole(lst, n_list, qls, n_q, node_f, nd,
+                                                           sx, sy, svy, qd)
                         g_mono += 1
                         continue
                     if leaf:
@@ -693,14 +779,16 @@ def _walk_group(g, bufs, tree, inv_theta, box, gm, acc, jerk, stats, ws, st, f32
     gs, ge = node_i[g, _START], node_i[g, _END]
     edge_out = _edge_sums(edge, n_edge, gs, ge, s, split, box, marg, ws, st, acc, jerk)
     _member_sums(gs, ge, s, order, (lst, n_list, msk, n_msk), edge_out, (g_mono, g_open), box,
-                 gm, (acc, jerk, stats), ws, st, f32)
-    return lst, msk, edge
+                 gm, (acc, jerk, stats), ws, st, f32, (qls, n_q))
+    return lst, msk, edge, qls
 
 
 @nb.njit(parallel=True, cache=True)
-def _walk(tree, theta, lx, ly, offset, gm, acc, jerk, stats, st, f32):
+def _walk(tree, theta, lx, ly, offset, gm, acc, jerk, stats, st, f32, qd):
     """acc, jerk (and stats, when it has N rows; the stress sums, when st is an (N, 3) array
-    and not None; the interaction lists in float32 when f32 is not None, acc alone) of every
+    and not None; the interaction lists in float32 when f32 is not None, acc alone; the nodes
+    taken whole with their quadrupoles qd, node_quadrupoles', when qd is not None, acc alone)
+    of every
     particle: a prange over the groups (the tree's leaves); tree:
     build_tree's tuple (its weights ws last). A prange body takes
     no tuple from outside: the tree's arrays and the box go in one by one and are packed again
@@ -719,6 +807,6 @@ def _walk(tree, theta, lx, ly, offset, gm, acc, jerk, stats, st, f32):
         if grp < n_groups:
             bufs = (np.empty(_STACK, dtype=np.int64), np.empty((7, _LIST0)),
                     np.empty((_count(ws, _MASKED, 1), _LIST0)),
-                    np.empty((9, _EDGE0), dtype=np.int64))
+                    np.empty((9, _EDGE0), dtype=np.int64), _quad_buf(qd))
             _walk_group(leaves[grp], bufs, (order, s, node_i, node_f, (perm, coord, pre)),
-                        inv_theta, (lx, ly, offset), gm, acc, jerk, stats, ws, st, f32)
+                        inv_theta, (lx, ly, offset), gm, acc, jerk, stats, ws, st, f32, qd)
