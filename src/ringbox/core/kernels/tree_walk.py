@@ -81,7 +81,11 @@ from .tree_build import (
 
 EDGE_MARGIN = 1e-9  # whole-node window tests keep this fraction of lx + ly from the edges
 
-_LIST0 = 1024  # initial interaction and masked list lengths per group (they grow)
+_LIST0 = 1024  # initial interaction and masked list lengths per task (they grow)
+# groups per task of the walk: n_groups // GROUPS_PER_BLOCK_DIV, between 1 and
+# GROUPS_PER_BLOCK (docs/performance/tree_accuracy.md, "Blocks of groups")
+GROUPS_PER_BLOCK = 16
+GROUPS_PER_BLOCK_DIV = 512
 _EDGE0 = 128  # initial edge list length per group
 _STACK = 4 * (_BITS + 2)  # depth-first stack: at most 3 siblings wait per level
 _MASKED = 8  # masked list rows: x, y, z, vx, vy, vz, image k, m (and the mass, with masses)
@@ -483,17 +487,26 @@ def _put_masked(lst, n, s, a, b, ks, ms, ws):
 
 
 @nb.njit(inline="always")
-def _lower_bound_branchless(keys, a, b, value):
-    """_lower_bound without data-dependent branches: its steps depend only on b - a, the
-    same for every member of a group, so they predict, and the halving is a select."""
+def _lower_bounds(keys, a, b, values, found):
+    """found[r] = _lower_bound(keys, a, b, values[r]) for every r: the members' searches in
+    lockstep. The halving steps depend only on b - a, so all members take the same steps,
+    without data-dependent branches (the halving is a select), and the loads of one step are
+    independent, so their latencies overlap (one search after another was about 30% of the
+    walk at N 1e6: docs/performance/tree_accuracy.md)."""
+    m = values.shape[0]
+    for r in range(m):
+        found[r] = a
     length = b - a
     while length > 1:
         half = length >> 1
-        a = a + half if keys[a + half - 1] < value else a
+        for r in range(m):
+            j = found[r]
+            found[r] = j + half if keys[j + half - 1] < values[r] else j
         length -= half
-    if length == 1 and keys[a] < value:
-        a += 1
-    return a
+    if length == 1:
+        for r in range(m):
+            if keys[found[r]] < values[r]:
+                found[r] += 1
 
 
 @nb.njit(inline="always", fastmath=True)
@@ -518,6 +531,8 @@ def _edge_sums(edge, n_edge, gs, ge, s, split, box, marg, ws, st, acc, jerk):
                         pre.reshape((flat, _count(ws, _PRE, 1))))
     n_split = coord.shape[0] // (2 * n)
     out = np.zeros((ge - gs, _count(st, _EDGE_COLS, 3)))
+    value = np.empty(ge - gs)  # each member's cut less the margin
+    found = np.empty(ge - gs, dtype=np.int64)  # its place in the band
     for e in range(n_edge):
         axis, lev, a, b = edge[0, e], edge[1, e], edge[2, e], edge[3, e]
         q0, q1, hi_in, ks, ms = edge[4, e], edge[5, e], edge[6, e], edge[7, e], edge[8, e]
@@ -530,11 +545,14 @@ def _edge_sums(edge, n_edge, gs, ge, s, split, box, marg, ws, st, acc, jerk):
         else:
             cut0 = -sy + (-0.5 * ly if hi_in else 0.5 * ly)
         for r in range(ge - gs):
+            value[r] = s[axis, gs + r] + cut0 - marg
+        _lower_bounds(coord, base + q0, base + q1, value, found)
+        for r in range(ge - gs):
             p = gs + r
             xi, yi, zi = s[0, p], s[1, p], s[2, p]
             vxi, vyi, vzi = s[3, p], s[4, p], s[5, p]
             cut = s[axis, p] + cut0
-            j0 = _lower_bound_branchless(coord, base + q0, base + q1, cut - marg)
+            j0 = found[r]
             j1 = j0
             while j1 < base + q1 and coord[j1] < cut + marg:
                 j1 += 1
@@ -798,15 +816,24 @@ def _walk(tree, theta, lx, ly, offset, gm, acc, jerk, stats, st, f32, qd):
     inv_theta = 1.0 / theta if theta > 0.0 else np.inf
     leaves = np.nonzero(node_i[:, _CHILD] < 0)[0]
     n_groups = leaves.shape[0]
-    # tasks interleaved over the Morton order, so that each thread's contiguous share of
-    # tasks spreads over the whole box (clumps do not load one thread)
+    # a task is a block of consecutive groups (neighbours in the Morton order: their cut
+    # nodes' bands and lists overlap, so the split data they read stays in cache, and the
+    # buffers are reused); blocks interleaved over the Morton order, so that each thread's
+    # contiguous share of tasks spreads over the whole box (clumps do not load one thread)
+    block = min(max(n_groups // GROUPS_PER_BLOCK_DIV, 1), GROUPS_PER_BLOCK)
+    n_blocks = (n_groups + block - 1) // block
     stride = 16
-    per = (n_groups + stride - 1) // stride
+    per = (n_blocks + stride - 1) // stride
     for t in nb.prange(per * stride):
-        grp = (t % per) * stride + t // per  # a permutation of range(per * stride)
-        if grp < n_groups:
-            bufs = (np.empty(_STACK, dtype=np.int64), np.empty((7, _LIST0)),
-                    np.empty((_count(ws, _MASKED, 1), _LIST0)),
-                    np.empty((9, _EDGE0), dtype=np.int64), _quad_buf(qd))
-            _walk_group(leaves[grp], bufs, (order, s, node_i, node_f, (perm, coord, pre)),
-                        inv_theta, (lx, ly, offset), gm, acc, jerk, stats, ws, st, f32, qd)
+        blk = (t % per) * stride + t // per  # a permutation of range(per * stride)
+        if blk < n_blocks:
+            stack = np.empty(_STACK, dtype=np.int64)
+            lst = np.empty((7, _LIST0))
+            msk = np.empty((_count(ws, _MASKED, 1), _LIST0))
+            edge = np.empty((9, _EDGE0), dtype=np.int64)
+            qls = _quad_buf(qd)
+            for grp in range(blk * block, min((blk + 1) * block, n_groups)):
+                lst, msk, edge, qls = _walk_group(
+                    leaves[grp], (stack, lst, msk, edge, qls),
+                    (order, s, node_i, node_f, (perm, coord, pre)),
+                    inv_theta, (lx, ly, offset), gm, acc, jerk, stats, ws, st, f32, qd)
