@@ -89,7 +89,8 @@ DIRECT_MAX_N = 100000
 ACC_NS = (5052, 21290, 42780, 100000)
 ACC_DIRECT_MAX_N = 50000  # the acc section's direct reference: about a minute at 42780
 GM = units.G * units.MASS
-CARRIED = Path(__file__).resolve().parents[1] / "docs" / "carried" / "reproduction" / "table3-fastest"
+CARRIED = (Path(__file__).resolve().parents[1] / "docs" / "carried" / "reproduction"
+           / "table3-fastest")
 MULTIPOLE_RUNS = tuple(str(CARRIED / f"n{n}.h5") for n in (5054, 21290, 42780))
 MULTIPOLE_THETAS = (0.5, 0.6, 0.7, 0.8, 0.9)
 MULTIPOLE_THETA = 0.7  # the quadrupole's theta for multipole_cost (read off the multipole rows)
@@ -330,6 +331,18 @@ def _acc32(state, theta, multipole):
     return out
 
 
+def _acc32_medians(state, cases, repeats):
+    """{(multipole, theta): median seconds of _acc32} over repeats, the cases interleaved (a
+    burst of load hits all alike), after one untimed call each (compile, warm)."""
+    times = {c: [] for c in cases}
+    for m, th in cases:
+        _acc32(state, th, m)
+    for _ in range(repeats):
+        for m, th in cases:
+            times[(m, th)].append(median_time(partial(_acc32, state, th, m), 1))
+    return {c: float(np.median(v)) for c, v in times.items()}
+
+
 def multipole_rows(paths, repeats=5):
     rows = []
     print("| state | N | multipole | theta | err median | err p99 | err max | pair terms | "
@@ -341,17 +354,12 @@ def multipole_rows(paths, repeats=5):
         pos, vel, lx, ly, off = state
         ref = np.empty_like(pos)
         gravity_direct(pos, vel, lx, ly, off, GM, ref, np.empty_like(pos))
-        times = {c: [] for c in cases}
-        for c in cases:
-            _acc32(state, c[1], c[0])  # compile / warm
-        for _ in range(repeats):  # interleaved: a burst of load hits all alike
-            for c in cases:
-                times[c].append(median_time(partial(_acc32, state, c[1], c[0]), 1))
-        base = float(np.median(times[("monopole", TREE_THETA)]))
+        times = _acc32_medians(state, cases, repeats)
+        base = times[("monopole", TREE_THETA)]
         for m, th in cases:
             e = np.linalg.norm(_acc32(state, th, m) - ref, axis=1) / np.linalg.norm(ref, axis=1)
             st = tree_stats(pos, vel, lx, ly, off, th, multipole=m).mean(axis=0)
-            ts = float(np.median(times[(m, th)]))
+            ts = times[(m, th)]
             row = dict(state=Path(path).stem, n=len(pos), multipole=m, theta=th,
                        err_median=float(np.median(e)), err_p99=float(np.percentile(e, 99)),
                        err_max=float(e.max()), pair_terms=float(st[2]), whole=float(st[0]),
@@ -374,13 +382,8 @@ def multipole_cost_rows(ns, repeats=3):
         _, cfg = case_config(n)
         pos, vel, _, _ = initial_conditions(cfg)
         state = (pos, vel, cfg.lx, cfg.ly, 0.0)
-        times = {c: [] for c in cases}
-        for c in cases:
-            _acc32(state, c[1], c[0])
-        for _ in range(repeats):
-            for c in cases:
-                times[c].append(median_time(partial(_acc32, state, c[1], c[0]), 1))
-        tm, tq = (float(np.median(times[c])) for c in cases)
+        times = _acc32_medians(state, cases, repeats)
+        tm, tq = (times[c] for c in cases)
         rows.append(dict(n=n, monopole_s=tm, quadrupole_s=tq, quadrupole_theta=MULTIPOLE_THETA,
                          ratio=tm / tq))
         print(f"| {n} | {tm:.4g} | {tq:.4g} | {tm / tq:.2f} |", flush=True)

@@ -230,16 +230,23 @@ SMALL = dict(n=200, lx=30.0, ly=30.0, rh_ratio=0.82, epsilon=0.5, gravity="tree"
              collisions=True, sample_every=0.01, checkpoint_every=0.02)
 
 
-def test_simulation_with_tree_runs_and_resumes_bit_for_bit(tmp_path):
-    ref = Simulation(RingConfig(**SMALL, orbits=0.04)).run(output=tmp_path / "full.h5")
-    assert ref.config["gravity"] == "tree"
+def run_and_resume(small, tmp_path):
+    """(a run of 0.04 t_K, the same run stopped at 0.02 and resumed to 0.04, its file): both
+    checked to run with collisions and to agree bit for bit (timeseries, last snapshot)."""
+    ref = Simulation(RingConfig(**small, orbits=0.04)).run(output=tmp_path / "full.h5")
     ts = ref.timeseries
     assert np.all(np.isfinite(ts["vx_rms"])) and ts["n_collisions"].sum() > 0
     path = tmp_path / "part.h5"
-    Simulation(RingConfig(**SMALL, orbits=0.02)).run(output=path)
+    Simulation(RingConfig(**small, orbits=0.02)).run(output=path)
     run = Simulation.resume(path).run(orbits=0.04)
     for name in ts:
         assert np.array_equal(run.timeseries[name], ts[name], equal_nan=True), name
     assert np.array_equal(run.snapshot(-1).pos, ref.snapshot(-1).pos)
     assert np.array_equal(run.snapshot(-1).vel, ref.snapshot(-1).vel)
+    return ref, run, path
+
+
+def test_simulation_with_tree_runs_and_resumes_bit_for_bit(tmp_path):
+    ref, _, path = run_and_resume(SMALL, tmp_path)
+    assert ref.config["gravity"] == "tree"
     assert np.array_equal(open_run(path).checkpoint["g"], ref.checkpoint["g"])

@@ -15,7 +15,17 @@ kernels/tree_walk.py _sum_quad) against what is known exactly:
 import numpy as np
 import pytest
 from conftest import on_one_and_two_threads
-from test_tree import GM, LX, LY, OFFSET, STATES, clumped_state, direct, errors
+from test_tree import (
+    GM,
+    LX,
+    LY,
+    OFFSET,
+    STATES,
+    clumped_state,
+    direct,
+    errors,
+    run_and_resume,
+)
 
 from ringbox import RingConfig, Simulation
 from ringbox.core.config import ConfigError
@@ -27,7 +37,7 @@ from ringbox.core.kernels.tree import (
     node_quadrupoles,
     tree_stats,
 )
-from ringbox.core.kernels.tree_build import _CNT, _CX, _END, _START
+from ringbox.core.kernels.tree_build import _CNT, _END, _START
 from ringbox.core.kernels.tree_walk import _sum_quad
 
 
@@ -156,21 +166,12 @@ def test_hermite_with_quadrupoles_is_refused():
 
 
 def test_simulation_runs_and_resumes_bit_for_bit(tmp_path):
-    ref = Simulation(RingConfig(**SMALL, orbits=0.04)).run(output=tmp_path / "full.h5")
+    ref, _, _ = run_and_resume(SMALL, tmp_path)
     assert ref.config["tree_multipole"] == "quadrupole"
-    ts = ref.timeseries
-    assert np.all(np.isfinite(ts["vx_rms"])) and ts["n_collisions"].sum() > 0
     last = ref.snapshot(-1)
     whole = tree_stats(last.pos, last.vel, SMALL["lx"], SMALL["ly"], 0.0, SMALL["tree_theta"])
     assert whole[:, 0].mean() > 10  # nodes taken whole: the quadrupoles act
-    path = tmp_path / "part.h5"
-    Simulation(RingConfig(**SMALL, orbits=0.02)).run(output=path)
-    run = Simulation.resume(path).run(orbits=0.04)
-    for name in ts:
-        assert np.array_equal(run.timeseries[name], ts[name], equal_nan=True), name
-    assert np.array_equal(run.snapshot(-1).pos, ref.snapshot(-1).pos)
-    assert np.array_equal(run.snapshot(-1).vel, ref.snapshot(-1).vel)
     # the quadrupoles are used: the monopole walk at the same theta gives other bits
     mono = Simulation(RingConfig(**{**SMALL, "tree_multipole": "monopole"}, orbits=0.04)).run(
         output=tmp_path / "mono.h5")
-    assert not np.array_equal(mono.snapshot(-1).pos, ref.snapshot(-1).pos)
+    assert not np.array_equal(mono.snapshot(-1).pos, last.pos)
