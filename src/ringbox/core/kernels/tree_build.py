@@ -291,13 +291,16 @@ def node_quadrupoles(s, node_i, node_f, ws):
 def split_levels(theta):
     """Levels 1..L whose nodes can be cut by a window edge: a node straddling an edge is
     about half a box side from the group, so it is taken (cut) once its size is below about
-    theta / 2 of the box, from level log2(2 / theta) on; two levels more cover clumped
-    (smaller) nodes and off-centre parts. Finer straddling nodes are opened as usual (6
-    levels instead of 4 at theta 0.5 cut the leaf terms by 16% at N 1e5, at 128 bytes per
-    particle and level: not adopted, docs/performance/tree_accuracy.md)."""
+    theta / 2 of the box, from level log2(2 / theta) on; three levels more cover clumped
+    (smaller) nodes, off-centre parts and the nodes beside a window's corners (which straddle
+    one edge and are opened to leaves for the masked list when their level has no split
+    data: 977 masked terms a particle at N 1e6 with two levels more). Finer straddling nodes
+    are opened as usual. Three levels more than that log (5 at theta 0.5) against two: the
+    walk 7-13% faster at N 42780-1e6, the same errors, 128 bytes a particle more
+    (docs/performance/tree_accuracy.md, "Split levels")."""
     if theta <= 0.0:
         return 0
-    return max(1, math.ceil(math.log2(2.0 / theta)) + 2)
+    return max(1, math.ceil(math.log2(2.0 / theta)) + 3)
 
 
 @nb.njit(parallel=True, cache=True)
