@@ -146,6 +146,14 @@ def test_thread_count_independent():
     assert np.array_equal(one, two)
 
 
+def test_config_choices_are_the_kernels():
+    from ringbox.core.config import DEFAULT_TREE_MULTIPOLE, TREE_MULTIPOLE_CHOICES
+    from ringbox.core.kernels.tree import MULTIPOLES
+
+    assert TREE_MULTIPOLE_CHOICES == MULTIPOLES
+    assert RingConfig(gravity="tree").tree_multipole == DEFAULT_TREE_MULTIPOLE == MULTIPOLES[0]
+
+
 def test_unknown_multipole_is_refused():
     pos, vel = clumped_state(100, seed=18)
     with pytest.raises(ValueError, match="multipole"):

@@ -73,9 +73,10 @@ DEFAULT_COLLISION_SWEEPS = 1
 DEFAULT_COLLISION_CHECKS = 4
 DEFAULT_TREE_THETA = 0.5  # kernels.tree.TREE_THETA; docs/performance/tree_accuracy.md
 # The expansion of a tree node taken whole in SEI's acceleration walk (kernels.tree.MULTIPOLES):
-# "quadrupole" adds each node's traceless quadrupole (no jerk: SEI only), so a larger
-# tree_theta reaches the monopole's error (docs/performance/tree_accuracy.md, "Quadrupoles in
-# the walk"). The default stays the monopole: what every committed run used.
+# "quadrupole" adds each node's traceless quadrupole (no jerk: SEI only): 5-12x smaller force
+# errors at the same tree_theta for 1.0-1.3x the walk; theta 0.8 with it matches the
+# monopole's error at 0.5 but is no faster in the group walk (docs/performance/tree_accuracy.md,
+# "Quadrupoles in the walk"). An accuracy option; the default stays the monopole.
 TREE_MULTIPOLE_CHOICES = ("monopole", "quadrupole")
 DEFAULT_TREE_MULTIPOLE = "monopole"
 # Precision of the pair arithmetic of gravity="direct" under integrator="sei" (the kick's
