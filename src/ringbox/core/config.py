@@ -21,6 +21,7 @@ except ImportError:  # Python 3.10
 from . import cadence, units
 from .collision_laws import BRIDGES_EXPONENT, COLLISION_LAWS, EXPONENT_RANGE
 from .gravity import GRAVITY_SOLVERS, gravity_choices, precision_choices, solver_class
+from .gravity.tree import MULTIPOLES as TREE_MULTIPOLES
 from .integrators import INTEGRATORS
 from .sizes import (
     DEFAULT_SIZE_INDEX,
@@ -77,8 +78,8 @@ DEFAULT_TREE_THETA = 0.5  # kernels.tree.TREE_THETA; docs/performance/tree_accur
 # errors at the same tree_theta for 1.0-1.3x the walk; theta 0.8 with it matches the
 # monopole's error at 0.5 but is no faster in the group walk (docs/performance/tree_accuracy.md,
 # "Quadrupoles in the walk"). An accuracy option; the default stays the monopole.
-TREE_MULTIPOLE_CHOICES = ("monopole", "quadrupole")
-DEFAULT_TREE_MULTIPOLE = "monopole"
+TREE_MULTIPOLE_CHOICES = TREE_MULTIPOLES
+DEFAULT_TREE_MULTIPOLE = TREE_MULTIPOLES[0]
 # Precision of the pair arithmetic of gravity="direct" under integrator="sei" (the kick's
 # acceleration-only kernel). float32 pair maths (positions rounded to float32, sums in float32,
 # each pair once) is 3.4-5x faster than float64 (kernel alone, docs/validation/accuracy.md); its
@@ -343,7 +344,7 @@ class RingConfig:
     # gravitational part costs one stress evaluation of the solver per sample
     record_viscosity: bool = True
     tree_theta: float = DEFAULT_TREE_THETA  # opening angle of gravity="tree" (0: exact)
-    tree_multipole: str = DEFAULT_TREE_MULTIPOLE  # gravity="tree": "quadrupole" (sei only)
+    tree_multipole: str = DEFAULT_TREE_MULTIPOLE  # the tree's expansion; quadrupole: sei only
     gravity_precision: str = DEFAULT_GRAVITY_PRECISION  # float32: sei only (direct, tree)
     restitution: str = DEFAULT_RESTITUTION  # the collision law (collision_laws.py): epsilon
     restitution_vc: float = DEFAULT_RESTITUTION_VC  # bridges, power: v_c, r_h Omega (0: none)
@@ -386,13 +387,10 @@ class RingConfig:
                 "give v_init > 0 or set q_init_min = 0."
             )
         _check_method(self.gravity, self.gravity_precision, self.integrator)
-        if (self.gravity == "tree" and self.tree_multipole != DEFAULT_TREE_MULTIPOLE
-                and INTEGRATORS[self.integrator].uses_jerk):
-            raise ConfigError(
-                f"tree_multipole = {self.tree_multipole} is implemented for the acceleration "
-                f"alone (integrator = sei), not for integrator = {self.integrator}, which "
-                "needs the jerk; use tree_multipole = monopole."
-            )
+        problem = solver_class(self.gravity, self.gravity_precision).config_problem(
+            self, INTEGRATORS[self.integrator])
+        if problem:
+            raise ConfigError(problem)
         COLLISION_LAWS[self.restitution].from_config(self)  # the law's keys it needs (ConfigError)
         diameter = 2.0 * self.r_p
         if min(self.lx, self.ly) < MIN_BOX_DIAMETERS * diameter:

@@ -84,6 +84,12 @@ class GravitySolver:
         return True
 
     @classmethod
+    def config_problem(cls, config, integrator) -> str | None:
+        """What is wrong with this solver's own RingConfig keys for ``integrator`` (its
+        class), as the sentence of a ConfigError, or None."""
+        return None
+
+    @classmethod
     def memory_bytes(cls, config, masses: bool = False) -> float:
         """Peak memory of this solver's own arrays beyond the particles' (core/memory.py);
         masses: whether it is bound to unequal masses (its copy of them, MASS_BYTES each)."""

@@ -20,6 +20,9 @@ TREE_BYTES = 96
 # level, and the masses in the tree's order, per particle (kernels/tree_build.py)
 TREE_MASS_LEVEL_BYTES = 16
 TREE_MASS_BYTES = 8
+# the expansions of a node taken whole, the default first (kernels.tree.MULTIPOLES, which the
+# registry does not import: it would load numba)
+MULTIPOLES = ("monopole", "quadrupole")
 # With quadrupoles: 6 float64 a node, about 0.09 nodes a particle (87381 at N 1e6, leaves of 32)
 TREE_QUAD_BYTES = 5
 
@@ -36,13 +39,22 @@ class TreeGravity(GravitySolver):
         self.theta = config.tree_theta
 
     @classmethod
+    def config_problem(cls, config, integrator) -> str | None:
+        # the quadrupole walk has no jerk (kernels/tree.py: gravity_tree_acc's multipole)
+        if config.tree_multipole != MULTIPOLES[0] and integrator.uses_jerk:
+            return (f"tree_multipole = {config.tree_multipole} is implemented for the "
+                    f"acceleration alone (integrator = sei), not for integrator = "
+                    f"{integrator.name}, which needs the jerk; use tree_multipole = monopole.")
+        return None
+
+    @classmethod
     def memory_bytes(cls, config, masses: bool = False) -> float:
         from ..kernels.tree_build import split_levels
 
         level = TREE_LEVEL_BYTES + TREE_MASS_LEVEL_BYTES * masses
         return super().memory_bytes(config, masses) + float(
             config.n * (TREE_BYTES + TREE_MASS_BYTES * masses
-                        + TREE_QUAD_BYTES * (config.tree_multipole == "quadrupole")
+                        + TREE_QUAD_BYTES * (config.tree_multipole != MULTIPOLES[0])
                         + level * split_levels(config.tree_theta)))
 
     def acc_jerk(self, pos, vel, t):
