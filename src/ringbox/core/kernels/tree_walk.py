@@ -86,7 +86,7 @@ _LIST0 = 1024  # initial interaction and masked list lengths per task (they grow
 # GROUPS_PER_BLOCK (docs/performance/tree_accuracy.md, "Blocks of groups")
 GROUPS_PER_BLOCK = 16
 GROUPS_PER_BLOCK_DIV = 512
-_EDGE0 = 128  # initial edge list length per group
+_EDGE0 = 128  # initial edge list length per task (it grows)
 _STACK = 4 * (_BITS + 2)  # depth-first stack: at most 3 siblings wait per level
 _MASKED = 8  # masked list rows: x, y, z, vx, vy, vz, image k, m (and the mass, with masses)
 _MASKED_M = 8  # the masked list's mass row, with masses
@@ -147,7 +147,7 @@ def _sum_list32(xi, yi, zi, l32, n):
 
 
 def _quad_buf(qd):
-    """The group's quadrupole list (_QUAD rows, _LIST0 long; it grows), or a placeholder of
+    """A task's quadrupole list (_QUAD rows, _LIST0 long; it grows), or a placeholder of
     one column when the walk has no quadrupoles (qd None)."""
 
 
@@ -807,7 +807,7 @@ def _walk(tree, theta, lx, ly, offset, gm, acc, jerk, stats, st, f32, qd):
     and not None; the interaction lists in float32 when f32 is not None, acc alone; the nodes
     taken whole with their quadrupoles qd, node_quadrupoles', when qd is not None, acc alone)
     of every
-    particle: a prange over the groups (the tree's leaves); tree:
+    particle: a prange over blocks of groups (the tree's leaves); tree:
     build_tree's tuple (its weights ws last). A prange body takes
     no tuple from outside: the tree's arrays and the box go in one by one and are packed again
     inside."""
