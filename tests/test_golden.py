@@ -7,11 +7,12 @@ compiles for the host, and fastmath sums may round differently on another instru
 elsewhere the test falls back to comparing the recorded sums to 1e-9 relative.
 
 Two flavours of the same code: the float32 direct kernel and the tree, whose compiled entry
-points call other compiled (not inlined) functions, round in the last bits differently when
+points call other compiled (not inlined) functions, rounded in the last bits differently when
 compiled in the process and when loaded from numba's on-disk cache (measured: up to 4e-7 of
 |a| in float32, 2e-15 in the tree; each flavour is itself reproducible). So ``runs`` holds the
 hashes with the kernels from the cache and ``fresh`` those compiled afresh, both recorded from
-the code before the refactor; a run must equal one of them bit for bit.
+the code before the refactor; a run must equal one of them bit for bit. (The tree's walk now
+loads the compiled flavour from the cache too, kernels/tree_walk.py's ``walk``.)
 
 Regenerate (only when a change is meant to alter results, and say so in the commit):
     RINGBOX_REGEN_GOLDEN=1 python -m pytest tests/test_golden.py

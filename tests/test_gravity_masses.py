@@ -51,7 +51,7 @@ from ringbox.core.kernels.gravity import (
     gravity_direct_acc32,
 )
 from ringbox.core.kernels.tree import build_tree, gravity_tree, tree_stats
-from ringbox.core.kernels.tree_build import _CNT, _CX, _PRE_M, _VX, _X0, _X1
+from ringbox.core.kernels.tree_build import _CNT, _CX, _PRE, _PRE_POS, _VX, _X0, _X1
 
 SHEAR = 1.5
 G = units.G
@@ -346,17 +346,30 @@ def test_tree_moments_are_mass_weighted():
         assert np.all(node_f[nd, _CX:_CX + 3] <= node_f[nd, [_X1, _X1 + 2, _X1 + 4]])
         if b - a == 1:
             assert np.array_equal(node_f[nd, _CX:_CX + 3], s[:3, a])
-    assert pre.shape[3] == _PRE_M + 1
+    assert pre.shape[3] == _PRE + 1  # the sums of m x, ..., m vz, then of m
+    check_split_sums(s, node_i, ws, perm, coord, pre)
+    # without the velocities (the walks without the jerk): m x, m y, m z, then m
+    _, _, _, _, (perm, coord, pre), _ = build_tree(pos, vel, lx, ly, 0.5, 4, m,
+                                                   velocities=False)
+    assert pre.shape[3] == _PRE_POS + 1
+    check_split_sums(s, node_i, ws, perm, coord, pre)
+
+
+def check_split_sums(s, node_i, ws, perm, coord, pre):
+    """The split data against numpy: each node's orders sorted, its running sums those of
+    its particles' weighted values (as many as pre has columns before the last) and of the
+    weights (the last)."""
+    nv = pre.shape[3] - 1
     for axis in range(2):
         for lev in range(perm.shape[1]):
             for nd in np.nonzero(node_i[:, 4] == lev + 1)[0]:
                 a, b = node_i[nd, 0], node_i[nd, 1]
                 p = perm[axis, lev, a:b]
                 assert np.all(np.diff(coord[axis, lev, a:b]) >= 0)
-                np.testing.assert_allclose(pre[axis, lev, a:b, _PRE_M], np.cumsum(ws[p]),
+                np.testing.assert_allclose(pre[axis, lev, a:b, -1], np.cumsum(ws[p]),
                                            rtol=1e-13)
-                np.testing.assert_allclose(pre[axis, lev, a:b, :6],
-                                           np.cumsum(s[:, p] * ws[p], axis=1).T,
+                np.testing.assert_allclose(pre[axis, lev, a:b, :nv],
+                                           np.cumsum(s[:nv, p] * ws[p], axis=1).T,
                                            rtol=1e-12, atol=1e-9)
 
 

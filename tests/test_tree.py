@@ -28,9 +28,12 @@ from ringbox.core.config import DEFAULT_TREE_THETA
 from ringbox.core.kernels.gravity import gravity_direct
 from ringbox.core.kernels.tree import (
     TREE_THETA,
+    TreeWork,
+    build_tree,
     gravity_tree,
     gravity_tree_acc,
     gravity_tree_acc32,
+    stress_tree,
     tree_stats,
 )
 
@@ -178,6 +181,65 @@ def test_float32_lists_are_the_float64_walk_to_float32_rounding(kind, theta):
         # 1.5e-7, max 1e-5 at N 5052-21290), far below the tree's own error (ACC_MEDIAN)
         assert np.median(e) < 1e-6 and e.max() < 1e-3
         assert np.median(e) > 1e-9  # it is float32: not the float64 walk itself
+
+
+def test_a_reused_work_changes_no_bit():
+    """A solver keeps its build's large arrays in a TreeWork from one step to the next: every
+    walk with it equals the walk with fresh arrays, bit for bit, whatever was built with it
+    before (another N, the split data with and without velocities, masses), and a build of
+    the same shape reuses the arrays themselves."""
+    work = TreeWork()
+    masses = np.random.default_rng(12).lognormal(0.0, 0.5, 2500)
+    for n, m in ((2500, None), (1800, None), (2500, masses), (2500, None)):
+        pos, vel = clumped_state(n, seed=n)
+        fresh, kept = {}, {}
+        for out, w in ((fresh, None), (kept, work)):
+            acc, jerk = np.empty_like(pos), np.empty_like(pos)
+            gravity_tree(pos, vel, LX, LY, OFFSET, GM, acc, jerk, TREE_THETA, 16, masses=m,
+                         work=w)
+            out["acc, jerk"] = (acc, jerk)
+            for name, kernel in (("acc", gravity_tree_acc), ("acc32", gravity_tree_acc32)):
+                a = np.empty_like(pos)
+                kernel(pos, vel, LX, LY, OFFSET, GM, a, TREE_THETA, 16, masses=m, work=w)
+                out[name] = a
+            out["stress"] = stress_tree(pos, vel, LX, LY, OFFSET, GM, TREE_THETA, 16,
+                                        masses=m, work=w)
+        for key in fresh:
+            assert np.array_equal(np.asarray(fresh[key]), np.asarray(kept[key])), key
+    pos, vel = clumped_state(2500, seed=2500)
+    first = build_tree(pos, vel, LX, LY, TREE_THETA, 16, velocities=False, work=work)
+    again = build_tree(pos, vel, LX, LY, TREE_THETA, 16, velocities=False, work=work)
+    assert all(a is b for a, b in zip(first[4], again[4], strict=True))
+    assert first[4][2].shape[3] == 3  # positions alone: the walks without the jerk read no more
+
+
+_FRESH_OR_CACHED = """
+import sys, numpy as np
+from ringbox.core.kernels.tree import gravity_tree_acc
+rng = np.random.default_rng(3)
+pos = np.column_stack([rng.uniform(-20, 20, 3000), rng.uniform(-20, 20, 3000),
+                       rng.normal(0, 0.5, 3000)])
+acc = np.empty_like(pos)
+gravity_tree_acc(pos, rng.normal(0, 1, (3000, 3)), 40.0, 40.0, 12.0, 1.0, acc)
+np.save(sys.argv[1], acc)
+"""
+
+
+def test_a_walk_loaded_from_numbas_cache_is_the_compiled_one(tmp_path):
+    """The walk compiled in a process and the walk loaded from numba's cache by the next give
+    the same bits (tree_walk.walk loads _walk_group first; without it they differed by 1e-17
+    of |a| in 2893 of 9000 values at N 3000): two processes, one fresh cache."""
+    import os
+    import subprocess
+    import sys
+
+    script = tmp_path / "walk.py"
+    script.write_text(_FRESH_OR_CACHED)
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
+    for name in ("fresh.npy", "cached.npy"):
+        subprocess.run([sys.executable, str(script), str(tmp_path / name)], env=env,
+                       check=True)
+    assert np.array_equal(np.load(tmp_path / "fresh.npy"), np.load(tmp_path / "cached.npy"))
 
 
 def test_thread_count_independent():

@@ -11,11 +11,15 @@ from .base import GravitySolver
 # changed particles, whatever N: measured crossing at k = 1500 (N 21290) and 1640 (N 1e5) with
 # the group-walk tree (benchmarks/tree_delta.py; docs/performance/tree_accuracy.md).
 TREE_DELTA_MAX_CHANGED = 1500
-# Memory of the split data, 2 axes x (int64 + float64 + 6 float64) per particle and level
-# (kernels/tree_build.py, split_levels), and of the sorted states, keys and nodes besides
-# (docs/validation/input_bounds.md, Memory).
-TREE_LEVEL_BYTES = 128
-TREE_BYTES = 96
+# Memory of the split data per particle and level (kernels/tree_build.py, split_levels): 2 axes
+# x (int64 order + float64 coordinate), and 2 axes x float64 per running sum (3 positions; 6
+# with the velocities, for a walk with the jerk); of the sorted states, keys, nodes and the
+# sort's scratch besides, 8 bytes per summed value for its rows. All kept from step to step
+# (TreeWork). docs/validation/input_bounds.md, Memory.
+TREE_LEVEL_BYTES = 32
+TREE_SUM_BYTES = 16
+TREE_BYTES = 112
+TREE_ROW_BYTES = 8
 # With unequal masses: the running mass in the split data, 2 axes x float64 per particle and
 # level, and the masses in the tree's order, per particle (kernels/tree_build.py)
 TREE_MASS_LEVEL_BYTES = 16
@@ -33,10 +37,12 @@ class TreeGravity(GravitySolver):
 
     def __init__(self, config, box, masses=None):
         super().__init__(config, box, masses)
-        from ..kernels.tree import gravity_tree
+        from ..kernels.tree import TreeWork, gravity_tree
 
         self._gravity_tree = gravity_tree
         self.theta = config.tree_theta
+        # the build's large arrays, kept from one step to the next (kernels/tree_build.py)
+        self._work = TreeWork()
 
     @classmethod
     def config_problem(cls, config, integrator) -> str | None:
@@ -49,11 +55,13 @@ class TreeGravity(GravitySolver):
 
     @classmethod
     def memory_bytes(cls, config, masses: bool = False) -> float:
+        from ..integrators import INTEGRATORS
         from ..kernels.tree_build import split_levels
 
-        level = TREE_LEVEL_BYTES + TREE_MASS_LEVEL_BYTES * masses
+        sums = 6 if INTEGRATORS[config.integrator].uses_jerk else 3  # build_tree's velocities
+        level = TREE_LEVEL_BYTES + TREE_SUM_BYTES * sums + TREE_MASS_LEVEL_BYTES * masses
         return super().memory_bytes(config, masses) + float(
-            config.n * (TREE_BYTES + TREE_MASS_BYTES * masses
+            config.n * (TREE_BYTES + TREE_ROW_BYTES * sums + TREE_MASS_BYTES * masses
                         + TREE_QUAD_BYTES * (config.tree_multipole != MULTIPOLES[0])
                         + level * split_levels(config.tree_theta)))
 
@@ -61,7 +69,7 @@ class TreeGravity(GravitySolver):
         g = np.zeros_like(pos)
         jg = np.zeros_like(pos)
         self._gravity_tree(pos, vel, *self.box.kernel_args(t), self.gm, g, jg, self.theta,
-                           masses=self.masses)
+                           masses=self.masses, work=self._work)
         return g, jg
 
     # the walk without the jerk's terms: 1.1-1.3x faster at N 5052-1e5, the same
@@ -74,7 +82,8 @@ class TreeGravity(GravitySolver):
         g = np.zeros_like(pos)
         getattr(kernels, self.ACC_KERNEL)(pos, vel, *self.box.kernel_args(t), self.gm, g,
                                           self.theta, masses=self.masses,
-                                          multipole=self.config.tree_multipole)
+                                          multipole=self.config.tree_multipole,
+                                          work=self._work)
         return g
 
     def stress(self, pos, vel, t):
@@ -83,7 +92,7 @@ class TreeGravity(GravitySolver):
         from ..kernels.tree import stress_tree
 
         return stress_tree(pos, vel, *self.box.kernel_args(t), self.gm2, self.theta,
-                           masses=self.masses)
+                           masses=self.masses, work=self._work)
 
     def update_is_cheaper(self, k: int, n: int) -> bool:
         # the update costs about 3 N k pair terms; a fresh tree about N times a per-particle

@@ -225,54 +225,92 @@ def _tally_impact(acc, pos, vel, i, j, mass, share_i, share_j, sx, sy, nx, ny, n
     return impl
 
 
+def in_order(size, order):
+    """``size`` as the scan reads it, by positions of the cell order: a number (the diameter or
+    a reach) as it is, the (N,) radii gathered into the cell order."""
+
+
+@overload(in_order, inline="always")
+def _in_order(size, order):
+    if isinstance(size, types.Number):
+        return lambda size, order: size
+
+    def impl(size, order):
+        out = np.empty(order.shape[0])
+        for s in range(order.shape[0]):
+            out[s] = size[order[s]]
+        return out
+
+    return impl
+
+
 @nb.njit(cache=True)
 def _cell_grid(pos, lx, ly, cell_min):
+    """The 2-D cells (ncx, ncy) no narrower than cell_min, and the particles in cell order:
+    (ncx, ncy, start (each cell's first place in the order), order (the particles, cell by
+    cell, each cell's in index order), sorted (their positions, (N, 3), in that order), cell
+    (each place's cell))."""
     ncx = max(3, int(math.floor(lx / cell_min)))
     ncy = max(3, int(math.floor(ly / cell_min)))
     n = pos.shape[0]
-    cell = np.empty(n, dtype=np.int64)
+    cell_of = np.empty(n, dtype=np.int64)
     for i in range(n):
         cx = int(math.floor((pos[i, 0] / lx + 0.5) * ncx))
         cy = int(math.floor((pos[i, 1] / ly + 0.5) * ncy))
         cx = min(max(cx, 0), ncx - 1)
         cy = min(max(cy, 0), ncy - 1)
-        cell[i] = cx * ncy + cy
+        cell_of[i] = cx * ncy + cy
     count = np.zeros(ncx * ncy + 1, dtype=np.int64)
     for i in range(n):
-        count[cell[i] + 1] += 1
+        count[cell_of[i] + 1] += 1
     for c in range(ncx * ncy):
         count[c + 1] += count[c]
     start = count.copy()
     order = np.empty(n, dtype=np.int64)
     fill = count[:-1].copy()
     for i in range(n):
-        order[fill[cell[i]]] = i
-        fill[cell[i]] += 1
-    return ncx, ncy, cell, start, order
+        order[fill[cell_of[i]]] = i
+        fill[cell_of[i]] += 1
+    sorted_pos = np.empty((n, 3))
+    cell = np.empty(n, dtype=np.int64)
+    for s in range(n):
+        i = order[s]
+        sorted_pos[s, 0] = pos[i, 0]
+        sorted_pos[s, 1] = pos[i, 1]
+        sorted_pos[s, 2] = pos[i, 2]
+        cell[s] = cell_of[i]
+    return ncx, ncy, start, order, sorted_pos, cell
 
 
-# find_pairs splits the particles into this many consecutive ranges of i, scanned in parallel
-# and concatenated in order: the result is the serial scan's, pair for pair, whatever the thread
-# count. 64 ranges keep 2-16 threads busy; each range's buffer holds PAIRS_PER_PARTICLE pairs a
-# particle (an overlapping pair within one diameter: a few at most), doubled on overflow.
+# find_pairs splits the cell order into this many consecutive ranges, scanned in parallel and
+# concatenated in order, then sorted by i (stable): the result is the serial scan's, pair for
+# pair, whatever the thread count. 64 ranges keep 2-16 threads busy; each range's buffer holds
+# PAIRS_PER_PARTICLE pairs a particle (an overlapping pair within one diameter: a few at most),
+# doubled on overflow.
 FIND_CHUNKS = 64
 PAIRS_PER_PARTICLE = 16
 
 
 @nb.njit(inline="always")
-def _scan_particle(i, pos, box, size, ncx, ncy, cell, start, order, pairs, dist, m, cap):
+def _scan_particle(q, pos, box, size, ncx, ncy, cell, start, order, pairs, dist, m, cap):
     """Append the pairs (i, j > i) closer than their contact distance (``contact(size, i, j)``)
-    to pairs/dist from row m; rows at or past cap are counted but not written. Returns the new
-    m. box = (lx, ly, 1 / lx, 1 / ly, offset).
+    to pairs/dist from row m, i the particle at place q of the cell order; rows at or past cap
+    are counted but not written. Returns the new m. pos, size and cell are by place in the cell
+    order (_cell_grid's sorted positions, ``in_order``), the pairs by particle index;
+    box = (lx, ly, 1 / lx, 1 / ly, offset).
 
     The cells are visited column by column, bottom to top; a column's three cells, unless one
-    wraps in y, are consecutive in the cell order, so they are scanned as one run of ``order``
-    (the same candidates in the same order: 1.8x faster at N 1600-5052 than cell by cell, with
-    the divisions and the modulo taken out, docs/performance/profile_run.md)."""
+    wraps in y, are consecutive in the cell order, so they are scanned as one run (the same
+    candidates in the same order: 1.8x faster at N 1600-5052 than cell by cell, with the
+    divisions and the modulo taken out, docs/performance/profile_run.md). The candidates are
+    read from the sorted copy, a run of consecutive rows, not gathered from the particles'
+    rows: at N 1e6 the gather was a cache miss a candidate, 0.7 s a search
+    (docs/performance/tree_accuracy.md, "The collision search at N 1e6")."""
     lx, ly, inv_lx, inv_ly, offset = box
     hy = 0.5 * ly
-    cx = cell[i] // ncy
-    xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
+    i = order[q]
+    cx = cell[q] // ncy
+    xi, yi, zi = pos[q, 0], pos[q, 1], pos[q, 2]
     for ddx in range(-1, 2):
         qx = cx + ddx
         yq = yi
@@ -299,14 +337,12 @@ def _scan_particle(i, pos, box, size, ncx, ncy, cell, start, order, pairs, dist,
                 s0, s1 = start[c0 + qy], start[c0 + qy + 1]
             for s in range(s0, s1):
                 j = order[s]
-                if j <= i:
-                    continue
-                dx, dy, _dvy, _k = nearest_image(pos[j, 0] - xi, pos[j, 1] - yi, 0.0, lx, ly,
+                dx, dy, _dvy, _k = nearest_image(pos[s, 0] - xi, pos[s, 1] - yi, 0.0, lx, ly,
                                                  inv_lx, inv_ly, offset)
-                dz = pos[j, 2] - zi
+                dz = pos[s, 2] - zi
                 r2 = dx * dx + dy * dy + dz * dz
-                reach = contact(size, i, j)
-                if r2 < reach * reach:
+                reach = contact(size, q, s)
+                if (r2 < reach * reach) & (j > i):
                     if m < cap:
                         pairs[m, 0] = i
                         pairs[m, 1] = j
@@ -348,7 +384,8 @@ def find_pairs_sized(pos, lx, ly, offset, radius):
 def _find_pairs(pos, lx, ly, offset, cell_min, size):
     """The pairs (i < j) closer than contact(size, i, j), from cells no narrower than cell_min
     (which must be at least every contact distance)."""
-    ncx, ncy, cell, start, order = _cell_grid(pos, lx, ly, cell_min)
+    ncx, ncy, start, order, sorted_pos, cell = _cell_grid(pos, lx, ly, cell_min)
+    sorted_size = in_order(size, order)
     box = (lx, ly, 1.0 / lx, 1.0 / ly, offset)
     n = pos.shape[0]
     n_chunks = max(1, min(FIND_CHUNKS, n))
@@ -359,28 +396,38 @@ def _find_pairs(pos, lx, ly, offset, cell_min, size):
         dist = np.empty(n_chunks * cap, dtype=np.float64)
         counts = np.zeros(n_chunks, dtype=np.int64)
         for c in nb.prange(n_chunks):
-            i0 = c * n // n_chunks
-            i1 = (c + 1) * n // n_chunks
+            q0 = c * n // n_chunks
+            q1 = (c + 1) * n // n_chunks
             base = c * cap
             m = 0
-            for i in range(i0, i1):
-                m = _scan_particle(i, pos, box, size, ncx, ncy, cell, start, order,
-                                   pairs[base:], dist[base:], m, cap)
+            for q in range(q0, q1):
+                m = _scan_particle(q, sorted_pos, box, sorted_size, ncx, ncy, cell, start,
+                                   order, pairs[base:], dist[base:], m, cap)
             counts[c] = m
         if counts.max() <= cap:
             break
         per *= 2
-    total = counts.sum()
-    out_pairs = np.empty((total, 2), dtype=np.int64)
-    out_dist = np.empty(total, dtype=np.float64)
-    k = 0
+    # the ranges' pairs, in order, sorted by i by a stable counting sort: each i's pairs keep
+    # the scan's order, so the result is that of a scan over i in index order
+    first = np.zeros(n + 1, dtype=np.int64)
     for c in range(n_chunks):
         base = c * cap
         for m in range(counts[c]):
-            out_pairs[k, 0] = pairs[base + m, 0]
+            first[pairs[base + m, 0] + 1] += 1
+    for i in range(n):
+        first[i + 1] += first[i]
+    total = first[n]
+    out_pairs = np.empty((total, 2), dtype=np.int64)
+    out_dist = np.empty(total, dtype=np.float64)
+    for c in range(n_chunks):
+        base = c * cap
+        for m in range(counts[c]):
+            i = pairs[base + m, 0]
+            k = first[i]
+            first[i] = k + 1
+            out_pairs[k, 0] = i
             out_pairs[k, 1] = pairs[base + m, 1]
             out_dist[k] = dist[base + m]
-            k += 1
     return out_pairs, out_dist
 
 

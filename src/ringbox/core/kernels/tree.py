@@ -54,23 +54,30 @@ both sides (kernels/stress.py has the exact sum and the conventions). The walk w
 is compiled apart (st None), the very code it was.
 
 Modules: kernels/tree_build.py builds the tree (``build_tree``, ``split_levels``), and
-kernels/tree_walk.py walks it (``_walk``, ``_walk_group``); this one is the public face.
+kernels/tree_walk.py walks it (``walk``, ``_walk``, ``_walk_group``); this one is the public face.
 """
 
 import numpy as np
 
 from .stress import sum_rows
-from .tree_build import TREE_LEAF_SIZE, TREE_THETA, build_tree, node_quadrupoles, split_levels
-from .tree_walk import EDGE_MARGIN, _walk
+from .tree_build import (
+    TREE_LEAF_SIZE,
+    TREE_THETA,
+    TreeWork,
+    build_tree,
+    node_quadrupoles,
+    split_levels,
+)
+from .tree_walk import EDGE_MARGIN, walk
 
 __all__ = ["EDGE_MARGIN", "MULTIPOLES", "TREE_LEAF_SIZE", "TREE_THETA", "build_tree",
            "gravity_tree",
            "gravity_tree_acc", "gravity_tree_acc32", "split_levels", "stress_tree",
-           "tree_stats"]
+           "tree_stats", "TreeWork"]
 
 
 def gravity_tree(pos, vel, lx, ly, offset, gm, acc, jerk, theta=TREE_THETA,
-                 leaf_size=TREE_LEAF_SIZE, masses=None, stress=None):
+                 leaf_size=TREE_LEAF_SIZE, masses=None, stress=None, work=None):
     """acc[i], jerk[i] = the tree's approximation of gravity_direct's sum (overwrites).
 
     Same arguments as ``gravity.gravity_direct``, then the opening angle and the leaf size,
@@ -79,9 +86,11 @@ def gravity_tree(pos, vel, lx, ly, offset, gm, acc, jerk, theta=TREE_THETA,
     stress: None, or an (N, 3) float64 array that receives (overwritten) each particle's
     S_i = sum over what its field counted of w (d d / |d|^3)_(xx, xy, yy), d = source image -
     r_i, w the source's count or mass (not times gm): ``stress_tree`` turns it into W.
+    work: a TreeWork whose arrays the build reuses (None: fresh ones), as for every function
+    here.
     """
-    tree = build_tree(pos, vel, lx, ly, theta, leaf_size, masses)
-    _walk(tree, theta, lx, ly, offset, gm, acc, jerk, _NO_STATS, stress, None, None)
+    tree = build_tree(pos, vel, lx, ly, theta, leaf_size, masses, work=work)
+    walk(tree, theta, lx, ly, offset, gm, acc, jerk, _NO_STATS, stress, None, None)
 
 
 def _quadrupoles(tree, multipole):
@@ -96,40 +105,41 @@ def _quadrupoles(tree, multipole):
 
 
 def gravity_tree_acc(pos, vel, lx, ly, offset, gm, acc, theta=TREE_THETA,
-                     leaf_size=TREE_LEAF_SIZE, masses=None, multipole="monopole"):
+                     leaf_size=TREE_LEAF_SIZE, masses=None, multipole="monopole", work=None):
     """acc[i] = gravity_tree's acceleration (overwrites), by the walk without the jerk's
     terms (its own compiled specialisation: the same nodes, lists and cuts, so the same
     approximation, to rounding). vel still builds the tree (the nodes' mean velocities, unused
-    here: the build is the same one). multipole "quadrupole": the nodes taken whole add their
-    quadrupole terms (kernels/tree_walk.py; the same nodes and lists otherwise), a smaller
-    error at the same theta, so the same error at a larger one
+    here; the split data's sums leave them out). multipole "quadrupole": the nodes taken
+    whole add their quadrupole terms (kernels/tree_walk.py; the same nodes and lists
+    otherwise), a smaller error at the same theta, so the same error at a larger one
     (docs/performance/tree_accuracy.md, "Quadrupoles in the walk")."""
-    tree = build_tree(pos, vel, lx, ly, theta, leaf_size, masses)
-    _walk(tree, theta, lx, ly, offset, gm, acc, None, _NO_STATS, None, None,
-          _quadrupoles(tree, multipole))
+    tree = build_tree(pos, vel, lx, ly, theta, leaf_size, masses, velocities=False, work=work)
+    walk(tree, theta, lx, ly, offset, gm, acc, None, _NO_STATS, None, None,
+         _quadrupoles(tree, multipole))
 
 
 def gravity_tree_acc32(pos, vel, lx, ly, offset, gm, acc, theta=TREE_THETA,
-                       leaf_size=TREE_LEAF_SIZE, masses=None, multipole="monopole"):
+                       leaf_size=TREE_LEAF_SIZE, masses=None, multipole="monopole",
+                       work=None):
     """gravity_tree_acc with each group's interaction list summed in float32 pair arithmetic
     (positions relative to the group's first member, rounded to float32; the masked list and
     the edge cuts, a few percent of the terms, stay float64): the same approximation, plus
     float32's rounding, about 1e-6 of |a|, a thousand times below the tree's own error (tests:
     tests/test_tree.py; cost: docs/performance/tree_accuracy.md). multipole: as for
     gravity_tree_acc (the quadrupole list is summed in float64)."""
-    tree = build_tree(pos, vel, lx, ly, theta, leaf_size, masses)
-    _walk(tree, theta, lx, ly, offset, gm, acc, None, _NO_STATS, None, _F32_LISTS,
-          _quadrupoles(tree, multipole))
+    tree = build_tree(pos, vel, lx, ly, theta, leaf_size, masses, velocities=False, work=work)
+    walk(tree, theta, lx, ly, offset, gm, acc, None, _NO_STATS, None, _F32_LISTS,
+         _quadrupoles(tree, multipole))
 
 
 def stress_tree(pos, vel, lx, ly, offset, gm2, theta=TREE_THETA, leaf_size=TREE_LEAF_SIZE,
-                masses=None):
+                masses=None, work=None):
     """The tree's [W_xx, W_xy, W_yy] = -(1/2) gm2 sum_i m_i S_i (gravity_tree's stress rows):
     its approximation of ``stress.stress_direct``, same gm2 and masses convention (gm2 = G m^2
     with masses None, else G). One walk, compiled without the acceleration and the jerk."""
     rows = np.empty((pos.shape[0], 3))
-    tree = build_tree(pos, vel, lx, ly, theta, leaf_size, masses)
-    _walk(tree, theta, lx, ly, offset, 1.0, None, None, _NO_STATS, rows, None, None)  # stress
+    tree = build_tree(pos, vel, lx, ly, theta, leaf_size, masses, velocities=False, work=work)
+    walk(tree, theta, lx, ly, offset, 1.0, None, None, _NO_STATS, rows, None, None)  # stress
     if masses is not None:
         rows *= np.asarray(masses, dtype=np.float64).reshape(-1, 1)
     return -0.5 * gm2 * sum_rows(rows)
@@ -152,8 +162,8 @@ def tree_stats(pos, vel, lx, ly, offset, theta=TREE_THETA, leaf_size=TREE_LEAF_S
     the acceleration walk with quadrupoles (the same work but for the nodes' terms)."""
     acc = np.empty_like(pos)
     stats = np.zeros((len(pos), 5), dtype=np.int64)
-    tree = build_tree(pos, vel, lx, ly, theta, leaf_size, masses)
+    jerk = np.empty_like(pos) if multipole == "monopole" else None
+    tree = build_tree(pos, vel, lx, ly, theta, leaf_size, masses, velocities=jerk is not None)
     qd = _quadrupoles(tree, multipole)
-    jerk = np.empty_like(pos) if qd is None else None
-    _walk(tree, theta, lx, ly, offset, 1.0, acc, jerk, stats, None, None, qd)
+    walk(tree, theta, lx, ly, offset, 1.0, acc, jerk, stats, None, None, qd)
     return stats

@@ -27,7 +27,7 @@ import numba as nb
 import numpy as np
 from numba.extending import overload
 
-from .gravity import _count, _uniform, _w_at, _w_mul, _w_val
+from .gravity import _uniform, _w_at, _w_mul, _w_val
 
 TREE_THETA = 0.5  # default opening angle: config.DEFAULT_TREE_THETA (tests/test_tree.py checks)
 TREE_LEAF_SIZE = 32  # most particles in a leaf (docs/performance/tree_accuracy.md)
@@ -40,12 +40,15 @@ _NF = 14
 # node_i columns: particle range [start, end), first child (-1: leaf), children, level
 _START, _END, _CHILD, _NCHILD, _LEVEL = range(5)
 _NI = 5
-_PRE = 6  # split data running sums: x, y, z, vx, vy, vz (times m with masses)
-_PRE_M = 6  # with masses, the column of the running sum of m
+# split data running sums: x, y, z, and vx, vy, vz for a walk with the jerk (times m with
+# masses, whose running sum of m is then the last column)
+_PRE_POS = 3
+_PRE = 6
 
 
 def _pre_mass(pre, axis, lev, q, run, wp):
-    """With masses, add wp to the running mass run[_PRE_M] and store it; else nothing."""
+    """With masses, add wp to the running mass (the last column of run) and store it; else
+    nothing."""
 
 
 @overload(_pre_mass, inline="always")
@@ -54,10 +57,37 @@ def _ov_pre_mass(pre, axis, lev, q, run, wp):
         return lambda pre, axis, lev, q, run, wp: None
 
     def impl(pre, axis, lev, q, run, wp):
-        run[_PRE_M] += wp
-        pre[axis, lev, q, _PRE_M] = run[_PRE_M]
+        last = run.shape[0] - 1
+        run[last] += wp
+        pre[axis, lev, q, last] = run[last]
 
     return impl
+
+
+class TreeWork:
+    """The large arrays of a build kept for the next one (``build_tree``'s ``work``): a solver
+    that builds a tree every step of the same N reuses them instead of asking the system for
+    fresh pages each time (at N 1e6 the split data is 400-640 MB: the build 0.51 s with the
+    arrays kept against 0.61 s; docs/performance/tree_accuracy.md, "Position sums and reused
+    arrays"). A tree built
+    with a work is valid until the next build with it."""
+
+    def __init__(self):
+        self._arrays = {}
+
+    def array(self, name: str, shape: tuple, dtype=np.float64) -> np.ndarray:
+        """An uninitialised array of this shape and dtype, the one kept under ``name`` when
+        it matches."""
+        a = self._arrays.pop(name, None)
+        if a is None or a.shape != shape or a.dtype != np.dtype(dtype):
+            a = None  # the old one goes before the new one is made
+            a = np.empty(shape, dtype)
+        self._arrays[name] = a
+        return a
+
+
+def _array(work, name, shape, dtype=np.float64):
+    return np.empty(shape, dtype) if work is None else work.array(name, shape, dtype)
 
 
 @nb.njit(inline="always")
@@ -88,15 +118,14 @@ def _morton_keys(pos, lx, ly):
 
 
 @nb.njit(parallel=True, cache=True)
-def _gather(pos, vel, order):
+def _gather(pos, vel, order, s):
+    """s[:, p] = (pos, vel)[order[p]]: the states in the tree's order, (6, N)."""
     n = order.shape[0]
-    s = np.empty((6, n))
     for p in nb.prange(n):
         i = order[p]
         for d in range(3):
             s[d, p] = pos[i, d]
             s[3 + d, p] = vel[i, d]
-    return s
 
 
 @nb.njit(cache=True)
@@ -304,31 +333,28 @@ def split_levels(theta):
 
 
 @nb.njit(parallel=True, cache=True)
-def _split_data(s, node_i, n_levels, ws):
-    """For the nodes of levels 1..n_levels: their particles sorted by x (axis 0) and by y
-    (axis 1), perm[axis, level - 1, q] (indices into s), that coordinate in that order,
-    coord[axis, level - 1, q] (contiguous, for the binary searches), and the running sums of
-    x, y, z, vx, vy, vz along each order within each node, pre[axis, level - 1, q, :]
-    (inclusive); with weights ws (masses in the tree's order), of m x, ..., m vz and, in
-    column _PRE_M, of m.
+def _split_data(s, node_i, ws, perm, coord, pre, rows, root):
+    """Fill the split data of the nodes of levels 1..L (L = perm.shape[1]): their particles
+    sorted by x (axis 0) and by y (axis 1), perm[axis, level - 1, q] (indices into s), that
+    coordinate in that order, coord[axis, level - 1, q] (contiguous, for the binary searches),
+    and the running sums along each order within each node, pre[axis, level - 1, q, :]
+    (inclusive), of x, y, z and, when pre has the columns for them, vx, vy, vz; with weights
+    ws (masses in the tree's order), of m x, ... and, in the last column, of m. rows (N, the
+    sums' values) and root (2, N) are scratch.
 
     The orders come from one stable sort of all particles per axis, then level by level a
     stable partition of each parent's order into its children (their particle ranges are
     contiguous and partition the parent's): O(N) a level instead of a sort of every node
     (0.92-0.99 s of a 1.30 s build at N 1e6 before; docs/performance/tree_accuracy.md). Ties
     in a coordinate keep the tree's order at every level."""
-    n = s.shape[1]
-    perm = np.empty((2, n_levels, n), dtype=np.int64)
-    coord = np.empty((2, n_levels, n))
-    pre = np.empty((2, n_levels, n, _count(ws, _PRE, 1)))
+    n_levels = perm.shape[1]
     if n_levels == 0:
-        return perm, coord, pre
-    root = np.empty((2, n), dtype=np.int64)
+        return
+    nv = rows.shape[1]  # the summed values: positions, and velocities with the jerk
     for axis in nb.prange(2):
         root[axis] = np.argsort(s[axis], kind="mergesort")
-    rows = np.empty((n, 6))  # each particle's six values in one cache line for the sums
-    for p in nb.prange(n):
-        for d in range(6):
+    for p in nb.prange(s.shape[1]):  # each particle's values in one cache line for the sums
+        for d in range(nv):
             rows[p, d] = s[d, p]
     for lev in range(1, n_levels + 1):
         parents = np.nonzero((node_i[:, _LEVEL] == lev - 1) & (node_i[:, _CHILD] >= 0))[0]
@@ -351,27 +377,37 @@ def _split_data(s, node_i, n_levels, ws):
         for t in nb.prange(2 * nodes.shape[0]):
             axis = t % 2
             nd = nodes[t // 2]
-            run = np.zeros(_count(ws, _PRE, 1))
+            run = np.zeros(pre.shape[3])
             for q in range(node_i[nd, _START], node_i[nd, _END]):
                 p = perm[axis, lev - 1, q]
                 coord[axis, lev - 1, q] = rows[p, axis]
                 wp = _w_at(ws, p)
-                for d in range(6):
+                for d in range(nv):
                     run[d] += _w_mul(wp, rows[p, d])
                     pre[axis, lev - 1, q, d] = run[d]
                 _pre_mass(pre, axis, lev - 1, q, run, wp)
-    return perm, coord, pre
 
 
-def build_tree(pos, vel, lx, ly, theta=TREE_THETA, leaf_size=TREE_LEAF_SIZE, masses=None):
+def build_tree(pos, vel, lx, ly, theta=TREE_THETA, leaf_size=TREE_LEAF_SIZE, masses=None,
+               velocities=True, work=None):
     """The tree of a state: (order, sorted (6, N) states, node_i, node_f, split data, ws);
-    ws: the masses (float64) in the tree's order, None without masses (equal masses)."""
+    ws: the masses (float64) in the tree's order, None without masses (equal masses).
+    velocities False leaves the velocities out of the split data's sums (the walks without
+    the jerk read none: 240 MB less at N 1e6); work: a TreeWork whose arrays the tree may
+    use (None: fresh ones)."""
+    n = pos.shape[0]
     keys = _morton_keys(pos, lx, ly)
     order = np.argsort(keys, kind="mergesort")  # stable: ties keep the particles' order
-    s = _gather(pos, vel, order)
+    s = _array(work, "s", (6, n))
+    _gather(pos, vel, order, s)
     ws = None if masses is None else np.ascontiguousarray(masses, dtype=np.float64)[order]
     node_i, level_start = _topology(keys[order], leaf_size)
     node_f = _moments(s, node_i, theta, ws)
     n_split = min(split_levels(theta), len(level_start) - 2)
-    split = _split_data(s, node_i, n_split, ws)
+    nv = _PRE if velocities else _PRE_POS
+    split = (_array(work, "perm", (2, n_split, n), np.int64),
+             _array(work, "coord", (2, n_split, n)),
+             _array(work, "pre", (2, n_split, n, nv + (masses is not None))))
+    _split_data(s, node_i, ws, *split, _array(work, "rows", (n, nv)),
+                _array(work, "root", (2, n), np.int64))
     return order, s, node_i, node_f, split, ws

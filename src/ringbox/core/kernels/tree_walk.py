@@ -1,5 +1,7 @@
-"""The walk of the Barnes-Hut tree (``_walk``): each group, a leaf of the tree, walks it once per
-image shift and then sums its lists for every member (the algorithm: kernels/tree.py).
+"""The walk of the Barnes-Hut tree (``_walk``, entered through ``walk``, which loads the group
+walk's compiled code first so that a cached walk rounds as a fresh one): each group, a leaf of
+the tree, walks it once per image shift and then sums its lists for every member (the
+algorithm: kernels/tree.py).
 
 The tree is ``tree_build.build_tree``'s tuple (order, s, node_i, node_f, split), the box the
 scalars (lx, ly, offset). Per group (``_walk_group``): at every image shift each node is
@@ -50,6 +52,12 @@ import numba as nb
 import numpy as np
 from numba.extending import overload
 
+try:  # the dispatcher's own key of argument types (cheap); else typeof, the same key
+    from numba._dispatcher import compute_fingerprint as _types_key
+except ImportError:  # pragma: no cover - depends on numba's internals
+    def _types_key(args):
+        return tuple(nb.typeof(a) for a in args)
+
 from .gravity import _F32, _count, _pair_acc_term32, _pair_term, _uniform, _w_at, _w_mul, _w_val
 from .images import SHEAR, nearest_image
 from .stress import _stress_term
@@ -63,8 +71,6 @@ from .tree_build import (
     _END,
     _LEVEL,
     _NCHILD,
-    _PRE,
-    _PRE_M,
     _RC2,
     _START,
     _VX,
@@ -287,7 +293,7 @@ def _ov_put_masked_weight(lst, n, ws, p):
 
 def _part_weight(pre, lo, hi, a, ws):
     """(1 / w, w) of positions lo..hi-1 of a node starting at a: w their count, or their mass
-    from the running sums (column _PRE_M) with masses."""
+    from the running sums (the last column) with masses."""
 
 
 @overload(_part_weight, inline="always")
@@ -296,10 +302,25 @@ def _ov_part_weight(pre, lo, hi, a, ws):
         return lambda pre, lo, hi, a, ws: (1.0 / (hi - lo), float(hi - lo))
 
     def impl(pre, lo, hi, a, ws):
-        w = _part_sum(pre, lo, hi, a, _PRE_M)
+        w = _part_sum(pre, lo, hi, a, pre.shape[1] - 1)
         return 1.0 / w, w
 
     return impl
+
+
+def _part_vel(pre, lo, hi, a, jerk):
+    """The sums of vx, vy, vz over positions lo..hi-1 of a node starting at a (the running
+    sums' columns 3..5); zeros for a walk without the jerk (jerk None), whose split data has no
+    velocities (build_tree's velocities)."""
+
+
+@overload(_part_vel, inline="always")
+def _ov_part_vel(pre, lo, hi, a, jerk):
+    if _uniform(jerk):
+        return lambda pre, lo, hi, a, jerk: (0.0, 0.0, 0.0)
+    return lambda pre, lo, hi, a, jerk: (_part_sum(pre, lo, hi, a, 3),
+                                         _part_sum(pre, lo, hi, a, 4),
+                                         _part_sum(pre, lo, hi, a, 5))
 
 
 def _edge_stress(out, r, dx, dy, dz, w, st):
@@ -528,7 +549,7 @@ def _edge_sums(edge, n_edge, gs, ge, s, split, box, marg, ws, st, acc, jerk):
     perm, coord, pre = split
     flat = perm.shape[0] * perm.shape[1] * n
     perm, coord, pre = (perm.reshape(flat), coord.reshape(flat),
-                        pre.reshape((flat, _count(ws, _PRE, 1))))
+                        pre.reshape((flat, pre.shape[3])))
     n_split = coord.shape[0] // (2 * n)
     out = np.zeros((ge - gs, _count(st, _EDGE_COLS, 3)))
     value = np.empty(ge - gs)  # each member's cut less the margin
@@ -562,11 +583,9 @@ def _edge_sums(edge, n_edge, gs, ge, s, split, box, marg, ws, st, acc, jerk):
                 dxc = _part_sum(pre, lo, hi, base + a, 0) * inv + sx - xi
                 dyc = _part_sum(pre, lo, hi, base + a, 1) * inv + sy - yi
                 dzc = _part_sum(pre, lo, hi, base + a, 2) * inv - zi
-                px, py, pz, qx, qy, qz = _pair_term(
-                    dxc, dyc, dzc,
-                    _part_sum(pre, lo, hi, base + a, 3) * inv - vxi,
-                    _part_sum(pre, lo, hi, base + a, 4) * inv + svy - vyi,
-                    _part_sum(pre, lo, hi, base + a, 5) * inv - vzi)
+                svx, svy_, svz = _part_vel(pre, lo, hi, base + a, jerk)
+                px, py, pz, qx, qy, qz = _pair_term(dxc, dyc, dzc, svx * inv - vxi,
+                                                    svy_ * inv + svy - vyi, svz * inv - vzi)
                 _add3(out, r, 0, w * px, w * py, w * pz, acc)
                 _add3(out, r, 3, w * qx, w * qy, w * qz, jerk)
                 out[r, 6] += w
@@ -837,3 +856,32 @@ def _walk(tree, theta, lx, ly, offset, gm, acc, jerk, stats, st, f32, qd):
                     leaves[grp], (stack, lst, msk, edge, qls),
                     (order, s, node_i, node_f, (perm, coord, pre)),
                     inv_theta, (lx, ly, offset), gm, acc, jerk, stats, ws, st, f32, qd)
+
+
+_GROUP_WALK_LOADED = set()  # the argument types whose _walk_group is loaded
+
+
+def walk(tree, theta, lx, ly, offset, gm, acc, jerk, stats, st, f32, qd):
+    """_walk, after loading the _walk_group specialisation it calls (from numba's cache, or
+    compiled), so that a process that compiled the walk and one that loaded it from the cache
+    run the same machine code, hence give the same bits.
+
+    _walk's compiled code holds its own copy of _walk_group, linked in and optimised once more
+    with _walk, and under fastmath that second optimisation reassociates some products and
+    sums differently from _walk_group's own code (fresh and cached walks differed by up to
+    1e-16 of |a| in thousands of values). The JIT resolves the call to the definition of the
+    symbol it loaded first: _walk_group's own code where _walk was compiled (typing _walk
+    compiles it first), _walk's copy where _walk came from the cache, unless _walk_group was
+    loaded before it, as here. The types are those _walk passes (its body: the buffers'
+    dtypes and ranks), once per set of argument types."""
+    args = (tree, theta, lx, ly, offset, gm, acc, jerk, stats, st, f32, qd)
+    key = _types_key(args)
+    if key not in _GROUP_WALK_LOADED:
+        order, s, node_i, node_f, split, ws = tree
+        bufs = (np.empty(1, dtype=np.int64), np.empty((1, 1)), np.empty((1, 1)),
+                np.empty((1, 1), dtype=np.int64), np.empty((1, 1)))
+        group = (0, bufs, (order, s, node_i, node_f, split), 1.0, (lx, ly, offset), gm, acc,
+                 jerk, stats, ws, st, f32, qd)
+        _walk_group.compile(tuple(nb.typeof(a) for a in group))
+        _GROUP_WALK_LOADED.add(key)
+    _walk(*args)
