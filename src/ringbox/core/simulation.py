@@ -110,9 +110,8 @@ class Simulation:
             if self.integrator.uses_jerk:
                 g, jg = self.gravity.acc_jerk(pos, vel, t)
             else:  # the jerk would be discarded: SEI carries zeros (integrators/sei.py)
-                g, jg = self.gravity.acc(pos, vel, t), np.zeros_like(pos)
-                if g is None:  # no self-gravity
-                    g = np.zeros_like(pos)
+                jg = np.zeros_like(pos)
+                g = self.gravity.acc(pos, vel, t) if self.gravity.active else np.zeros_like(pos)
         self.state = State(pos, vel, g, jg, ids=np.arange(len(pos), dtype=np.int64), t=t,
                            rng_state=rng_state, radius=radius, mass=mass)
         self.writer: RunWriter | None = None
