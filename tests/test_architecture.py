@@ -27,7 +27,10 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "ringbox"
 # error; docs/validation/accuracy.md, docs/performance/tree_accuracy.md): a new solver adds
 # its own line here
 SOLVER_MEDIAN_ERROR = {"direct": 1e-12, "direct32": 1e-5, "tree": 1e-2, "tree32": 1e-2,
-                       "none": None, "gpu": 1e-12, "gpu32": 1e-5}
+                       "none": None, "gpu": 1e-12, "gpu32": 1e-5,
+                       # not an approximation but the paper's other window (median 0.13 here,
+                       # pairs over a third of a box apart); its own sum: tests/test_subregion.py
+                       "subregion": 0.3, "subregion32": 0.3}
 
 
 def _state(n=400, seed=5, lx=30.0, ly=34.0):

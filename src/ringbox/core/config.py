@@ -89,8 +89,9 @@ DEFAULT_TREE_MULTIPOLE = TREE_MULTIPOLES[0]
 # (validation/accuracy.py). The default stays float64: the exact reference, and what every
 # committed run used. With gravity="tree", float32 sums the walk's interaction lists (the bulk
 # of its pair terms) in float32: 1.5e-7 of |a| median beside the tree's 2e-3
-# (docs/performance/tree_accuracy.md); its effect on vx_rms over seeds is not measured yet, so
-# --fastest keeps the float64 tree.
+# (docs/performance/tree_accuracy.md); over 4 seeds of Table 3's N 2460 it moves vx_rms by
+# +0.065 +- 0.091 (docs/validation/table3_tree32.md). --fastest keeps the float64 tree until
+# its crossover with direct32 is measured and the Table 3 rows that pin the method are remade.
 DEFAULT_GRAVITY_PRECISION = "float64"
 DEFAULT_SLAB_THICKNESS = 20.0
 DEFAULT_MAX_FILLING = 0.25
@@ -345,7 +346,7 @@ class RingConfig:
     record_viscosity: bool = True
     tree_theta: float = DEFAULT_TREE_THETA  # opening angle of gravity="tree" (0: exact)
     tree_multipole: str = DEFAULT_TREE_MULTIPOLE  # the tree's expansion; quadrupole: sei only
-    gravity_precision: str = DEFAULT_GRAVITY_PRECISION  # float32: sei only (direct, tree)
+    gravity_precision: str = DEFAULT_GRAVITY_PRECISION  # float32: sei only
     restitution: str = DEFAULT_RESTITUTION  # the collision law (collision_laws.py): epsilon
     restitution_vc: float = DEFAULT_RESTITUTION_VC  # bridges, power: v_c, r_h Omega (0: none)
     restitution_exponent: float = DEFAULT_RESTITUTION_EXPONENT  # power: eps = (v/v_c)^-this

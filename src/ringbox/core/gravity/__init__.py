@@ -10,7 +10,7 @@ module with a ``GravitySolver`` subclass and one entry here (as the GPU sum, gpu
 from __future__ import annotations
 
 from .base import GravitySolver
-from .direct import DirectGravity, DirectGravity32
+from .direct import DirectGravity, DirectGravity32, SubregionGravity, SubregionGravity32
 from .gpu import GpuGravity, GpuGravity32
 from .none import NoGravity
 from .tree import TreeGravity, TreeGravity32
@@ -18,7 +18,7 @@ from .tree import TreeGravity, TreeGravity32
 GRAVITY_SOLVERS: dict[str, type[GravitySolver]] = {
     cls.name: cls
     for cls in (DirectGravity, DirectGravity32, TreeGravity, TreeGravity32, NoGravity,
-                GpuGravity, GpuGravity32)
+                GpuGravity, GpuGravity32, SubregionGravity, SubregionGravity32)
 }
 
 

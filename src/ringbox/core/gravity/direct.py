@@ -75,3 +75,52 @@ class DirectGravity32(DirectGravity):
         self._kernels.gravity_direct_acc32(pos, *self.box.kernel_args(t), self.gm, g,
                                            *self.mass_args)
         return g
+
+
+class SubregionGravity(DirectGravity):
+    """The paper's nine-subregion window (kernels/subregion.py): the direct float64 sum with
+    each particle's window centred on its subregion, to measure that method against the
+    nearest image. Collisions are followed by a fresh sum (no O(N k) update), and the stress
+    keeps the nearest image (the viscosity's definition)."""
+
+    name = "subregion"
+    gravity = "subregion"
+
+    def __init__(self, config, box, masses=None):
+        super().__init__(config, box, masses)
+        from ..kernels import subregion
+
+        self._subregion = subregion.gravity_subregion
+
+    def acc_jerk(self, pos, vel, t):
+        g = np.zeros_like(pos)
+        jg = np.zeros_like(pos)
+        self._subregion(pos, vel, *self.box.kernel_args(t), self.gm, g, jg, *self.mass_args)
+        return g, jg
+
+    def acc(self, pos, vel, t):
+        return self.acc_jerk(pos, vel, t)[0]
+
+    def update_is_cheaper(self, k: int, n: int) -> bool:
+        return False
+
+
+class SubregionGravity32(SubregionGravity):
+    """``acc`` of the paper's window in float32 pair arithmetic, each row in full (1.5x the
+    float32 nearest-image kernel's time at N 5054, which takes each pair once; one thread);
+    SEI only, as direct32."""
+
+    name = "subregion32"
+    precision = "float32"
+    jerk_in_precision = False
+
+    def acc(self, pos, vel, t):
+        g = np.empty_like(pos)
+        self._subregion32(pos, *self.box.kernel_args(t), self.gm, g, *self.mass_args)
+        return g
+
+    def __init__(self, config, box, masses=None):
+        super().__init__(config, box, masses)
+        from ..kernels import subregion
+
+        self._subregion32 = subregion.gravity_subregion_acc32

@@ -2,8 +2,9 @@
 without it (``gravity_direct_acc``, for the SEI kick, which needs the acceleration only; and
 ``gravity_direct_acc32``, the same in float32 pair arithmetic).
 
-Each particle feels every other particle once, through the image nearest to it: the exact form of
-the paper's nine-subregion method (Sec. 2.2). No softening: collisions keep particles apart.
+Each particle feels every other particle once, through the image nearest to it. The paper's
+nine-subregion method (Sec. 2.2) centres that window on the particle's subregion instead
+(kernels/subregion.py, gravity = "subregion"). No softening: collisions keep particles apart.
 The outer loop is a ``prange`` over particles i and each thread accumulates only row i, so the
 sum is race-free and its order, hence its result, does not depend on the thread count.
 

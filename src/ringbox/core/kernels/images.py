@@ -62,8 +62,9 @@ def nearest_image_xy(dx, dy, lx, ly, inv_lx, inv_ly, offset):
 @nb.njit(inline="always")
 def nearest_image(dx, dy, dvy, lx, ly, inv_lx, inv_ly, offset):
     """Map the raw separation r_j - r_i (and vy_j - vy_i) to j's image in the box-sized window
-    centred on i (the paper's nine-subregion rule); returns (dx, dy, dvy, k), k the image's
-    radial index. Every kernel uses this one rule (ties round to even, as np.rint does)."""
+    centred on i (the paper's nine-subregion rule centres it on i's subregion instead:
+    kernels/subregion.py); returns (dx, dy, dvy, k), k the image's radial index. Every kernel
+    uses this one rule (ties round to even, as np.rint does)."""
     dx, dy, k = nearest_image_xy(dx, dy, lx, ly, inv_lx, inv_ly, offset)
     dvy -= k * SHEAR * lx
     return dx, dy, dvy, k
