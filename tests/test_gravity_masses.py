@@ -28,6 +28,7 @@ import numpy as np
 import pytest
 from conftest import buildable, on_one_and_two_threads
 from test_gravity import brute_force, particles, straddling_clusters
+from test_subregion import brute_force_subregion
 from test_tree import (
     ACC_MEDIAN,
     ACC_P99,
@@ -562,6 +563,8 @@ def test_solvers_with_masses(name):
         assert acc is None and not np.any(g) and not np.any(jg)
         return
     assert np.array_equal(solver.masses, m) and solver.gm == G
+    if cls.gravity == "subregion":  # the paper's window, another rule: its own double loop
+        acc_bf, jerk_bf = brute_force_subregion(pos, vel, LX, LY, T, m, G)
     tol = 1e-12 if cls.precision == "float64" else F32_MAX
     assert rel_err(g, acc_bf) < 1e-12 and rel_err(jg, jerk_bf) < 1e-12
     assert rel_err(acc, acc_bf) < tol

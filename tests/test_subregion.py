@@ -23,9 +23,11 @@ def centres(u, length):
     return -length / 2 + (k + 0.5) * width
 
 
-def brute_force_subregion(pos, vel, lx, ly, t):
-    """acc, jerk with j's image chosen inside the box-sized window centred on i's subregion."""
+def brute_force_subregion(pos, vel, lx, ly, t, masses=None, gm=GM):
+    """acc, jerk with j's image chosen inside the box-sized window centred on i's subregion,
+    each term times masses[j] (None: 1) and gm."""
     n = len(pos)
+    w = np.ones(n) if masses is None else np.asarray(masses)
     off = exact_offset(lx, ly, t)
     c = np.column_stack([centres(pos[:, 0], lx), centres(pos[:, 1], ly)])
     acc = np.zeros_like(pos)
@@ -46,8 +48,8 @@ def brute_force_subregion(pos, vel, lx, ly, t):
                     v = vel[j] - vel[i]
                     v[1] -= SHEAR * k * lx
                     r2 = r @ r
-                    acc[i] += GM * r / r2**1.5
-                    jerk[i] += GM * (v / r2**1.5 - 3.0 * (r @ v) * r / r2**2.5)
+                    acc[i] += gm * w[j] * r / r2**1.5
+                    jerk[i] += gm * w[j] * (v / r2**1.5 - 3.0 * (r @ v) * r / r2**2.5)
             assert hits == 1  # one image of j in i's window
     return acc, jerk
 
