@@ -122,6 +122,5 @@ def test_a_run_with_the_papers_window_resumes_bit_for_bit(tmp_path):
     path = tmp_path / "part.h5"
     Simulation(RingConfig(**cfg, orbits=0.02)).run(output=path)
     resumed = Simulation.resume(path).run(orbits=0.04)
-    for a, b in ((whole.checkpoint, resumed.checkpoint),):
-        np.testing.assert_array_equal(a["pos"], b["pos"])
-        np.testing.assert_array_equal(a["vel"], b["vel"])
+    np.testing.assert_array_equal(whole.checkpoint["pos"], resumed.checkpoint["pos"])
+    np.testing.assert_array_equal(whole.checkpoint["vel"], resumed.checkpoint["vel"])

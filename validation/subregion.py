@@ -38,7 +38,7 @@ from ringbox.core.box import ShearingBox  # noqa: E402
 from ringbox.core.gravity import GRAVITY_SOLVERS  # noqa: E402
 from ringbox.core.units import T_ORBIT  # noqa: E402
 from ringbox.paper.experiments import STRUCTURED_SETTLING_ORBITS, table  # noqa: E402
-from ringbox.paper.summary import ensemble_summary, summarize  # noqa: E402
+from ringbox.paper.summary import summarize  # noqa: E402
 
 NEAREST_TABLE3 = ROOT / "docs" / "validation" / "table3_seeds.json"
 NEAREST_TAU03 = ROOT / "docs" / "carried" / "reproduction" / "table4-fastest" / "tau0.3.h5"
@@ -61,6 +61,15 @@ def single_row(sub: Path, near: Path) -> dict:
             "paper": paper, "difference": d, "difference_err": e}
 
 
+def _over_seeds(summaries: dict, key: str) -> dict:
+    """A quantity's mean over the seeds' summaries and its error, the seeds' spread (std,
+    ddof 1, / sqrt(seeds): summary.ensemble_summary's rule, also for keys that carry no
+    error of their own, as the wavelengths)."""
+    seeds = [s[key] for s in summaries.values()]
+    return {"mean": float(np.mean(seeds)), "seeds": seeds,
+            "err": float(np.std(seeds, ddof=1) / math.sqrt(len(seeds)))}
+
+
 TABLE1_ROWS = {1600: 0.4, 2400: 0.6}  # N: tau
 
 
@@ -73,10 +82,8 @@ def table1_rows(run_dir: Path) -> dict:
         for g in ("direct", "subregion"):
             summaries = {f"seed{k}": summarize(run_dir / f"n{n}_gravity{g}_seed{k}.h5")
                          for k in TAU03_SEEDS}
-            ens = ensemble_summary(summaries)
-            row[g] = {"mean": ens["vx_rms"], "err": ens["vx_rms_err"],
-                      "fluct": ens["vx_rms_fluct"],
-                      "seeds": [v["vx_rms"] for v in summaries.values()]}
+            row[g] = _over_seeds(summaries, "vx_rms") | {
+                "fluct": float(np.mean([v["vx_rms_fluct"] for v in summaries.values()]))}
         d = row["subregion"]["mean"] - row["direct"]["mean"]
         e = math.hypot(row["subregion"]["err"], row["direct"]["err"])
         row["difference"] = {"value": d, "err": e}
@@ -90,8 +97,7 @@ def table1_rows(run_dir: Path) -> dict:
 
 def tau03(sub_dir: Path) -> dict:
     """Table 4's tau 0.3 row over 4 seeds from both windows, summarised as `ringbox reproduce
-    table4` does (averages from the relaxation, never before 5 t_K; the error of each mean
-    the seeds' spread, as summary.ensemble_summary's)."""
+    table4` does (averages from the relaxation, never before 5 t_K; the seeds' spread)."""
     paper = next(r for r in table("table4_wavelengths") if r["tau"] == 0.3)
     papers = {"vx_rms": paper["vx_rms"], "local_vx_rms": paper["vx_local_rms"],
               "lambda_un": paper["lambda_un_total"], "lambda_un_local": paper["lambda_un_local"]}
@@ -102,11 +108,7 @@ def tau03(sub_dir: Path) -> dict:
                             for k in TAU03_SEEDS])):
         summaries = {p.stem: summarize(p, t_min_floor_orbits=STRUCTURED_SETTLING_ORBITS)
                      for p in paths}
-        rows[name] = {}
-        for k in papers:
-            seeds = [s[k] for s in summaries.values()]
-            rows[name][k] = {"mean": float(np.mean(seeds)), "seeds": seeds,
-                             "err": float(np.std(seeds, ddof=1) / math.sqrt(len(seeds)))}
+        rows[name] = {k: _over_seeds(summaries, k) for k in papers}
     out = {"paper": papers, **rows, "difference": {}}
     for k, p in papers.items():
         a, b = rows["subregion"][k], rows["nearest"][k]

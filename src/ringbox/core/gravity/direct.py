@@ -90,12 +90,13 @@ class SubregionGravity(DirectGravity):
         super().__init__(config, box, masses)
         from ..kernels import subregion
 
-        self._subregion = subregion.gravity_subregion
+        self._subregion = subregion
 
     def acc_jerk(self, pos, vel, t):
         g = np.zeros_like(pos)
         jg = np.zeros_like(pos)
-        self._subregion(pos, vel, *self.box.kernel_args(t), self.gm, g, jg, *self.mass_args)
+        self._subregion.gravity_subregion(pos, vel, *self.box.kernel_args(t), self.gm, g, jg,
+                                          *self.mass_args)
         return g, jg
 
     def acc(self, pos, vel, t):
@@ -116,11 +117,6 @@ class SubregionGravity32(SubregionGravity):
 
     def acc(self, pos, vel, t):
         g = np.empty_like(pos)
-        self._subregion32(pos, *self.box.kernel_args(t), self.gm, g, *self.mass_args)
+        self._subregion.gravity_subregion_acc32(pos, *self.box.kernel_args(t), self.gm, g,
+                                                *self.mass_args)
         return g
-
-    def __init__(self, config, box, masses=None):
-        super().__init__(config, box, masses)
-        from ..kernels import subregion
-
-        self._subregion32 = subregion.gravity_subregion_acc32

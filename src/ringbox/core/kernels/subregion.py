@@ -69,7 +69,6 @@ def gravity_subregion(pos, vel, lx, ly, offset, gm, acc, jerk, masses=None):
         _store(acc, jerk, i, gm, ax, ay, az, jx, jy, jz)
 
 
-
 @nb.njit(parallel=True, fastmath=True, cache=True)
 def gravity_subregion_acc32(pos, lx, ly, offset, gm, acc, masses=None):
     """The acceleration of ``gravity_subregion`` in float32 pair arithmetic, as
