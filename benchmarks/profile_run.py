@@ -20,6 +20,8 @@ steps alone are what its whole run costs at least, and the ratio is at most what
     NUMBA_NUM_THREADS=1 python benchmarks/profile_run.py 42780 --orbits 0.03 --repeats 1 \
         --json docs/performance/profile_run.json
     python benchmarks/profile_run.py 1600 5052 --rebound      # whole runs against REBOUND
+    python benchmarks/profile_run.py 1600 5052 --rebound --method direct32+far8 \
+        --json docs/performance/profile_run_far8.json      # SEI's multiple time steps
 
 Expected cost: about 3 x (run + steps) per N, 1-2 min at N 1600 with 0.2 t_K.
 """
@@ -44,9 +46,15 @@ from ringbox.paper.experiments import fastest_method
 from ringbox.tools import bench
 
 
-def config_for(n: int, orbits: float):
+def method_for(n: int, method: str | None) -> dict:
+    """RingConfig's method keys: ``--method`` (a bench COMBOS gravity name under SEI, such as
+    direct32+far8), else the fastest validated method of the reproductions at n."""
+    return bench.method_inputs("sei", method) if method else fastest_method(n)
+
+
+def config_for(n: int, orbits: float, method: str | None = None):
     _, cfg = bench.case_config(n)
-    return cfg.replace(orbits=orbits, **fastest_method(n))
+    return cfg.replace(orbits=orbits, **method_for(n, method))
 
 
 def top_functions(cfg, path: Path, limit: int = 15) -> str:
@@ -65,8 +73,8 @@ def top_functions(cfg, path: Path, limit: int = 15) -> str:
 
 
 def measure(n: int, orbits: float, repeats: int, with_profile: bool,
-            rebound: bool = False) -> dict:
-    cfg = config_for(n, orbits)
+            rebound: bool = False, method: str | None = None) -> dict:
+    cfg = config_for(n, orbits, method)
     steps = max(1, round(orbits * units.T_ORBIT / cfg.dt_sei))
     runs, alone, cats, peer = [], [], [], []
     if rebound and bench.rebound_available():
@@ -95,7 +103,7 @@ def measure(n: int, orbits: float, repeats: int, with_profile: bool,
         text = top_functions(cfg, path) if with_profile else ""
     run, step = float(np.median(runs)), float(np.median(alone))
     categories = {k: float(np.median([c.get(k, 0.0) for c in cats])) for k in cats[0]}
-    out = {"n": n, "method": fastest_method(n), "orbits": orbits, "steps": steps,
+    out = {"n": n, "method": method_for(n, method), "orbits": orbits, "steps": steps,
            "repeats": repeats, "threads": numba.get_num_threads(),
            "run_s_per_orbit": run, "steps_s_per_orbit": step, "run_over_steps": run / step,
            "runs": runs, "steps_alone": alone, "categories_s_per_orbit": categories,
@@ -114,13 +122,16 @@ def main(argv=None) -> None:
     ap.add_argument("--no-profile", action="store_true")
     ap.add_argument("--rebound", action="store_true",
                     help="also REBOUND's steps on the same start, and the whole-run ratio")
+    ap.add_argument("--method", help="a bench method under SEI (direct32, tree32+far8, ...) "
+                    "instead of the reproductions' fastest validated one")
     ap.add_argument("--json", type=Path)
     args = ap.parse_args(argv)
-    rows = [measure(n, args.orbits, args.repeats, not args.no_profile, args.rebound)
-            for n in args.ns]
+    rows = [measure(n, args.orbits, args.repeats, not args.no_profile, args.rebound,
+                    args.method) for n in args.ns]
     for r in rows:
         print(f"N {r['n']} ({r['method']['integrator']} {r['method']['gravity']}"
-              f"{'32' if r['method'].get('gravity_precision') == 'float32' else ''}, "
+              f"{'32' if r['method'].get('gravity_precision') == 'float32' else ''}"
+              f"{'+far' + str(r['method']['far_every']) if r['method'].get('far_every', 1) > 1 else ''}, "
               f"{r['threads']} threads): run {r['run_s_per_orbit']:.3g} s/orbit, steps alone "
               f"{r['steps_s_per_orbit']:.3g}, run / steps {r['run_over_steps']:.2f}"
               + (f"; REBOUND {r['rebound_s_per_orbit']:.3g} s/orbit, REBOUND / run "

@@ -495,6 +495,12 @@ is the same name with .png. Times are in orbits.
               type=click.Choice(GRAVITY_PRECISION_CHOICES),
               help="Pair arithmetic of direct gravity under SEI (float64; float32 is 3-5x "
                    "faster, docs/validation/accuracy.md).")
+@click.option("--far-every", "far_every", type=int,
+              help="SEI only: kick with the far self-gravity (beyond --near-radius) every this "
+                   "many steps, with the near part every step (1, the plain step; "
+                   "docs/validation/far_every.md).")
+@click.option("--near-radius", "near_radius", type=float,
+              help="Radius of the near self-gravity with --far-every [r_h] (3).")
 @click.option("--size-distribution", "size_distribution", type=click.Choice(SIZE_CHOICES),
               help="Particle sizes: equal (the paper's), or power (dN/dr ~ r^-q).")
 @click.option("--size-ratio", "size_ratio", type=float,

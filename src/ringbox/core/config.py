@@ -131,6 +131,13 @@ MAX_N = 2**53  # a derived n comes from a float, whose integers are exact up to 
 MAX_SEED = 2**63  # seeds below 2**63: an int64 in the run file and the checkpoint's JSON
 MAX_COLLISION_SWEEPS = 1000  # each sweep is one more pass over the step's overlapping pairs
 MAX_COLLISION_CHECKS = 64  # each check is one more collision search a step
+# SEI's multiple time steps (integrators/sei.py, gravity/split.py): the far part of the
+# self-gravity (beyond near_radius) kicks every far_every steps, the near part every step.
+# 1 is the plain SEI step (no split), the default; the accuracy of larger values against the
+# plain step and the costs: docs/validation/far_every.md.
+DEFAULT_FAR_EVERY = 1
+MAX_FAR_EVERY = 64  # a far kick every 64 t_K / 1000 already spans a tenth of the wakes' period
+DEFAULT_NEAR_RADIUS = 3.0  # r_h: beyond a few Hill radii (docs/validation/far_every.md)
 MIN_ALPHA = 1e-3  # Eq. 10's coefficient: 10x below the finest step study (0.01)
 MIN_ETA_COLL = 1e-3  # the collision step cap: 25x below the finest step study (0.025)
 MAX_STEPS = 10**9  # the fewest steps a run may need (orbits t_K / its longest step)
@@ -249,6 +256,8 @@ _RULES = {
                          lambda x: 1 <= x <= MAX_COLLISION_SWEEPS),
     "collision_checks": (_integer, f"in [1, {MAX_COLLISION_CHECKS}]",
                          lambda x: 1 <= x <= MAX_COLLISION_CHECKS),
+    "far_every": (_integer, f"in [1, {MAX_FAR_EVERY}]", lambda x: 1 <= x <= MAX_FAR_EVERY),
+    "near_radius": (real_number, "> 0 (r_h)", lambda x: x > 0),
     # above 1 a node could be taken whole by a particle inside it (kernels/tree.py)
     "tree_theta": (real_number, "in [0, 1]", lambda x: 0 <= x <= 1),
     "tree_multipole": (_choice(TREE_MULTIPOLE_CHOICES), None, None),
@@ -338,6 +347,9 @@ class RingConfig:
     collision_sweeps: int = DEFAULT_COLLISION_SWEEPS
     # SEI only: collisions are resolved this many times a step, evenly (1: at its end)
     collision_checks: int = DEFAULT_COLLISION_CHECKS
+    # SEI only: the far self-gravity (beyond near_radius, r_h) kicks every far_every steps
+    far_every: int = DEFAULT_FAR_EVERY
+    near_radius: float = DEFAULT_NEAR_RADIUS
     # resolve each impact at its contact time within the step, not by Eqs. 8-9's overlap
     # removal at its end (kernels/collisions.py: _bounce_at_contact); off: the paper's method
     collision_backtrack: bool = False
@@ -393,6 +405,7 @@ class RingConfig:
         if problem:
             raise ConfigError(problem)
         COLLISION_LAWS[self.restitution].from_config(self)  # the law's keys it needs (ConfigError)
+        self._check_far_every()
         diameter = 2.0 * self.r_p
         if min(self.lx, self.ly) < MIN_BOX_DIAMETERS * diameter:
             raise ConfigError(
@@ -417,6 +430,24 @@ class RingConfig:
                 "the particles, above it, beyond the A ring, self-gravity binds aggregates that "
                 "hard spheres model badly; docs/validation/input_bounds.md).",
                 RingboxWarning, stacklevel=3)
+
+    def _check_far_every(self) -> None:
+        """far_every > 1 needs an integrator that splits the gravity, a solver with gravity, and
+        a near sphere the cell search can hold (a third of the box's shorter side)."""
+        if self.far_every == 1:
+            return
+        integrator = INTEGRATORS[self.integrator]
+        if not integrator.takes_far_every:
+            raise ConfigError(f"far_every = {self.far_every} splits SEI's step (integrator = "
+                              f"sei), not integrator = {self.integrator}; set far_every = 1.")
+        if not solver_class(self.gravity, self.gravity_precision).active:
+            raise ConfigError(f"far_every = {self.far_every} splits the self-gravity, and "
+                              f"gravity = {self.gravity} has none; set far_every = 1.")
+        most = min(self.lx, self.ly) / 3.0
+        if self.near_radius > most:
+            raise ConfigError(f"near_radius = {self.near_radius:.6g} r_h must be at most a third "
+                              f"of the box's shorter side ({most:.6g} r_h) with far_every = "
+                              f"{self.far_every}; lower it or enlarge the box.")
 
     def _check_sizes(self) -> None:
         """The size keys agree with each other; the scale, if any, is a PhysicalScale's dict

@@ -3,7 +3,7 @@
 ``check_memory(cfg)`` refuses (ConfigError) a config whose estimate exceeds this machine's
 memory; ``ringbox run`` and ``initial_conditions`` call it. The estimate adds the parts that
 grow with the config: the particles and the step's arrays (per particle, by integrator), the
-tree's split data, float32 direct gravity's buffers, the collision kernel's 2-D cell grid, the
+tree's split data, float32 direct gravity's buffers, SEI's near pairs (far_every > 1), the collision kernel's 2-D cell grid, the
 initial conditions' 3-D grid, and the run file's buffer of snapshots and rows between commits.
 The per-particle constants are peak-RSS measurements (docs/validation/input_bounds.md); the
 cell counts repeat the kernels' own formulas.
@@ -62,6 +62,10 @@ def estimate(cfg: RingConfig) -> dict[str, float]:
     own = solver.memory_bytes(cfg, masses=sized) if solver is not None else 0.0
     if own:
         parts[f"gravity {solver.name}"] = own
+    if cfg.far_every > 1:  # SEI's near pairs (gravity/split.py)
+        from .gravity.split import NearFarSplit
+
+        parts["near pairs"] = NearFarSplit.memory_bytes(cfg)
     if sized:  # the state's radius and mass, the checkpoint's and the run file's copies
         parts["radii and masses"] = float(n * SIZED_BYTES)
     if cfg.collisions:

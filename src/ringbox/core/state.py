@@ -12,6 +12,8 @@ current state (from the predicted state, updated after collisions); SEI the last
 gravity (for inspection) and zeros. ``a2`` and ``a3``, the full acceleration's second and third
 time derivatives at the current state, are carried by Hermite with Aarseth's step criterion
 (from the last step's Hermite interpolation); None otherwise, and before the first such step.
+``far_kick_t`` is the time of SEI's last far kick with ``far_every`` > 1 (the next one's
+weight is the time since; NaN before the first, and in a file older than the key).
 """
 
 from __future__ import annotations
@@ -64,6 +66,7 @@ class State:
     mass: np.ndarray | None = None
     a2: np.ndarray | None = None
     a3: np.ndarray | None = None
+    far_kick_t: float = float("nan")
 
     @property
     def n(self) -> int:
@@ -90,7 +93,9 @@ class State:
                 "last_dt": float(self.last_dt),
                 "rng_state": self.rng_state or "", "warnings": list(self.warnings),
                 **({"radius": self.radius, "mass": self.mass} if self.sized else {}),
-                **({"a2": self.a2, "a3": self.a3} if self.a2 is not None else {})}
+                **({"a2": self.a2, "a3": self.a3} if self.a2 is not None else {}),
+                **({"far_kick_t": float(self.far_kick_t)} if math.isfinite(self.far_kick_t)
+                   else {})}
 
     @classmethod
     def from_checkpoint(cls, ck: dict, source="the checkpoint") -> State:
@@ -114,7 +119,8 @@ class State:
                            # 0 and NaN in a file older than the transport tallies
                            **{k: float(ck.get(k, 0.0)) for k in _TALLIES},
                            t_last_sample=float(ck.get("t_last_sample", math.nan)),
-                           last_dt=float(ck["last_dt"]))
+                           last_dt=float(ck["last_dt"]),
+                           far_kick_t=float(ck.get("far_kick_t", math.nan)))
         except (TypeError, ValueError, OverflowError):
             raise ConfigError(f"{source} holds a value of the wrong kind (a number expected); "
                               "it cannot be resumed.") from None
@@ -129,6 +135,8 @@ class State:
         nonfinite += [k for k in ("t", "overlap_since_sample", "eps_since_sample", "last_dt",
                                   *_TALLIES)
                       if not np.isfinite(scalars[k])]
+        if math.isinf(scalars["far_kick_t"]):  # NaN (or absent): no far kick yet
+            nonfinite.append("far_kick_t")
         if nonfinite:
             raise ConfigError(f"{source} holds non-finite values (NaN or inf) in "
                               f"{', '.join(nonfinite)}; it cannot be resumed.")

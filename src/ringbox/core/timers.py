@@ -12,7 +12,7 @@ from __future__ import annotations
 from time import perf_counter
 
 # the categories the simulation charges (a new one needs no registration: any name works)
-CATEGORIES = ("integrator", "gravity", "gravity_update", "boundaries", "collisions", "io",
+CATEGORIES = ("integrator", "gravity", "gravity_near", "gravity_update", "boundaries", "collisions", "io",
               "transport")
 
 

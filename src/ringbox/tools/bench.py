@@ -56,7 +56,7 @@ SCALED_TAU = 1.2  # any other N: tau 1.2 (Fig. 4's physics) in a square box scal
 QUICK_NS = (1600, 5052)
 FULL_NS = (1600, 5052, 21290, 42780, 100_000)
 LARGE_N = 1_000_000  # --full: one full SEI step at this N (no REBOUND, no rounds)
-LARGE_COMBOS = (("sei", "tree"), ("sei", "tree32"))
+LARGE_COMBOS = (("sei", "tree"), ("sei", "tree32"), ("sei", "tree32+far8"))
 # One direct evaluation above this many pair terms takes more than ~60 s here (1.2e9 pairs/s
 # on 2 threads, README; 68 s at N 1e5 on one thread, docs/performance/tree_accuracy.md):
 # the direct rows are skipped above it.
@@ -73,23 +73,29 @@ HARNESS = Path(__file__).resolve().parents[3] / "benchmarks" / "rebound_sheet.py
 # "gpu32" its GPU sum (docs/guide/gpu.md); "tree32" the tree with float32 interaction lists
 # (SEI only, docs/validation/tree32.md). A method whose solver cannot be built in this
 # process (GravitySolver.available(): gpu, gpu32 without a CUDA GPU) is left out with a note.
+# "+far8": SEI's far self-gravity kicked every 8 steps (RingConfig.far_every,
+# docs/validation/far_every.md).
 COMBOS = (("hermite", "direct"), ("hermite", "tree"), ("hermite", "gpu"), ("sei", "direct"),
-          ("sei", "direct32"), ("sei", "tree"), ("sei", "tree32"), ("sei", "gpu"),
-          ("sei", "gpu32"))
+          ("sei", "direct32"), ("sei", "direct32+far8"), ("sei", "tree"), ("sei", "tree32"),
+          ("sei", "tree32+far8"), ("sei", "gpu"), ("sei", "gpu32"))
 FLOAT32_SUFFIX = "32"
+FAR_MARK = "+far"
 
 
 def method_inputs(integrator: str, gravity: str) -> dict:
     """RingConfig inputs of a COMBOS entry."""
+    gravity, _, far = gravity.partition(FAR_MARK)
+    inputs = dict(integrator=integrator, gravity=gravity, gravity_precision="float64",
+                  far_every=int(far) if far else 1)
     if gravity.endswith(FLOAT32_SUFFIX):
-        return dict(integrator=integrator, gravity=gravity[:-len(FLOAT32_SUFFIX)],
-                    gravity_precision="float32")
-    return dict(integrator=integrator, gravity=gravity, gravity_precision="float64")
+        inputs.update(gravity=gravity[:-len(FLOAT32_SUFFIX)], gravity_precision="float32")
+    return inputs
 
 
 def method_label(cfg: RingConfig) -> str:
     """The gravity column of a row: the COMBOS name of cfg's method."""
-    return cfg.gravity + (FLOAT32_SUFFIX if cfg.gravity_precision == "float32" else "")
+    return (cfg.gravity + (FLOAT32_SUFFIX if cfg.gravity_precision == "float32" else "")
+            + (f"{FAR_MARK}{cfg.far_every}" if cfg.far_every > 1 else ""))
 
 
 def measurable(combos) -> tuple[tuple, list[str]]:
@@ -228,7 +234,10 @@ def warm_up_kernels(combos=COMBOS) -> None:
 
 
 def time_ringbox(cfg: RingConfig, steps: int, warmup: int, pos=None, vel=None) -> dict:
-    """Wall and CPU seconds of ``steps`` steps after ``warmup`` untimed ones, with a profile."""
+    """Wall and CPU seconds of ``steps`` steps after ``warmup`` untimed ones, with a profile;
+    with far_every = k both rounded up to whole cycles of k steps (each has one far kick)."""
+    k = cfg.far_every
+    steps, warmup = -(-steps // k) * k, -(-warmup // k) * k
     sim = Simulation(cfg, pos=None if pos is None else pos.copy(),
                      vel=None if vel is None else vel.copy())
     for _ in range(warmup):

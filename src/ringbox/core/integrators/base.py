@@ -39,6 +39,8 @@ class Integrator:
     collision_checks: int = 1
     # whether config.collision_checks sets that number (else it is always 1)
     takes_collision_checks: ClassVar[bool] = False
+    # whether config.far_every > 1 splits its gravity into a near and a far part (gravity/split.py)
+    takes_far_every: ClassVar[bool] = False
 
     def __init__(self, config, gravity, timers):
         self.config = config

@@ -292,6 +292,44 @@ PAIRS_PER_PARTICLE = 16
 
 
 @nb.njit(inline="always")
+def column_cell(cx, ddx, yi, ncx, ncy, ly, offset):
+    """For a point at y = yi in cell column cx of _cell_grid's cells: (c0, cy), c0 the first
+    cell of the neighbouring column cx + ddx (wrapped) and cy the point's y cell there. Across
+    x = -lx/2 that column holds images shifted by +offset in y (-offset across +lx/2), so the
+    point is looked up at yi -+ offset."""
+    qx = cx + ddx
+    yq = yi
+    if qx < 0:
+        qx += ncx
+        yq -= offset
+    elif qx >= ncx:
+        qx -= ncx
+        yq += offset
+    yq -= ly * math.floor((yq + 0.5 * ly) / ly)
+    cy = min(max(int(math.floor((yq / ly + 0.5) * ncy)), 0), ncy - 1)
+    return qx * ncy, cy
+
+
+@nb.njit(inline="always")
+def cell_run(c0, cy, ddy, ncy, start):
+    """The places (s0, s1) of the cell order in cell cy + ddy (wrapped in y) of the column
+    whose first cell is c0. A column's three cells around an inner cy are consecutive in the
+    cell order, so they come as one run at ddy = -1 and empty runs at 0 and 1 (the same
+    candidates in the same order: 1.8x faster at N 1600-5052 than cell by cell,
+    docs/performance/profile_run.md)."""
+    if 1 <= cy <= ncy - 2:
+        if ddy != -1:
+            return 0, 0
+        return start[c0 + cy - 1], start[c0 + cy + 2]
+    qy = cy + ddy
+    if qy < 0:
+        qy += ncy
+    elif qy >= ncy:
+        qy -= ncy
+    return start[c0 + qy], start[c0 + qy + 1]
+
+
+@nb.njit(inline="always")
 def _scan_particle(q, pos, box, size, ncx, ncy, cell, start, order, pairs, dist, m, cap):
     """Append the pairs (i, j > i) closer than their contact distance (``contact(size, i, j)``)
     to pairs/dist from row m, i the particle at place q of the cell order; rows at or past cap
@@ -299,42 +337,18 @@ def _scan_particle(q, pos, box, size, ncx, ncy, cell, start, order, pairs, dist,
     order (_cell_grid's sorted positions, ``in_order``), the pairs by particle index;
     box = (lx, ly, 1 / lx, 1 / ly, offset).
 
-    The cells are visited column by column, bottom to top; a column's three cells, unless one
-    wraps in y, are consecutive in the cell order, so they are scanned as one run (the same
-    candidates in the same order: 1.8x faster at N 1600-5052 than cell by cell, with the
-    divisions and the modulo taken out, docs/performance/profile_run.md). The candidates are
-    read from the sorted copy, a run of consecutive rows, not gathered from the particles'
-    rows: at N 1e6 the gather was a cache miss a candidate, 0.7 s a search
+    The cells are visited column by column (column_cell), bottom to top (cell_run). The
+    candidates are read from the sorted copy, a run of consecutive rows, not gathered from the
+    particles' rows: at N 1e6 the gather was a cache miss a candidate, 0.7 s a search
     (docs/performance/tree_accuracy.md, "The collision search at N 1e6")."""
     lx, ly, inv_lx, inv_ly, offset = box
-    hy = 0.5 * ly
     i = order[q]
     cx = cell[q] // ncy
     xi, yi, zi = pos[q, 0], pos[q, 1], pos[q, 2]
     for ddx in range(-1, 2):
-        qx = cx + ddx
-        yq = yi
-        if qx < 0:
-            qx += ncx
-            yq -= offset
-        elif qx >= ncx:
-            qx -= ncx
-            yq += offset
-        yq -= ly * math.floor((yq + hy) / ly)
-        cy = min(max(int(math.floor((yq / ly + 0.5) * ncy)), 0), ncy - 1)
-        c0 = qx * ncy
+        c0, cy = column_cell(cx, ddx, yi, ncx, ncy, ly, offset)
         for ddy in range(-1, 2):
-            if 1 <= cy <= ncy - 2:  # cells cy - 1 .. cy + 1 of the column: one run
-                if ddy != -1:
-                    break
-                s0, s1 = start[c0 + cy - 1], start[c0 + cy + 2]
-            else:
-                qy = cy + ddy
-                if qy < 0:
-                    qy += ncy
-                elif qy >= ncy:
-                    qy -= ncy
-                s0, s1 = start[c0 + qy], start[c0 + qy + 1]
+            s0, s1 = cell_run(c0, cy, ddy, ncy, start)
             for s in range(s0, s1):
                 j = order[s]
                 dx, dy, _dvy, _k = nearest_image(pos[s, 0] - xi, pos[s, 1] - yi, 0.0, lx, ly,

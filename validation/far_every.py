@@ -1,0 +1,214 @@
+"""SEI's multiple time steps (RingConfig.far_every, near_radius; issue 18) against the plain
+step: how fast the far field changes, and what kicking with it every 8 steps does to vx_rms.
+
+    ringbox sweep validation/far_every.toml --out runs/far_every --workers 2
+    python validation/table3_seeds.py runs/far_every docs/validation/far_every_table3.json
+    ringbox sweep validation/far_every_table1.toml --out runs/far_every_table1 --workers 2
+    python validation/far_every.py      # docs/validation/far_every.md and .json
+
+1. The far field's change: from a wake state (the last snapshot of the N 2460 far_every run,
+   seed 1, tau 1.2), 16 plain SEI steps; at each, the far part (the full float64 field minus
+   the near part) for near_radius 2, 3 and 4 r_h, its change since the first step, as a
+   fraction of the rms full field, beside the near part's own change. A far kick every k
+   steps holds the far part over k steps, so its change over k / 2 steps is the field the
+   kick misses between its samples.
+2. Table 3's N 2460 and 5054 rows (tau 1.2, 30 t_K, 4 seeds; validation/table3_seeds.py's
+   summaries: averages from the relaxation, never before 5 t_K) with far_every = 8 against the
+   plain step's runs of validation/table3_seeds.toml (docs/validation/table3_seeds.json), the
+   same configs and seeds.
+3. Table 1's tau 0.4 case (N 1600, 20 orbits, 4 seeds, MSER averages as Table 1), both in one
+   sweep.
+Differences are of the seed means, with the error sqrt(e1^2 + e2^2) from the two seed spreads;
+"within" is |difference| <= 2 errors.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ringbox.analysis import equilibrium
+from ringbox.core.box import ShearingBox
+from ringbox.core.gravity import make_gravity
+from ringbox.core.gravity.split import NearFarSplit
+from ringbox.core.runfile import open_run
+from ringbox.core.simulation import Simulation
+from ringbox.core.units import T_ORBIT
+
+ROOT = Path(__file__).resolve().parent.parent
+DOCS = ROOT / "docs" / "validation"
+TABLE3_PLAIN = DOCS / "table3_seeds.json"
+TABLE3_SPLIT = DOCS / "far_every_table3.json"
+TABLE1_RUNS = ROOT / "runs" / "far_every_table1"
+WAKE_RUN = ROOT / "runs" / "far_every" / "n2460_seed1.h5"
+RADII = (2.0, 3.0, 4.0)
+CHANGE_STEPS = 16
+SEEDS = (1, 2, 3, 4)
+
+
+def field_change() -> dict:
+    """The far and near parts' change over CHANGE_STEPS plain steps from the wake state."""
+    run = open_run(WAKE_RUN)
+    snap = run.snapshot(-1)
+    cfg = run.ring_config().replace(far_every=1, gravity_precision="float64")
+    sim = Simulation(cfg, snap.pos.copy(), snap.vel.copy(), t=snap.t)
+    solver = make_gravity(cfg, ShearingBox(cfg.lx, cfg.ly))
+    splits = {r: NearFarSplit(cfg.replace(far_every=8, near_radius=r), solver) for r in RADII}
+    first, rows, fars = {}, [], {r: [] for r in RADII}
+    for step in range(CHANGE_STEPS + 1):
+        pos, vel, t = sim.state.pos, sim.state.vel, sim.state.t
+        total = solver.acc(pos, vel, t)
+        rms = float(np.sqrt(np.mean(np.sum(total**2, axis=1))))
+        if step == 0:
+            rms0 = rms
+        row = {"step": step}
+        for r, split in splits.items():
+            near = split.near(pos, t)
+            far = total - near
+            fars[r].append(far)
+            if step == 0:
+                first[r] = (near, far)
+            for name, now, then in (("far", far, first[r][1]), ("near", near, first[r][0])):
+                row[f"{name}_{r:g}"] = float(np.sqrt(np.mean(np.sum((now - then)**2, axis=1)))
+                                             / rms)
+            row[f"far_rms_{r:g}"] = float(np.sqrt(np.mean(np.sum(far**2, axis=1))) / rms)
+        rows.append(row)
+        sim.step(cfg.dt_sei)
+    # the kick's error: the far part at the cycle's middle against its time average over the
+    # cycle (trapezoid over the k + 1 states), rms over particles, over the rms full field
+    impulse = {}
+    for r in RADII:
+        f = np.array(fars[r])
+        for k in (2, 4, 8, 16):
+            mean = (f[1:k].sum(axis=0) + 0.5 * (f[0] + f[k])) / k
+            impulse[f"{r:g}_{k}"] = float(np.sqrt(np.mean(np.sum((f[k // 2] - mean)**2, axis=1)))
+                                          / rms0)
+    return {"t_orbits": float(snap.t / T_ORBIT), "n": cfg.n, "rows": rows, "impulse": impulse}
+
+
+def _seed_mean(values) -> tuple[float, float]:
+    v = np.asarray(values, dtype=float)
+    return float(v.mean()), float(v.std(ddof=1) / math.sqrt(len(v)))
+
+
+def _difference(a: tuple, b: tuple) -> dict:
+    diff, err = b[0] - a[0], math.hypot(a[1], b[1])
+    return {"plain": a, "split": b, "difference": diff, "error": err,
+            "within": abs(diff) <= 2 * err}
+
+
+def table3() -> dict:
+    plain, split = (json.loads(p.read_text()) for p in (TABLE3_PLAIN, TABLE3_SPLIT))
+    out = {}
+    for n in plain:
+        if n not in split:
+            continue
+        a = _seed_mean([r["vx_rms"] for r in plain[n]["runs"]])
+        b = _seed_mean([r["vx_rms"] for r in split[n]["runs"]])
+        out[n] = _difference(a, b) | {
+            "seeds_plain": [r["vx_rms"] for r in plain[n]["runs"]],
+            "seeds_split": [r["vx_rms"] for r in split[n]["runs"]],
+            "overlap_plain": max(r["max_overlap"] for r in plain[n]["runs"]),
+            "overlap_split": max(r["max_overlap"] for r in split[n]["runs"]),
+            "Q_plain": _seed_mean([r["Q"] for r in plain[n]["runs"]]),
+            "Q_split": _seed_mean([r["Q"] for r in split[n]["runs"]])}
+    return out
+
+
+def table1() -> dict:
+    found = {}
+    for k in (1, 8):
+        runs = []
+        for seed in SEEDS:
+            path = TABLE1_RUNS / f"far_every{k}_seed{seed}.h5"
+            if not path.exists():
+                return {}
+            ts = open_run(path).timeseries
+            ex = equilibrium(ts.t, ts.vx_rms, t_min=None)
+            runs.append({"seed": seed, "vx_rms": float(ex.mean), "err": float(ex.err),
+                         "fluct": float(ex.fluct), "orbits": float(ts.t[-1] / T_ORBIT),
+                         "max_overlap": float(ts.max_overlap.max())})
+        found[k] = runs
+    a = _seed_mean([r["vx_rms"] for r in found[1]])
+    b = _seed_mean([r["vx_rms"] for r in found[8]])
+    return _difference(a, b) | {"runs": found}
+
+
+def report(res: dict) -> str:
+    ch = res["field_change"]
+    lines = [
+        "# SEI's multiple time steps against the plain step (validation/far_every.py)", "",
+        "Made by `python validation/far_every.py` (after the two sweeps its docstring names). "
+        "`far_every = k`: SEI kicks with the near self-gravity (pairs within `near_radius`, "
+        "a C2 changeover from 1 at half of it to 0 at it) every step and with the far part "
+        "(the solver's field minus the near part) once every k steps, at the middle of the k "
+        "(integrators/sei.py). Runs: SEI at t_K/1000 with 4 collision checks and float32 "
+        "direct gravity, one numba thread each, two at a time on this 2-core machine.", "",
+        "## How fast the far field changes", "",
+        f"From the last snapshot of the N 2460 tau 1.2 run (seed 1, far_every 8, t = "
+        f"{ch['t_orbits']:.0f} t_K), {CHANGE_STEPS} plain SEI steps: the rms change of each "
+        "part since the first step, over the rms full field (float64 direct sum).", "",
+        "| steps | " + " | ".join(f"far, r {r:g}" for r in RADII) + " | "
+        + " | ".join(f"near, r {r:g}" for r in RADII) + " |",
+        "|---|" + "---|" * (2 * len(RADII))]
+    for row in ch["rows"]:
+        if row["step"] in (1, 2, 4, 8, 16):
+            lines.append(f"| {row['step']} | " + " | ".join(
+                f"{row[f'far_{r:g}']:.2e}" for r in RADII) + " | " + " | ".join(
+                f"{row[f'near_{r:g}']:.2e}" for r in RADII) + " |")
+    rms = ", ".join(f"{ch['rows'][0][f'far_rms_{r:g}']:.2f} (r {r:g})" for r in RADII)
+    lines += ["", f"The far part's own rms, as a fraction of the full field's: {rms}.", "",
+              "The far kick's own error: the far part at the middle of k steps against its "
+              "time average over them (trapezoid over the k + 1 states), rms over the "
+              "particles, over the rms full field:", "",
+              "| near_radius | k 2 | k 4 | k 8 | k 16 |", "|---|---|---|---|---|"]
+    for r in RADII:
+        lines.append(f"| {r:g} | " + " | ".join(f"{ch['impulse'][f'{r:g}_{k}']:.1e}"
+                                               for k in (2, 4, 8, 16)) + " |")
+    lines.append("")
+    t3 = res["table3"]
+    if t3:
+        lines += ["## Table 3's first rows (tau 1.2, 30 t_K, 4 seeds)", "",
+                  "| N | plain vx_rms | far_every 8 | difference | within 2 errors | Q plain | "
+                  "Q far_every 8 | deepest overlap plain | far_every 8 |",
+                  "|---|---|---|---|---|---|---|---|---|"]
+        for n, d in t3.items():
+            lines.append(
+                f"| {n} | {d['plain'][0]:.3f} ± {d['plain'][1]:.3f} | {d['split'][0]:.3f} ± "
+                f"{d['split'][1]:.3f} | {d['difference']:+.3f} ± {d['error']:.3f} | "
+                f"{'yes' if d['within'] else 'NO'} | {d['Q_plain'][0]:.2f} | "
+                f"{d['Q_split'][0]:.2f} | {d['overlap_plain']:.3f} | {d['overlap_split']:.3f} |")
+        lines += [""] + [f"- N {n}, each seed's vx_rms: plain "
+                         + ", ".join(f"{v:.3f}" for v in d["seeds_plain"]) + "; far_every 8 "
+                         + ", ".join(f"{v:.3f}" for v in d["seeds_split"]) for n, d in t3.items()]
+        lines.append("")
+    t1 = res["table1"]
+    if t1:
+        lines += ["## Table 1's tau 0.4 (N 1600, 20 orbits, 4 seeds, MSER averages)", "",
+                  f"plain {t1['plain'][0]:.3f} ± {t1['plain'][1]:.3f}, far_every 8 "
+                  f"{t1['split'][0]:.3f} ± {t1['split'][1]:.3f}: difference "
+                  f"{t1['difference']:+.3f} ± {t1['error']:.3f} "
+                  f"({'within' if t1['within'] else 'OUTSIDE'} 2 errors).", "",
+                  "| far_every | seed | vx_rms | err | fluct | deepest overlap |",
+                  "|---|---|---|---|---|---|"]
+        for k, runs in t1["runs"].items():
+            for r in runs:
+                lines.append(f"| {k} | {r['seed']} | {r['vx_rms']:.3f} | {r['err']:.3f} | "
+                             f"{r['fluct']:.3f} | {r['max_overlap']:.3f} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def main() -> dict:
+    res = {"field_change": field_change(), "table3": table3(), "table1": table1()}
+    (DOCS / "far_every.json").write_text(json.dumps(res, indent=1, default=float) + "\n")
+    (DOCS / "far_every.md").write_text(report(res))
+    print(report(res))
+    return res
+
+
+if __name__ == "__main__":
+    main()
