@@ -82,7 +82,7 @@ def test_profile_comes_from_the_simulations_own_timers():
     assert seconds["gravity"] > 0 and seconds["integrator"] > 0 and seconds["boundaries"] > 0
     assert sum(seconds.values()) == pytest.approx(wall, rel=0.05, abs=2e-3)
     parts = bench.profile(seconds, 3, wall)
-    assert set(parts) == {"gravity", "collisions", "update", "integrator"}
+    assert set(parts) == {"gravity", "near", "collisions", "update", "integrator"}
     assert sum(parts.values()) == pytest.approx(wall / 3)
 
 

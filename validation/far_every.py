@@ -4,6 +4,8 @@ step: how fast the far field changes, and what kicking with it every 8 steps doe
     ringbox sweep validation/far_every.toml --out runs/far_every --workers 2
     python validation/table3_seeds.py runs/far_every docs/validation/far_every_table3.json
     ringbox sweep validation/far_every_table1.toml --out runs/far_every_table1 --workers 2
+    ringbox sweep validation/far_every_tree32.toml --out runs/far_every_tree32 --workers 2
+    python validation/table3_seeds.py runs/far_every_tree32 docs/validation/far_every_tree32.json
     python validation/far_every.py      # docs/validation/far_every.md and .json
 
 1. The far field's change: from a wake state (the last snapshot of the N 2460 far_every run,
@@ -15,7 +17,8 @@ step: how fast the far field changes, and what kicking with it every 8 steps doe
 2. Table 3's N 2460 and 5054 rows (tau 1.2, 30 t_K, 4 seeds; validation/table3_seeds.py's
    summaries: averages from the relaxation, never before 5 t_K) with far_every = 8 against the
    plain step's runs of validation/table3_seeds.toml (docs/validation/table3_seeds.json), the
-   same configs and seeds.
+   same configs and seeds; and N 2460 with the far part from tree32 (validation/
+   far_every_tree32.toml, docs/validation/far_every_tree32.json) against the same plain runs.
 3. Table 1's tau 0.4 case (N 1600, 20 orbits, 4 seeds, MSER averages as Table 1), both in one
    sweep.
 Differences are of the seed means, with the error sqrt(e1^2 + e2^2) from the two seed spreads;
@@ -41,7 +44,9 @@ from ringbox.core.units import T_ORBIT
 ROOT = Path(__file__).resolve().parent.parent
 DOCS = ROOT / "docs" / "validation"
 TABLE3_PLAIN = DOCS / "table3_seeds.json"
-TABLE3_SPLIT = DOCS / "far_every_table3.json"
+# (the label of a row's method, its far_every = 8 summaries by validation/table3_seeds.py)
+TABLE3_SPLIT = (("direct32", DOCS / "far_every_table3.json"),
+                ("tree32", DOCS / "far_every_tree32.json"))
 TABLE1_RUNS = ROOT / "runs" / "far_every_table1"
 WAKE_RUN = ROOT / "runs" / "far_every" / "n2460_seed1.h5"
 RADII = (2.0, 3.0, 4.0)
@@ -101,20 +106,23 @@ def _difference(a: tuple, b: tuple) -> dict:
 
 
 def table3() -> dict:
-    plain, split = (json.loads(p.read_text()) for p in (TABLE3_PLAIN, TABLE3_SPLIT))
+    """Each row of each far_every = 8 method against the plain direct32 step's same row."""
+    plain = json.loads(TABLE3_PLAIN.read_text())
     out = {}
-    for n in plain:
-        if n not in split:
+    for method, path in TABLE3_SPLIT:
+        if not path.exists():
             continue
-        a = _seed_mean([r["vx_rms"] for r in plain[n]["runs"]])
-        b = _seed_mean([r["vx_rms"] for r in split[n]["runs"]])
-        out[n] = _difference(a, b) | {
-            "seeds_plain": [r["vx_rms"] for r in plain[n]["runs"]],
-            "seeds_split": [r["vx_rms"] for r in split[n]["runs"]],
-            "overlap_plain": max(r["max_overlap"] for r in plain[n]["runs"]),
-            "overlap_split": max(r["max_overlap"] for r in split[n]["runs"]),
-            "Q_plain": _seed_mean([r["Q"] for r in plain[n]["runs"]]),
-            "Q_split": _seed_mean([r["Q"] for r in split[n]["runs"]])}
+        split = json.loads(path.read_text())
+        for n in [n for n in plain if n in split]:
+            a = _seed_mean([r["vx_rms"] for r in plain[n]["runs"]])
+            b = _seed_mean([r["vx_rms"] for r in split[n]["runs"]])
+            out[f"{n} ({method})"] = _difference(a, b) | {
+                "seeds_plain": [r["vx_rms"] for r in plain[n]["runs"]],
+                "seeds_split": [r["vx_rms"] for r in split[n]["runs"]],
+                "overlap_plain": max(r["max_overlap"] for r in plain[n]["runs"]),
+                "overlap_split": max(r["max_overlap"] for r in split[n]["runs"]),
+                "Q_plain": _seed_mean([r["Q"] for r in plain[n]["runs"]]),
+                "Q_split": _seed_mean([r["Q"] for r in split[n]["runs"]])}
     return out
 
 
@@ -172,7 +180,9 @@ def report(res: dict) -> str:
     t3 = res["table3"]
     if t3:
         lines += ["## Table 3's first rows (tau 1.2, 30 t_K, 4 seeds)", "",
-                  "| N | plain vx_rms | far_every 8 | difference | within 2 errors | Q plain | "
+                  "The plain step is float32 direct gravity; far_every 8 with the far part "
+                  "from the solver in brackets.", "",
+                  "| N (far_every 8's solver) | plain vx_rms | far_every 8 | difference | within 2 errors | Q plain | "
                   "Q far_every 8 | deepest overlap plain | far_every 8 |",
                   "|---|---|---|---|---|---|---|---|---|"]
         for n, d in t3.items():
@@ -199,6 +209,26 @@ def report(res: dict) -> str:
                 lines.append(f"| {k} | {r['seed']} | {r['vx_rms']:.3f} | {r['err']:.3f} | "
                              f"{r['fluct']:.3f} | {r['max_overlap']:.3f} |")
         lines.append("")
+    rows = [(f"Table 3 N {n}", d) for n, d in t3.items()] + ([("Table 1 tau 0.4", t1)] if t1
+                                                              else [])
+    if rows:
+        inside = all(d["within"] for _, d in rows)
+        lines += ["## Reading", "",
+                  ("Every row is within 2 errors of the plain step's" if inside else
+                   "Not every row is within 2 errors of the plain step's") + ": "
+                  + "; ".join(f"{name} {100 * d['difference'] / d['plain'][0]:+.1f}% "
+                              f"(2 errors: {200 * d['error'] / d['plain'][0]:.1f}%)"
+                              for name, d in rows)
+                  + ". That is what these seeds resolve: a change of vx_rms by a few per cent "
+                  "would not show. The far kick's own error at k 8 and near_radius 3, "
+                  f"{ch['impulse']['3_8']:.1e} of the rms field, is below the tree's median "
+                  "force error at theta 0.5 (2.2e-3 on a wake state, docs/validation/"
+                  "accuracy.md), which the same kind of comparison found to change nothing "
+                  "measurable; it grows about linearly with k (the far part follows each "
+                  "particle's path through the wakes, and collisions kink the paths), and "
+                  "near_radius 4 buys little over 3 at twice the near sum's cost. RingConfig "
+                  "keeps far_every = 1; far_every = 8 with near_radius 3 is the fast option the "
+                  "benchmarks time (`+far8`, docs/guide/performance.md).", ""]
     return "\n".join(lines)
 
 

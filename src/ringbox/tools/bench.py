@@ -197,8 +197,8 @@ def kernel_table(ns=QUICK_NS, repeats: int = 9, steps: int = 10) -> tuple[list[d
 # The profile's parts (the JSON's profile_s_per_step keys) from the simulation's own timer
 # categories (timers.py); the integrator's own work (drift / predict-correct, the step
 # criterion) is what is left of the step.
-PROFILE_PARTS = {"gravity": ("gravity",), "collisions": ("boundaries", "collisions"),
-                 "update": ("gravity_update",)}
+PROFILE_PARTS = {"gravity": ("gravity",), "near": ("gravity_near",),
+                 "collisions": ("boundaries", "collisions"), "update": ("gravity_update",)}
 
 
 def profile(seconds: dict, steps: int, wall: float) -> dict:
@@ -493,12 +493,12 @@ def nlogn_exponent(rows, gravity="tree") -> float:
 
 def format_scaling(result) -> str:
     rows = result["rows"]
-    lines = [f"{'N':>7} {'case':<20} {'code':<8} {'integrator':<15} {'gravity':<7} "
+    lines = [f"{'N':>7} {'case':<20} {'code':<8} {'integrator':<15} {'gravity':<13} "
              f"{'steps/orbit':>11} {'s/step':>9} {'s/orbit':>9} {'part-steps/s':>12} "
              f"{'cpu/wall':>8} {'RB/rb wall':>10} {'RB/rb cpu':>9}"]
     for r in rows:
         head = (f"{r['n']:>7} {r['case']:<20} {r['code']:<8} {r['integrator']:<15} "
-                f"{r['gravity']:<7} ")
+                f"{r['gravity']:<13} ")
         if "error" in r:
             lines.append(head + f"error: {r['error']}")
             continue
@@ -543,14 +543,15 @@ def format_markdown(result) -> str:
 def format_profile(rows, ns=None) -> str:
     lines = ["Profile of one ringbox step (ms; integrator = drift or predict-correct and the "
              "step criterion)",
-             f"{'N':>7} {'integrator':<8} {'gravity':<7} {'gravity ms':>10} {'integr. ms':>10} "
-             f"{'coll. ms':>9} {'update ms':>9} {'step ms':>9}"]
+             f"{'N':>7} {'integrator':<8} {'gravity':<13} {'gravity ms':>10} {'near ms':>8} "
+             f"{'integr. ms':>10} {'coll. ms':>9} {'update ms':>9} {'step ms':>9}"]
     for r in rows:
         p = r.get("profile_s_per_step")
         if p is None or (ns is not None and r["n"] not in ns):
             continue
-        lines.append(f"{r['n']:>7} {r['integrator']:<8} {r['gravity']:<7} "
-                     f"{1e3 * p['gravity']:>10.3g} {1e3 * p['integrator']:>10.3g} "
+        lines.append(f"{r['n']:>7} {r['integrator']:<8} {r['gravity']:<13} "
+                     f"{1e3 * p['gravity']:>10.3g} {1e3 * p.get('near', 0.0):>8.3g} "
+                     f"{1e3 * p['integrator']:>10.3g} "
                      f"{1e3 * p['collisions']:>9.3g} {1e3 * p['update']:>9.3g} "
                      f"{1e3 * r['s_per_step']:>9.3g}")
     return "\n".join(lines)
