@@ -165,6 +165,13 @@ def main(out: Path | None) -> dict:
     large = ROOT / "runs" / "table3_subregion_large" / "n10696.h5"
     if large.exists():
         res["table3"]["10696"] = single_row(large, CARRIED / "table3-fastest" / "n10696.h5")
+    # N 21290 with SEI's far part every 8 steps (validation/table3_subregion_n21290_far8.toml)
+    # against the plain nearest-image run: two changes at once, far_every's own -2 +- 2%
+    # (docs/validation/far_every.md) beside the window's
+    far8 = ROOT / "runs" / "table3_subregion_far8" / "n21290.h5"
+    if far8.exists():
+        res["table3"]["21290 (far_every 8)"] = single_row(
+            far8, CARRIED / "table3-fastest" / "n21290.h5")
     sub_dir = ROOT / "runs" / "table4_subregion"
     if all((sub_dir / f"seed{k}.h5").exists() for k in TAU03_SEEDS):
         res["tau0.3"] = tau03(sub_dir)

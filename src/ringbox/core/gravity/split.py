@@ -16,9 +16,10 @@ import numpy as np
 # r_in / r_out: the changeover spans the outer half of the near sphere (a wider changeover
 # makes the far part smoother at the same r_out; docs/validation/far_every.md)
 NEAR_INNER_FRACTION = 0.5
-# the near sum's memory per particle: the cell search's sorted positions (24 bytes), weights,
-# cell and order (8 each), and the cell of each particle in _cell_grid (8)
-NEAR_BYTES = 56
+# the near sum's memory per particle: _cell_grid's cell of each particle, order, sorted
+# positions and cell by place (48 bytes), near_acc's columns and weights (32); peak RSS growth
+# of one call measured 75 bytes a particle at N 1e6
+NEAR_BYTES = 80
 
 
 class NearFarSplit:
