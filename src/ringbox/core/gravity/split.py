@@ -13,8 +13,9 @@ from __future__ import annotations
 
 import numpy as np
 
-# r_in / r_out: the changeover spans the outer half of the near sphere (a wider changeover
-# makes the far part smoother at the same r_out; docs/validation/far_every.md)
+# r_in / r_out: the changeover spans the outer half of the near sphere, the contact distance
+# (1.48 r_h at r_h/2r_p 0.675) inside r_in at near_radius 3; the far kick's error at near_radius
+# 2, 3, 4 with it: docs/validation/far_every.md
 NEAR_INNER_FRACTION = 0.5
 # the near sum's memory per particle: _cell_grid's cell of each particle, order, sorted
 # positions and cell by place (48 bytes), near_acc's columns and weights (32); peak RSS growth
