@@ -129,9 +129,10 @@ def main(argv=None) -> None:
     rows = [measure(n, args.orbits, args.repeats, not args.no_profile, args.rebound,
                     args.method) for n in args.ns]
     for r in rows:
+        far = r["method"].get("far_every", 1)
         print(f"N {r['n']} ({r['method']['integrator']} {r['method']['gravity']}"
               f"{'32' if r['method'].get('gravity_precision') == 'float32' else ''}"
-              f"{'+far' + str(r['method']['far_every']) if r['method'].get('far_every', 1) > 1 else ''}, "
+              f"{bench.FAR_MARK + str(far) if far > 1 else ''}, "
               f"{r['threads']} threads): run {r['run_s_per_orbit']:.3g} s/orbit, steps alone "
               f"{r['steps_s_per_orbit']:.3g}, run / steps {r['run_over_steps']:.2f}"
               + (f"; REBOUND {r['rebound_s_per_orbit']:.3g} s/orbit, REBOUND / run "

@@ -254,8 +254,9 @@ def report(res: dict) -> str:
                   "but in the last row, the plain step with tree32 (validation/"
                   "table3_tree32_n2460.toml); far_every 8 with the far part from the solver "
                   "in brackets.", "",
-                  "| N (far_every 8's solver) | plain vx_rms | far_every 8 | difference | within 2 errors | Q plain | "
-                  "Q far_every 8 | deepest overlap plain | far_every 8 |",
+                  "| N (far_every 8's solver) | plain vx_rms | far_every 8 | difference | "
+                  "within 2 errors | Q plain | Q far_every 8 | deepest overlap plain | "
+                  "far_every 8 |",
                   "|---|---|---|---|---|---|---|---|---|"]
         for n, d in t3.items():
             lines.append(

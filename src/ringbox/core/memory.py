@@ -3,8 +3,9 @@
 ``check_memory(cfg)`` refuses (ConfigError) a config whose estimate exceeds this machine's
 memory; ``ringbox run`` and ``initial_conditions`` call it. The estimate adds the parts that
 grow with the config: the particles and the step's arrays (per particle, by integrator), the
-tree's split data, float32 direct gravity's buffers, SEI's near pairs (far_every > 1), the collision kernel's 2-D cell grid, the
-initial conditions' 3-D grid, and the run file's buffer of snapshots and rows between commits.
+tree's split data, float32 direct gravity's buffers, SEI's near sum (far_every > 1), the
+collision kernel's 2-D cell grid, the initial conditions' 3-D grid, and the run file's buffer
+of snapshots and rows between commits.
 The per-particle constants are peak-RSS measurements (docs/validation/input_bounds.md); the
 cell counts repeat the kernels' own formulas.
 """

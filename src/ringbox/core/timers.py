@@ -12,8 +12,8 @@ from __future__ import annotations
 from time import perf_counter
 
 # the categories the simulation charges (a new one needs no registration: any name works)
-CATEGORIES = ("integrator", "gravity", "gravity_near", "gravity_update", "boundaries", "collisions", "io",
-              "transport")
+CATEGORIES = ("integrator", "gravity", "gravity_near", "gravity_update", "boundaries",
+              "collisions", "io", "transport")
 
 
 class Timers:
