@@ -224,7 +224,8 @@ def report(res: dict) -> str:
         "a C2 changeover from 1 at half of it to 0 at it) every step and with the far part "
         "(the solver's field minus the near part) once every k steps, at the middle of the k "
         "(integrators/sei.py). Runs: SEI at t_K/1000 with 4 collision checks and float32 "
-        "direct gravity, one numba thread each, two at a time on this 2-core machine.", "",
+        "direct gravity (the rows marked tree32: the tree with float32 lists), one numba "
+        "thread each, two at a time on this 2-core machine.", "",
         "## How fast the far field changes", "",
         f"From the last snapshot of the N 2460 tau 1.2 run (seed 1, far_every 8, t = "
         f"{ch['t_orbits']:.0f} t_K), {CHANGE_STEPS} plain SEI steps: the rms change of each "
