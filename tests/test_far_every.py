@@ -194,3 +194,13 @@ def test_the_command_line_takes_far_every_and_says_what_it_refuses(tmp_path):
     bad = CliRunner().invoke(cli, [*tiny, "--integrator", "hermite", "--far-every", "4", "-o",
                                    str(tmp_path / "bad.h5")], catch_exceptions=False)
     assert bad.exit_code == 2 and "integrator = sei" in bad.stderr
+
+
+@pytest.mark.parametrize("method", ["direct32+far8", "tree32+far8", "tree+far4"])
+def test_the_bench_names_a_split_method_as_its_config_does(method):
+    from ringbox.tools import bench
+
+    inputs = bench.method_inputs("sei", method)
+    assert inputs["far_every"] == int(method.rsplit("far", 1)[1])
+    _, cfg = bench.case_config(1600, **inputs)
+    assert bench.method_label(cfg) == method

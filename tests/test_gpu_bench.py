@@ -35,7 +35,7 @@ def test_the_gpu_methods_are_in_the_table_of_methods():
     as their rows are."""
     assert {("hermite", "gpu"), ("sei", "gpu"), ("sei", "gpu32")} <= set(bench.COMBOS)
     assert bench.method_inputs("sei", "gpu32") == dict(integrator="sei", gravity="gpu",
-                                                       gravity_precision="float32")
+                                                       gravity_precision="float32", far_every=1)
     _, cfg = bench.case_config(60, **bench.method_inputs("sei", "gpu32"))
     assert bench.method_label(cfg) == "gpu32"
 
