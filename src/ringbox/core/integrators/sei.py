@@ -55,9 +55,8 @@ class SEI(Integrator):
         from ..kernels.epicycle import drift, kick
 
         self._drift, self._kick = drift, kick
-        self.far_every = config.far_every
         self._split = None
-        if self.far_every > 1 and gravity.active:
+        if config.far_every > 1 and gravity.active:
             from ..gravity.split import NearFarSplit
 
             self._split = NearFarSplit(config, gravity)
@@ -75,7 +74,7 @@ class SEI(Integrator):
         None: not in this step (or no split)."""
         if self._split is None:
             return None
-        k = self.far_every
+        k = self.config.far_every
         if state.n_steps % k != k // 2:
             return None
         return 0.0 if k % 2 == 0 else 0.5
@@ -83,7 +82,7 @@ class SEI(Integrator):
     def _far_kick(self, state, x, v, t) -> None:
         """v += w far(x), w the time since the last far kick (k dt_sei before the first)."""
         last = state.far_kick_t
-        weight = t - last if math.isfinite(last) else self.far_every * self.config.dt_sei
+        weight = t - last if math.isfinite(last) else self.config.far_every * self.config.dt_sei
         with self.timers("gravity"):
             g_far = self._split.far(x, v, t)
         with self.timers("integrator"):

@@ -23,6 +23,12 @@ NEAR_CHUNKS = 64
 _TINY = 1e-30  # below any pair's r^2 (the particle itself), and 1 / _TINY^1.5 is finite
 
 
+@nb.njit(inline="always", fastmath=True)
+def _fall(u):
+    """1 - (10 u^3 - 15 u^4 + 6 u^5): 1 at u = 0, 0 at u = 1, flat to second order at both."""
+    return 1.0 - u * u * u * (10.0 + u * (-15.0 + 6.0 * u))
+
+
 @nb.njit(inline="always")
 def changeover(r, r_in, r_out):
     """K(r): 1 for r <= r_in, 0 for r >= r_out, 1 - (10 y^3 - 15 y^4 + 6 y^5) between, y =
@@ -31,8 +37,7 @@ def changeover(r, r_in, r_out):
         return 1.0
     if r >= r_out:
         return 0.0
-    y = (r - r_in) / (r_out - r_in)
-    return 1.0 - y * y * y * (10.0 + y * (-15.0 + 6.0 * y))
+    return _fall((r - r_in) / (r_out - r_in))
 
 
 @nb.njit(inline="always", fastmath=True)
@@ -50,7 +55,7 @@ def _near_run(x, y, z, w, s0, s1, xi, yi, zi, lx, ly, inv_lx, inv_ly, offset, r_
         r2 = dx * dx + dy * dy + dz * dz
         rinv = 1.0 / math.sqrt(max(r2, _TINY))
         u = min(max((r2 * rinv - r_in) * inv_width, 0.0), 1.0)
-        k = 1.0 - u * u * u * (10.0 + u * (-15.0 + 6.0 * u))
+        k = _fall(u)
         if r2 >= r_out2 or r2 == 0.0:
             k = 0.0
         f = w[s] * k * rinv * rinv * rinv
